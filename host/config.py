@@ -1,0 +1,85 @@
+"""Settings plumbing: one pydantic-settings class per service, env prefix `SOCCER_`.
+
+Precedence (highest first): CLI options, environment (`SOCCER_...`), a TOML file
+(`--config FILE`, the table named after the service or the top level), defaults.
+Invalid values fail fast with a message naming the field.
+"""
+
+from __future__ import annotations
+
+import sys
+import tomllib
+from pathlib import Path
+from typing import Any, TypeVar
+
+from pydantic import ValidationError
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from host.bus import DEFAULT_ENDPOINT
+
+S = TypeVar("S", bound="ServiceSettings")
+
+
+class ConfigError(SystemExit):
+    """Raised (exit code 2) for a bad setting, with a readable message."""
+
+    def __init__(self, message: str) -> None:
+        print(f"configuration error: {message}", file=sys.stderr)
+        super().__init__(2)
+        self.message = message
+
+
+class ServiceSettings(BaseSettings):
+    """Fields every service has."""
+
+    model_config = SettingsConfigDict(env_prefix="SOCCER_", extra="forbid", env_nested_delimiter="__")
+
+    connect: list[str] = [DEFAULT_ENDPOINT]
+    instance: str = "0"
+    log_level: str = "INFO"
+
+
+def load_settings(
+    cls: type[S], config_file: Path | None = None, section: str | None = None, **overrides: Any
+) -> S:
+    """Build settings from file < env < overrides (None overrides are ignored)."""
+    data: dict[str, Any] = {}
+    if config_file is not None:
+        try:
+            raw = tomllib.loads(Path(config_file).read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise ConfigError(f"cannot read config file {config_file}: {exc}") from None
+        if section and isinstance(raw.get(section), dict):
+            data.update(raw[section])
+        data.update({k: v for k, v in raw.items() if not isinstance(v, dict)})
+    given = {k: v for k, v in overrides.items() if v is not None and v != [] and v != ()}
+    try:
+        # env beats file: read env-only settings first, then merge
+        env_only = cls.model_validate({}) if not data else None
+        del env_only
+        merged = {**data, **given}
+        settings = cls(**merged)
+        # pydantic-settings gives init kwargs priority over env; re-apply env over file
+        if data:
+            env_settings = cls(**given)
+            env_set = {
+                k for k in cls.model_fields if k in _env_keys(cls) and k not in given
+            }
+            if env_set:
+                settings = settings.model_copy(
+                    update={k: getattr(env_settings, k) for k in env_set}
+                )
+    except ValidationError as exc:
+        errs = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()
+        )
+        raise ConfigError(f"{cls.__name__}: {errs}") from None
+    return settings
+
+
+def _env_keys(cls: type[ServiceSettings]) -> set[str]:
+    import os
+
+    prefix = str(cls.model_config.get("env_prefix", "SOCCER_")).upper()
+    present = {k.upper() for k in os.environ}
+    return {name for name in cls.model_fields if f"{prefix}{name.upper()}" in present}

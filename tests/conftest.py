@@ -1,0 +1,109 @@
+"""Shared fixtures: a real Zenoh router on a free loopback port, sessions, processes."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+
+
+def free_port(kind: int = socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_until(pred: Callable[[], bool], timeout_s: float, poll_s: float = 0.02) -> bool:
+    """Poll `pred` until true or `timeout_s` passes (bounded wait, no bare sleeps)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(poll_s)
+    return bool(pred())
+
+
+@pytest.fixture
+def router_endpoint() -> Iterator[str]:
+    """An in-process Zenoh router on a free port; yields its endpoint."""
+    from host import router
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    stop, ready = threading.Event(), threading.Event()
+    t = threading.Thread(
+        target=router.main, kwargs={"listen": [endpoint], "stop": stop, "ready": ready}, daemon=True
+    )
+    t.start()
+    assert ready.wait(10), "router did not start"
+    yield endpoint
+    stop.set()
+    t.join(10)
+
+
+@pytest.fixture
+def session(router_endpoint: str) -> Iterator[object]:
+    from host import bus
+
+    s = bus.open_session([router_endpoint])
+    yield s
+    s.close()
+
+
+class Proc:
+    """A `soccer-host ...` subprocess with its output captured to a file."""
+
+    def __init__(self, args: list[str], log_path: Path, env: dict[str, str] | None = None):
+        self.args = args
+        self.log_path = log_path
+        self._log = open(log_path, "wb")  # noqa: SIM115 - closed in stop()
+        full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        self.p = subprocess.Popen(
+            [sys.executable, "-m", "host.cli", *args],
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            env=full_env,
+            cwd=REPO,
+        )
+
+    def output(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def alive(self) -> bool:
+        return self.p.poll() is None
+
+    def stop(self, timeout_s: float = 10.0) -> int:
+        if self.p.poll() is None:
+            self.p.terminate()
+            try:
+                self.p.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait(5)
+        self._log.close()
+        return int(self.p.returncode)
+
+
+@pytest.fixture
+def procs(tmp_path: Path) -> Iterator[Callable[..., Proc]]:
+    """Factory for service subprocesses; all are stopped at teardown."""
+    started: list[Proc] = []
+
+    def start(*args: str, env: dict[str, str] | None = None, name: str | None = None) -> Proc:
+        p = Proc(list(args), tmp_path / f"{name or args[0]}-{len(started)}.log", env)
+        started.append(p)
+        return p
+
+    yield start
+    for p in reversed(started):
+        p.stop()
