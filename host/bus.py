@@ -234,7 +234,9 @@ def query(
     return out
 
 
-def alive_tokens(session: zenoh.Session, key: str = keys.ALL_ALIVE, timeout_s: float = 1.0) -> list[str]:
+def alive_tokens(
+    session: zenoh.Session, key: str = keys.ALL_ALIVE, timeout_s: float = 1.0
+) -> list[str]:
     """Key expressions of the live liveliness tokens matching `key`."""
     found = []
     for reply in session.liveliness().get(key, timeout=timeout_s):

@@ -32,7 +32,9 @@ class ConfigError(SystemExit):
 class ServiceSettings(BaseSettings):
     """Fields every service has."""
 
-    model_config = SettingsConfigDict(env_prefix="SOCCER_", extra="forbid", env_nested_delimiter="__")
+    model_config = SettingsConfigDict(
+        env_prefix="SOCCER_", extra="forbid", env_nested_delimiter="__"
+    )
 
     connect: list[str] = [DEFAULT_ENDPOINT]
     instance: str = "0"
@@ -62,17 +64,13 @@ def load_settings(
         # pydantic-settings gives init kwargs priority over env; re-apply env over file
         if data:
             env_settings = cls(**given)
-            env_set = {
-                k for k in cls.model_fields if k in _env_keys(cls) and k not in given
-            }
+            env_set = {k for k in cls.model_fields if k in _env_keys(cls) and k not in given}
             if env_set:
                 settings = settings.model_copy(
                     update={k: getattr(env_settings, k) for k in env_set}
                 )
     except ValidationError as exc:
-        errs = "; ".join(
-            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()
-        )
+        errs = "; ".join(f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors())
         raise ConfigError(f"{cls.__name__}: {errs}") from None
     return settings
 

@@ -154,9 +154,7 @@ class Telemetry(Message):
     goal: Pose2D | None = None
     error: PoseError | None = None
     delay: float | None = Field(default=None, description="now - t_capture of the pose used, s")
-    tracking_error: float | None = Field(
-        default=None, description="|reference(t) - measured|, m"
-    )
+    tracking_error: float | None = Field(default=None, description="|reference(t) - measured|, m")
     command: Command
     instance: str | None = Field(default=None, description="control instance name")
 

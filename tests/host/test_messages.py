@@ -7,12 +7,12 @@ from hypothesis import strategies as st
 from host.messages import (
     MESSAGE_TYPES,
     Cmd,
+    Command,
     Goal,
     MessageError,
     Pose,
     Pose2D,
     Telemetry,
-    Command,
     decode,
     encode,
     json_schemas,
@@ -30,14 +30,31 @@ finite = st.floats(allow_nan=False, allow_infinity=False, width=64, min_value=-1
     conf=st.floats(0, 1),
 )
 def test_pose_round_trip(rid, x, y, th, tc, conf):
-    p = Pose(robot_id=rid, x=x, y=y, theta=th, t_capture=tc, t_sent=tc, camera=0, frame=3,
-             confidence=conf)
+    p = Pose(
+        robot_id=rid,
+        x=x,
+        y=y,
+        theta=th,
+        t_capture=tc,
+        t_sent=tc,
+        camera=0,
+        frame=3,
+        confidence=conf,
+    )
     assert decode(Pose, encode(p)) == p
 
 
 def test_cmd_round_trip_and_fields():
-    c = Cmd(robot_id=3, seq=7, omega_left=1.0, omega_right=-2.0, v=0.1, omega=0.2,
-            t_issue=10.0, t_capture=9.5)
+    c = Cmd(
+        robot_id=3,
+        seq=7,
+        omega_left=1.0,
+        omega_right=-2.0,
+        v=0.1,
+        omega=0.2,
+        t_issue=10.0,
+        t_capture=9.5,
+    )
     assert decode(Cmd, encode(c)) == c
     for f in ("robot_id", "seq", "omega_left", "omega_right", "v", "omega", "t_issue", "t_capture"):
         assert f in c.model_dump()
@@ -45,8 +62,15 @@ def test_cmd_round_trip_and_fields():
 
 def test_telemetry_round_trip():
     z = Command(v=0, omega=0, omega_left=0, omega_right=0)
-    t = Telemetry(robot_id=1, t=5.0, state="tracking", controller="pfc-delay",
-                  measured=Pose2D(x=1, y=2, theta=0.1), command=z, delay=0.15)
+    t = Telemetry(
+        robot_id=1,
+        t=5.0,
+        state="tracking",
+        controller="pfc-delay",
+        measured=Pose2D(x=1, y=2, theta=0.1),
+        command=z,
+        delay=0.15,
+    )
     assert decode(Telemetry, encode(t)) == t
 
 
