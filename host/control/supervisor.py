@@ -1,0 +1,162 @@
+"""Per-robot supervisor: the safety state machine around the controllers (pure, vectorised).
+
+States (names are the telemetry `state` values):
+
+- ``idle``: no goal; zero command.
+- ``tracking``: goal set, pose fresh; the controller runs along the reference.
+- ``holding``: the reference has ended and the measured pose is within the goal
+  tolerance; zero command. If the robot is pushed away (error beyond
+  ``release_factor`` x tolerance) it goes back to ``tracking`` on a fresh reference.
+- ``stale``: goal set but no pose newer than ``expected_delay_s + stale_age_s``
+  (measured from ``t_capture``, i.e. from when the frame was exposed); zero command.
+  When poses return it resumes ``tracking`` on a fresh reference from the measured pose.
+- ``estop``: emergency stop active; zero command for every robot until released,
+  then ``tracking`` on a fresh reference (or ``idle`` without a goal).
+
+Everything here is numpy in, numpy out; time is passed in (wall-clock seconds, the
+same clock as ``t_capture``). No I/O, no clocks.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+IDLE, TRACKING, HOLDING, STALE, ESTOP = 0, 1, 2, 3, 4
+STATE_NAMES: tuple[str, ...] = ("idle", "tracking", "holding", "stale", "estop")
+
+BoolArray = NDArray[np.bool_]
+FloatArray = NDArray[np.float64]
+StateArray = NDArray[np.int8]
+
+
+@dataclass(frozen=True)
+class SupervisorParams:
+    """Thresholds of the state machine (SI units)."""
+
+    expected_delay_s: float = 0.15
+    """Expected sensor delay (capture -> pose available), s."""
+    stale_age_s: float = 0.25
+    """How much older than the expected delay a pose may be before it is stale, s."""
+    goal_tol_m: float = 0.03
+    """Position tolerance for `holding`, m."""
+    goal_tol_rad: float = math.radians(10.0)
+    """Heading tolerance for `holding`, rad."""
+    release_factor: float = 3.0
+    """`holding` -> `tracking` when an error exceeds this multiple of its tolerance."""
+
+    def __post_init__(self) -> None:
+        for name in ("expected_delay_s", "stale_age_s", "goal_tol_m", "goal_tol_rad"):
+            if not (getattr(self, name) >= 0.0 and math.isfinite(getattr(self, name))):
+                raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)}")
+        if not self.release_factor >= 1.0:
+            raise ValueError(f"release_factor must be >= 1, got {self.release_factor}")
+
+    @property
+    def max_pose_age_s(self) -> float:
+        """A pose older than this (now - t_capture) is stale, s."""
+        return self.expected_delay_s + self.stale_age_s
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the caller must do this tick, per robot (all arrays shape (N,))."""
+
+    state: StateArray
+    run: BoolArray
+    """Step the controller and send its command."""
+    zero: BoolArray
+    """Send a zero (stop) command instead."""
+    replan: BoolArray
+    """Build a fresh reference from the measured pose before stepping (implies reset)."""
+    reset: BoolArray
+    """Make the controller forget this robot's history."""
+
+
+def pose_fresh(t: float, t_capture: FloatArray, max_age_s: float) -> BoolArray:
+    """True where a pose exists (finite t_capture) and is at most `max_age_s` old at `t`."""
+    tc = np.asarray(t_capture, dtype=float)
+    with np.errstate(invalid="ignore"):
+        age = t - tc
+        return np.isfinite(tc) & (age <= max_age_s)
+
+
+def goal_errors(pose: FloatArray, goal: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(distance to goal m, |heading error| rad) per robot; NaN rows give NaN."""
+    p = np.asarray(pose, dtype=float).reshape(-1, 3)
+    g = np.asarray(goal, dtype=float).reshape(-1, 3)
+    dist = np.hypot(g[:, 0] - p[:, 0], g[:, 1] - p[:, 1])
+    dth = np.abs(np.angle(np.exp(1j * (g[:, 2] - p[:, 2]))))
+    return dist, dth
+
+
+class Supervisor:
+    """The state machine for N robots (slots 0..N-1), advanced once per control tick."""
+
+    def __init__(self, n_robots: int, params: SupervisorParams | None = None) -> None:
+        self.params = params or SupervisorParams()
+        self.state: StateArray = np.full(n_robots, IDLE, dtype=np.int8)
+
+    @property
+    def n(self) -> int:
+        return int(self.state.shape[0])
+
+    def names(self) -> list[str]:
+        return [STATE_NAMES[int(s)] for s in self.state]
+
+    def step(
+        self,
+        t: float,
+        t_capture: FloatArray,
+        has_goal: BoolArray,
+        new_goal: BoolArray,
+        ref_done: BoolArray,
+        goal_dist_m: FloatArray,
+        goal_heading_rad: FloatArray,
+        estop: bool,
+    ) -> Decision:
+        """Advance every robot one tick.
+
+        t: wall time of this tick, s. t_capture: capture stamp of each robot's latest pose
+        (NaN if none yet). has_goal / new_goal: a goal is set / was set or replaced since
+        the previous tick. ref_done: the robot's reference has reached its end time.
+        goal_dist_m / goal_heading_rad: measured pose vs goal (NaN without a pose).
+        """
+        p = self.params
+        n = self.n
+        prev = self.state
+        has_goal = np.asarray(has_goal, dtype=bool)
+        new_goal = np.asarray(new_goal, dtype=bool) & has_goal
+        fresh = pose_fresh(t, t_capture, p.max_pose_age_s)
+        state = np.full(n, IDLE, dtype=np.int8)
+        replan = np.zeros(n, dtype=bool)
+        if estop:
+            state[:] = ESTOP
+        else:
+            state[has_goal & ~fresh] = STALE
+            live = has_goal & fresh
+            with np.errstate(invalid="ignore"):
+                within = (np.asarray(goal_dist_m) <= p.goal_tol_m) & (
+                    np.asarray(goal_heading_rad) <= p.goal_tol_rad
+                )
+                pushed = (np.asarray(goal_dist_m) > p.release_factor * p.goal_tol_m) | (
+                    np.asarray(goal_heading_rad) > p.release_factor * p.goal_tol_rad
+                )
+            ref_done = np.asarray(ref_done, dtype=bool)
+            # (re)start tracking on a fresh reference: new goal, or back from a zero state
+            restart = live & (new_goal | np.isin(prev, (IDLE, STALE, ESTOP)))
+            was_tracking = live & ~restart & (prev == TRACKING)
+            was_holding = live & ~restart & (prev == HOLDING)
+            released = was_holding & pushed
+            replan = restart | released
+            state[replan] = TRACKING
+            state[was_tracking] = np.where(ref_done[was_tracking] & within[was_tracking],
+                                           HOLDING, TRACKING)
+            state[was_holding & ~pushed] = HOLDING
+        self.state = state
+        run = state == TRACKING
+        reset = replan | (state != prev)
+        return Decision(state=state.copy(), run=run, zero=~run, replan=replan, reset=reset)
