@@ -1,0 +1,92 @@
+"""Differential-drive kinematics of the paper, eqs. (1)-(6) and (9). Pure and vectorised.
+
+Conventions (SI): wheel angular velocities in rad/s, `v` in m/s (forward speed of the
+robot centroid), `omega` in rad/s (counter-clockwise), poses `(x, y, theta)` in metres and
+radians with theta wrapped to (-pi, pi]. Arrays may be scalars, shape (N,) or, for poses,
+shape (N, 3) (any leading shape works; the last axis of a pose is x, y, theta).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+WHEEL_RADIUS_M = 0.02
+WHEEL_BASE_M = 0.065
+
+FloatArray = NDArray[np.float64]
+
+
+def wrap_angle(a: ArrayLike) -> FloatArray:
+    """Wrap angles (rad) to the half-open interval (-pi, pi]."""
+    a = np.asarray(a, dtype=float)
+    w = np.mod(a + np.pi, 2.0 * np.pi) - np.pi  # in [-pi, pi)
+    return np.where(w <= -np.pi, w + 2.0 * np.pi, w)
+
+
+def body_to_wheels(
+    v: ArrayLike, omega: ArrayLike, r: float = WHEEL_RADIUS_M, L: float = WHEEL_BASE_M
+) -> tuple[FloatArray, FloatArray]:
+    """Eq. (5): body velocity (v m/s, omega rad/s) -> (omega_left, omega_right) wheel rad/s."""
+    v = np.asarray(v, dtype=float)
+    omega = np.asarray(omega, dtype=float)
+    omega_right = v / r + (L / (2.0 * r)) * omega
+    omega_left = v / r - (L / (2.0 * r)) * omega
+    return omega_left, omega_right
+
+
+def wheels_to_body(
+    omega_left: ArrayLike, omega_right: ArrayLike, r: float = WHEEL_RADIUS_M,
+    L: float = WHEEL_BASE_M,
+) -> tuple[FloatArray, FloatArray]:
+    """Eq. (3): wheel angular velocities (rad/s) -> (v m/s, omega rad/s)."""
+    wl = np.asarray(omega_left, dtype=float)
+    wr = np.asarray(omega_right, dtype=float)
+    return 0.5 * r * (wr + wl), (r / L) * (wr - wl)
+
+
+def arc_displacement(
+    theta: ArrayLike, v: ArrayLike, omega: ArrayLike, dt: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """World-frame displacement (dx, dy, dtheta) of eq. (9) for constant (v, omega) over dt.
+
+    Written as v*dt*cos(theta + omega*dt/2)*sinc(omega*dt/2), which equals
+    (v/omega)(sin(theta+omega*dt) - sin(theta)) and is exact and smooth at omega -> 0.
+    """
+    theta = np.asarray(theta, dtype=float)
+    v = np.asarray(v, dtype=float)
+    omega = np.asarray(omega, dtype=float)
+    dt = np.asarray(dt, dtype=float)
+    half = 0.5 * omega * dt
+    chord = v * dt * np.sinc(half / np.pi)  # np.sinc(x) = sin(pi x)/(pi x)
+    mid = theta + half
+    return chord * np.cos(mid), chord * np.sin(mid), omega * dt
+
+
+def unicycle_step(pose: ArrayLike, v: ArrayLike, omega: ArrayLike, dt: ArrayLike) -> FloatArray:
+    """Eq. (9): exact pose after moving with constant (v, omega) for dt seconds.
+
+    pose: (..., 3) array (x, y, theta); v, omega, dt broadcast against pose[..., 0].
+    Returns a new (..., 3) array with theta wrapped to (-pi, pi].
+    """
+    pose = np.asarray(pose, dtype=float)
+    dx, dy, dth = arc_displacement(pose[..., 2], v, omega, dt)
+    out = np.empty(np.broadcast_shapes(pose.shape, np.shape(dx) + (3,)), dtype=float)
+    out[..., 0] = pose[..., 0] + dx
+    out[..., 1] = pose[..., 1] + dy
+    out[..., 2] = wrap_angle(pose[..., 2] + dth)
+    return out
+
+
+def pose_error(ref: ArrayLike, pose: ArrayLike) -> FloatArray:
+    """Paper's error E = ref - pose with E_d (eq. in III-B): columns (E_x, E_y, E_theta, E_d).
+
+    E_d = E_x cos(theta) + E_y sin(theta), theta being the heading of `pose`.
+    """
+    ref = np.asarray(ref, dtype=float)
+    pose = np.asarray(pose, dtype=float)
+    ex = ref[..., 0] - pose[..., 0]
+    ey = ref[..., 1] - pose[..., 1]
+    eth = wrap_angle(ref[..., 2] - pose[..., 2])
+    c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
+    return np.stack([ex, ey, eth, ex * c + ey * s], axis=-1)
