@@ -1,0 +1,227 @@
+"""`soccer-host up`: the process set, readiness order, failure handling, no orphans.
+
+The mechanics are tested with small real child processes (real zenoh sessions,
+real liveliness tokens, real signals); the whole system in tests/test_system.py.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+from pathlib import Path
+
+import pytest
+
+from host import up as up_mod
+from host.up import Child, StartError, Up, UpOptions
+from tests.conftest import REPO, free_port, wait_until
+
+# A stand-in service: checks its dependencies' tokens are live when it starts, waits a
+# little, declares its own token. Modes: "die" exits 3 before ready; "stubborn"
+# ignores SIGTERM; "fork" leaves a grandchild in its process group.
+CHILD = textwrap.dedent(
+    """
+    import os, signal, subprocess, sys, time
+    from host import bus
+    ep, key, mode, deps = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
+    if mode == "die":
+        print("something is wrong", flush=True)
+        sys.exit(3)
+    if mode == "stubborn":
+        signal.signal(signal.SIGTERM, lambda *a: print("ignoring SIGTERM", flush=True))
+    if mode == "fork":
+        g = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
+        print(f"grandchild {g.pid}", flush=True)
+    s = bus.open_session([ep])
+    for d in deps:
+        ok = bool(bus.alive_tokens(s, d, timeout_s=2))
+        print(f"dep {d} {'live' if ok else 'MISSING'}", flush=True)
+    time.sleep(0.3)
+    tok = s.liveliness().declare_token(key)
+    print("ready", flush=True)
+    while True:
+        time.sleep(0.2)
+    """
+)
+
+
+def fake(name: str, ep: str, deps: tuple[str, ...] = (), mode: str = "ok") -> Child:
+    key = f"soccer/alive/fake-{name}/0"
+    dep_keys = [f"soccer/alive/fake-{d}/0" if d != "router" else up_mod.ROUTER_ALIVE for d in deps]
+    cmd = (sys.executable, "-c", CHILD, ep, key, mode, *dep_keys)
+    return Child(name, ("fake",), key, deps, command=cmd)
+
+
+def router_child(ep: str) -> Child:
+    return Child("router", ("router", "--listen", ep), up_mod.ROUTER_ALIVE)
+
+
+def group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    # zombies still count as "in the group" for kill(); check /proc for live members
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except (OSError, IndexError):
+                continue
+            if int(fields[2]) == pgid and fields[0] != "Z":
+                return True
+    return False
+
+
+def test_plan_is_a_valid_start_order_with_real_option_names() -> None:
+    children = up_mod.plan(UpOptions(robots=3, delay_ms=800, port=8123, radio_port=47999))
+    names = [c.name for c in children]
+    assert names[0] == "router"
+    assert set(names) == {"router", "simbot", "radio", "vision", "control", "web"}
+    for i, c in enumerate(children):
+        assert set(c.depends_on) <= set(names[:i]), f"{c.name} starts before a dependency"
+        assert c.alive.startswith("soccer/alive/")
+        assert c.argv()[:3] == [sys.executable, "-m", "host.cli"]
+    by = {c.name: c.args for c in children}
+    assert by["simbot"][:5] == ("simbot", "--robots", "3", "--radio", "udp://127.0.0.1:47999")
+    assert "--delay-ms" in by["simbot"] and "800" in by["simbot"]
+    assert by["radio"][:3] == ("radio", "--link", "udp://127.0.0.1:47999")
+    assert by["control"][:3] == ("control", "--robots", "0-2")
+    assert by["web"][:5] == ("web", "--host", "127.0.0.1", "--port", "8123")
+    assert all("--connect" in a for n, a in by.items() if n != "router")
+    no_cam = [c.name for c in up_mod.plan(UpOptions(camera=False))]
+    assert "vision" not in no_cam
+    with pytest.raises(ValueError):
+        up_mod.plan(UpOptions(robots=0))
+
+
+def test_connect_endpoint_for_wildcard_listen() -> None:
+    assert up_mod.connect_endpoint("tcp/0.0.0.0:7447") == "tcp/127.0.0.1:7447"
+    assert up_mod.connect_endpoint("tcp/10.0.0.2:7000") == "tcp/10.0.0.2:7000"
+
+
+def test_bad_child_lists_are_refused() -> None:
+    with pytest.raises(ValueError):
+        Up([Child("a", (), "k"), Child("a", (), "k")])
+    with pytest.raises(ValueError):
+        Up([Child("a", (), "k", ("nope",))])
+
+
+def test_dry_run_prints_the_command_lines() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "host.cli", "up", "--dry-run", "--robots", "2"],
+        capture_output=True, text=True, cwd=REPO, timeout=60,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "simbot: soccer-host simbot --robots 2" in out.stdout
+    assert "control: soccer-host control --robots 0-1" in out.stdout
+
+
+def test_readiness_order_logs_and_clean_shutdown() -> None:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    children = [
+        router_child(ep),
+        fake("a", ep, ("router",)),
+        fake("b", ep, ("router", "a")),
+        fake("c", ep, ("router", "a", "b"), mode="fork"),
+    ]
+    out = io.StringIO()
+    up = Up(children, connect=ep, out=out, stop_timeout_s=5)
+    try:
+        up.start()
+        assert all(up.is_ready(c.name) for c in children)
+        assert up.order == ["router", "a", "b", "c"]
+        pids = up.pids()
+    finally:
+        up.shutdown()
+    text = out.getvalue()
+    assert "MISSING" not in text
+    assert text.count(" live") == 1 + 2 + 3  # every dependency seen live at its start
+    assert "[a]      ready" in text and "[c]      dep soccer/alive/fake-b/0 live" in text
+    grandchild = int(text.split("grandchild ")[1].split()[0])
+    assert wait_until(lambda: not any(group_alive(p) for p in pids.values()), 10)
+    assert not Path(f"/proc/{grandchild}").exists() or "Z" in _state(grandchild)
+    # reverse order: c stopped first, router last
+    stops = [ln.split("stopped ")[1].split()[0] for ln in text.splitlines() if "stopped " in ln]
+    assert stops == ["c", "b", "a", "router"]
+
+
+def _state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "gone"
+
+
+def test_child_dying_during_startup_stops_everything_naming_it() -> None:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    children = [router_child(ep), fake("a", ep, ("router",)), fake("bad", ep, ("a",), "die")]
+    out = io.StringIO()
+    up = Up(children, connect=ep, out=out, stop_timeout_s=5)
+    code = up_mod.run(up, duration_s=30)
+    assert code == 1
+    text = out.getvalue()
+    assert "FAILED: bad did not come up: exited with code 3" in text
+    assert "something is wrong" in text
+    assert not any(group_alive(p) for p in up.pids().values())
+
+
+def test_stubborn_child_is_killed_after_the_timeout() -> None:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    children = [router_child(ep), fake("stubborn", ep, ("router",), "stubborn")]
+    out = io.StringIO()
+    up = Up(children, connect=ep, out=out, stop_timeout_s=1.0)
+    up.start()
+    pid = up.pids()["stubborn"]
+    up.shutdown()
+    assert "stubborn did not stop in 1 s; killing it" in out.getvalue()
+    assert not group_alive(pid)
+
+
+def test_restart_waits_for_the_old_token_to_go() -> None:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    children = [router_child(ep), fake("a", ep, ("router",))]
+    up = Up(children, connect=ep, out=io.StringIO(), stop_timeout_s=5)
+    try:
+        up.start()
+        old = up.pids()["a"]
+        up.stop_child("a", signal.SIGKILL)
+        assert wait_until(lambda: not up.is_ready("a", query=True), 10)
+        up.restart("a")
+        assert up.pids()["a"] != old and up.is_ready("a")
+    finally:
+        up.shutdown()
+
+
+def test_start_timeout_names_the_child() -> None:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    never = Child("never", (), "soccer/alive/never/0", ("router",),
+                  command=(sys.executable, "-c", "import time; time.sleep(60)"))
+    up = Up([router_child(ep), never], connect=ep, out=io.StringIO(), start_timeout_s=4)
+    with pytest.raises(StartError) as err:
+        try:
+            up.start()
+        finally:
+            up.shutdown()
+    assert err.value.child == "never" and "not ready" in err.value.reason
+
+
+def test_run_stops_on_the_stop_event_and_on_a_dead_child() -> None:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    stop = threading.Event()
+    out = io.StringIO()
+    up = Up([router_child(ep), fake("a", ep, ("router",))], connect=ep, out=out)
+    t = threading.Thread(target=lambda: up_mod.run(up, stop=stop, banner=["dashboard: X"]))
+    t.start()
+    assert wait_until(lambda: "dashboard: X" in out.getvalue(), 60)
+    os.kill(up.pids()["a"], signal.SIGKILL)
+    t.join(30)
+    assert not t.is_alive()
+    assert "FAILED: a exited with code -9; stopping everything" in out.getvalue()
+    assert not any(group_alive(p) for p in up.pids().values())
+
