@@ -1,0 +1,66 @@
+"""The test vectors of docs/radio-protocol.md, checked against the codec."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+from crc import Calculator, Crc16
+
+from radio import codec
+from radio.framing import StreamDecoder, frame
+from tests.conftest import REPO
+
+KEY = bytes.fromhex("000102030405060708090a0b0c0d0e0f")
+
+PACKETS = {
+    "cmd1": (codec.CommandPacket(1, (codec.WheelEntry(0, 10.0, -10.0),)), None),
+    "cmd5": (
+        codec.CommandPacket(
+            0xFFFF,
+            (
+                codec.WheelEntry(3, 1.5, 2.25),
+                codec.WheelEntry(7, 0.0, 0.0, stop=True),
+                codec.WheelEntry(31, -100.0, 100.0),
+                codec.WheelEntry(12, 327.67, -327.67),
+                codec.WheelEntry(5, 0.0, 0.0, estop=True),
+            ),
+        ),
+        None,
+    ),
+    "estop": (codec.CommandPacket(42, (), estop_all=True), None),
+    "cmdauth": (codec.CommandPacket(0x12345678, (codec.WheelEntry(1, 20.0, 20.0),)), KEY),
+    "fb": (codec.FeedbackPacket(9, 4, codec.STATUS_WATCHDOG, 0x0102, 12.34, -5.0, 7.9, 3), None),
+    "fbauth": (codec.FeedbackPacket(0x00010002, 4, 0, 7, 1.0, 1.0, 8.1, 0), KEY),
+}
+
+
+def doc_vectors() -> dict[str, tuple[bytes, bytes]]:
+    text = (REPO / "docs" / "radio-protocol.md").read_text()
+    rows = re.findall(r"^\| (\w+) \| [^|]+ \| `([0-9a-f ]+)` \| `([0-9a-f ]+)` \|$", text, re.M)
+    return {name: (bytes.fromhex(p), bytes.fromhex(f)) for name, p, f in rows}
+
+
+def test_doc_lists_every_vector() -> None:
+    assert set(doc_vectors()) == set(PACKETS)
+
+
+@pytest.mark.parametrize("name", sorted(PACKETS))
+def test_vector(name: str) -> None:
+    pkt, key = PACKETS[name]
+    want, want_frame = doc_vectors()[name]
+    enc = (codec.encode_command(pkt, key) if isinstance(pkt, codec.CommandPacket)
+           else codec.encode_feedback(pkt, key))
+    assert enc == want
+    assert len(enc) <= codec.MAX_PACKET
+    assert codec.decode(want, key) == pkt
+    assert frame(want) == want_frame
+    assert StreamDecoder().feed(want_frame) == [want]
+
+
+def test_crc_is_the_catalogue_ibm_3740() -> None:
+    calc = Calculator(Crc16.IBM_3740)
+    assert codec.crc16(b"123456789") == calc.checksum(b"123456789") == 0x29B1
+    for name in PACKETS:
+        p, _ = doc_vectors()[name]
+        assert int.from_bytes(p[-2:], "little") == calc.checksum(p[:-2])
