@@ -14,6 +14,7 @@ SIGKILL after a timeout, process group and all, so nothing is left behind.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -74,64 +75,72 @@ def connect_endpoint(listen: str) -> str:
 
 
 def plan(opts: UpOptions) -> list[Child]:
-    """The process set of `up`, in a valid start order."""
+    """The process set of `up`, in a valid start order.
+
+    Services are configured through their `SOCCER_*` environment variables (each
+    service's settings class reads them), so the command lines are exactly the ones
+    docker-compose.yml runs; only the router differs (compose uses the official image).
+    """
     if not 1 <= opts.robots <= 32:
         raise ValueError(f"--robots must be 1..32, got {opts.robots}")
-    ep = connect_endpoint(opts.listen)
-    conn = ("--connect", ep)
+    common = {
+        "SOCCER_CONNECT": json.dumps([connect_endpoint(opts.listen)]),
+        "SOCCER_LOG_LEVEL": opts.log_level,
+    }
     radio = f"udp://127.0.0.1:{opts.radio_port}"
-    ids = f"0-{opts.robots - 1}" if opts.robots > 1 else "0"
     delay = f"{opts.delay_ms:g}"
     x = opts.extra
+
+    def child(name: str, env: dict[str, str], deps: tuple[str, ...]) -> Child:
+        return Child(
+            name, (name, *x.get(name, ())), keys.alive(name, "0"), deps, {**common, **env}
+        )
+
     children = [
         Child("router", ("router", "--listen", opts.listen, *x.get("router", ())), ROUTER_ALIVE),
-        Child(
+        child(
             "simbot",
-            (
-                "simbot", "--robots", str(opts.robots), "--radio", radio,
-                "--delay-ms", delay, *(() if opts.camera else ("--no-camera",)), *conn,
-                *x.get("simbot", ()),
-            ),
-            keys.alive("simbot", "0"),
+            {
+                "SOCCER_ROBOTS": str(opts.robots),
+                "SOCCER_RADIO": radio,
+                "SOCCER_DELAY_MS": delay,
+                "SOCCER_CAMERA": "true" if opts.camera else "false",
+            },
             ("router",),
         ),
-        Child(
-            "radio",
-            ("radio", "--link", radio, *conn, *x.get("radio", ())),
-            keys.alive("radio", "0"),
-            ("router", "simbot"),
-        ),
+        child("radio", {"SOCCER_LINK": radio}, ("router", "simbot")),
     ]
     if opts.camera:
         children.append(
-            Child(
-                "vision",
-                ("vision", "--camera", "0", "--source", "zenoh", *conn, *x.get("vision", ())),
-                keys.alive("vision", "0"),
-                ("router", "simbot"),
-            )
+            child("vision", {"SOCCER_CAMERA": "0", "SOCCER_SOURCE": "zenoh"}, ("router", "simbot"))
         )
+    ids = f"0-{opts.robots - 1}" if opts.robots > 1 else "0"
     children += [
-        Child(
+        child(
             "control",
-            (
-                "control", "--robots", ids, "--delay-ms", delay, "--instance", "0", *conn,
-                *x.get("control", ()),
-            ),
-            keys.alive("control", "0"),
+            {"SOCCER_ROBOTS": ids, "SOCCER_DELAY_MS": delay, "SOCCER_INSTANCE": "0"},
             ("router", "radio", *(("vision",) if opts.camera else ())),
         ),
-        Child(
+        child(
             "web",
-            (
-                "web", "--host", opts.host, "--port", str(opts.port), "--robots", str(opts.robots),
-                "--db", str(Path(opts.data_dir) / "goals.sqlite3"), *conn, *x.get("web", ()),
-            ),
-            keys.alive("web", "0"),
+            {
+                "SOCCER_HOST": opts.host,
+                "SOCCER_PORT": str(opts.port),
+                "SOCCER_ROBOTS": str(opts.robots),
+                "SOCCER_DB": str(Path(opts.data_dir) / "goals.sqlite3"),
+            },
             ("router",),
         ),
     ]
     return children
+
+
+def describe(c: Child) -> str:
+    """`SOCCER_X=... soccer-host ARGS`, the way a shell would run the child."""
+    import shlex
+
+    env = " ".join(f"{k}={shlex.quote(v)}" for k, v in sorted(c.env.items()))
+    return f"{env + ' ' if env else ''}soccer-host {shlex.join(c.args)}"
 
 
 class StartError(RuntimeError):
@@ -276,7 +285,7 @@ class Up:
         if name in self.order:
             self.order.remove(name)
         self.order.append(name)
-        self.say(f"started {name} (pid {proc.pid}): soccer-host {' '.join(c.args)}")
+        self.say(f"started {name} (pid {proc.pid}): {describe(c)}")
         return self.running[name]
 
     def wait_ready(self, names: Sequence[str], timeout_s: float, stop: threading.Event) -> None:

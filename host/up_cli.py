@@ -81,7 +81,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         if dry_run:
             for c in children:
                 deps = f"  (after {', '.join(c.depends_on)})" if c.depends_on else ""
-                typer.echo(f"{c.name}: soccer-host {shlex.join(c.args)}{deps}")
+                typer.echo(f"{c.name}: {up_mod.describe(c)}{deps}")
             return
         stop = _stop_on_signals()
         runner = up_mod.Up(

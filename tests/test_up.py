@@ -88,12 +88,12 @@ def test_plan_is_a_valid_start_order_with_real_option_names() -> None:
         assert c.alive.startswith("soccer/alive/")
         assert c.argv()[:3] == [sys.executable, "-m", "host.cli"]
     by = {c.name: c.args for c in children}
-    assert by["simbot"][:5] == ("simbot", "--robots", "3", "--radio", "udp://127.0.0.1:47999")
-    assert "--delay-ms" in by["simbot"] and "800" in by["simbot"]
-    assert by["radio"][:3] == ("radio", "--link", "udp://127.0.0.1:47999")
-    assert by["control"][:3] == ("control", "--robots", "0-2")
-    assert by["web"][:5] == ("web", "--host", "127.0.0.1", "--port", "8123")
-    assert all("--connect" in a for n, a in by.items() if n != "router")
+    env = {c.name: c.env for c in children}
+    assert env["simbot"]["SOCCER_ROBOTS"] == "3" and env["simbot"]["SOCCER_DELAY_MS"] == "800"
+    assert env["simbot"]["SOCCER_RADIO"] == env["radio"]["SOCCER_LINK"] == "udp://127.0.0.1:47999"
+    assert env["control"]["SOCCER_ROBOTS"] == "0-2" and env["web"]["SOCCER_PORT"] == "8123"
+    assert all(by[n] == (n,) for n in names if n != "router")
+    assert all("SOCCER_CONNECT" in c.env for c in children if c.name != "router")
     no_cam = [c.name for c in up_mod.plan(UpOptions(camera=False))]
     assert "vision" not in no_cam
     with pytest.raises(ValueError):
@@ -118,8 +118,8 @@ def test_dry_run_prints_the_command_lines() -> None:
         capture_output=True, text=True, cwd=REPO, timeout=60,
     )
     assert out.returncode == 0, out.stderr
-    assert "simbot: soccer-host simbot --robots 2" in out.stdout
-    assert "control: soccer-host control --robots 0-1" in out.stdout
+    assert "SOCCER_ROBOTS=2 soccer-host simbot  (after router)" in out.stdout
+    assert "SOCCER_ROBOTS=0-1 soccer-host control" in out.stdout
 
 
 def test_readiness_order_logs_and_clean_shutdown() -> None:
