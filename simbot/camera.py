@@ -46,6 +46,8 @@ class RenderParams:
     pose_noise_rad: float = 0.0
     """Std of the heading noise added to each drawn pose, radians."""
     field_lines: bool = True
+    marker: str = "color"
+    """"color" (vision/marker.py) or "aruco" (vision/aruco.py, printed markers)."""
     noise_seed: int = 0
     """Seed of the pixel-noise bank (made once per renderer)."""
 
@@ -92,6 +94,7 @@ class Renderer:
             n = np.rint(n)
             self._noise_pos = np.clip(n, 0, 255).astype(np.uint8)
             self._noise_neg = np.clip(-n, 0, 255).astype(np.uint8)
+        self._aruco_tiles: dict[int, NDArray[np.float32]] = {}
         self._team = {c: np.array(marker.COLORS_BGR[marker.CLASS_NAMES[c]], float)
                       for c in range(1, len(marker.CLASS_NAMES))}
 
@@ -157,6 +160,9 @@ class Renderer:
             shapes = list(px)
         centre_px = m.field_to_pixel(p[:, :2]) if len(p) else np.zeros((0, 2))
         for i, rid in enumerate(ids_arr):
+            if self.params.marker == "aruco":
+                rois.append(self._draw_aruco(img, p[i], int(rid)))
+                continue
             team, spots = marker.encode_id(int(rid))
             pts = shapes[i]
             cu, cv = centre_px[i]
@@ -191,6 +197,46 @@ class Renderer:
             cv2.add(img, self._noise_pos[oy:oy + h, ox:ox + w], dst=img)
             cv2.subtract(img, self._noise_neg[oy:oy + h, ox:ox + w], dst=img)
         return img
+
+
+    def _draw_aruco(
+        self, img: NDArray[np.uint8], pose: NDArray[np.float64], rid: int
+    ) -> tuple[int, int, int, int]:
+        from vision import aruco
+
+        if not 0 <= rid <= marker.MAX_ID:
+            raise ValueError(f"marker id must be 0..{marker.MAX_ID}, got {rid}")
+        m = self.model
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        rot = np.array([[c, -s], [s, c]])
+        h = marker.PLATE_SIZE_M / 2
+        a = aruco.ARUCO_SIZE_M / 2
+        plate = m.field_to_pixel(np.array([[h, h], [h, -h], [-h, -h], [-h, h]]) @ rot.T + pose[:2])
+        quad = m.field_to_pixel(np.array([[a, a], [a, -a], [-a, -a], [-a, a]]) @ rot.T + pose[:2])
+        cu, cv = plate.mean(axis=0)
+        gain = float(self.gain[min(max(int(cv), 0), m.height - 1),
+                               min(max(int(cu), 0), m.width - 1)])
+        white = tuple(float(min(255.0, 235.0 * gain)) for _ in range(3))
+        cv2.fillPoly(img, [np.round(plate * (1 << _SHIFT)).astype(np.int32)], white,
+                     cv2.LINE_AA, _SHIFT)
+        x0, y0, x1, y1 = _bbox(plate, m.width, m.height)
+        if x1 <= x0 or y1 <= y0:
+            return x0, y0, x1, y1
+        tile = self._aruco_tiles.get(rid)
+        if tile is None:
+            g = aruco.marker_image(rid, 96).astype(np.float32) * (235.0 / 255.0) + 10.0
+            tile = np.asarray(cv2.cvtColor(g, cv2.COLOR_GRAY2BGR), np.float32)
+            self._aruco_tiles[rid] = tile
+        n = tile.shape[0]
+        src = np.array([[-0.5, -0.5], [n - 0.5, -0.5], [n - 0.5, n - 0.5], [-0.5, n - 0.5]],
+                       np.float32)
+        hom = cv2.getPerspectiveTransform(src, (quad - (x0, y0)).astype(np.float32))
+        roi = img[y0:y1, x0:x1]
+        warped = cv2.warpPerspective(tile * gain, hom, (x1 - x0, y1 - y0), flags=cv2.INTER_AREA,
+                                     borderMode=cv2.BORDER_CONSTANT, borderValue=(-1, -1, -1))
+        inside = warped[..., 0] >= 0
+        roi[inside] = np.clip(warped[inside], 0, 255).astype(np.uint8)
+        return x0, y0, x1, y1
 
 
 def _bbox(pts: NDArray[np.float64], w: int, h: int) -> tuple[int, int, int, int]:
