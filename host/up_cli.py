@@ -158,16 +158,25 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
     def bench_live(
         delays_ms: str = typer.Option("150,800", "--delays-ms", help="comma-separated"),
         controller: str = typer.Option("pfc-delay", "--controller"),
-        timeout: float = typer.Option(40.0, "--timeout", min=5, help="s per run, bounded"),
+        timeout: float = typer.Option(40.0, "--timeout", min=5, max=600, help="s per run"),
+        width: int | None = typer.Option(None, "--width", help="camera width (default simbot's)"),
+        height: int | None = typer.Option(None, "--height"),
         json_path: Path | None = typer.Option(None, "--json"),
         offline: bool = typer.Option(True, "--offline/--no-offline", help="also run offline"),
+        verbose: bool = typer.Option(False, "--verbose", help="show the services' logs"),
     ) -> None:
         """The paper's scenario live through every process; tracking error vs offline."""
         from host import live_bench
 
+        cam: list[str] = []
+        if width:
+            cam += ["--width", str(width)]
+        if height:
+            cam += ["--height", str(height)]
         rows = live_bench.main(
             delays_ms=[float(d) for d in delays_ms.split(",") if d.strip()],
-            controller=controller, timeout_s=timeout, offline=offline,
+            controller=controller, timeout_s=timeout, offline_too=offline,
+            simbot_args=tuple(cam), verbose=verbose,
         )
         typer.echo(live_bench.table(rows))
         if json_path:
