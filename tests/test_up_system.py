@@ -28,8 +28,8 @@ from tests.conftest import REPO, free_port, wait_until
 
 pytestmark = pytest.mark.slow
 
-# a lighter camera than the 1280x1024 default: several engineers share two cores
-LIGHT = {"simbot": ["--width", "640", "--height", "512"]}
+
+LIGHT: dict[str, list[str]] = {}  # the default 1280x1024 camera: markers need >= 250 px/m
 POS_TOL_M, HEAD_TOL_RAD = 0.05, math.radians(10)
 
 
@@ -132,7 +132,7 @@ def test_up_three_robots_reach_rest_goals_and_record(tmp_path: Path) -> None:
     args = [
         sys.executable, "-m", "host.cli", "up", "--robots", "3", "--port", str(port),
         "--listen", ep, "--radio-port", str(rport), "--data-dir", str(tmp_path / "data"),
-        "--duration", "240", "--args", "simbot=--width 640 --height 512",
+        "--duration", "240",
     ]
     proc = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, cwd=REPO,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
@@ -189,12 +189,18 @@ def check_recording(path: Path, printed: str) -> None:
         assert f"{n:8d}  {topic}" in printed
     msgs = list(record.read_messages(path))
     for rid in GOALS:
-        cmds = [decode(Cmd, m.data) for m in msgs if m.topic == keys.cmd(rid)]
-        seqs = [c.seq for c in cmds]
-        # every command control sent in the window is there, none twice
-        assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), "cmd seq gap in recording"
+        cmd_msgs = [m for m in msgs if m.topic == keys.cmd(rid)]
+        seqs = [decode(Cmd, m.data).seq for m in cmd_msgs]
+        # in order, none twice, and (almost) none missing: Zenoh may drop a command
+        # under congestion by design (the next one supersedes it), never reorder it
+        assert seqs == sorted(set(seqs)), "cmd duplicated or reordered in the recording"
+        span = seqs[-1] - seqs[0] + 1
+        assert len(seqs) >= 0.98 * span, (len(seqs), span)
+        # one command per control period (60 Hz) over the recorded time
+        dt = (cmd_msgs[-1].publish_time_ns - cmd_msgs[0].publish_time_ns) / 1e9
+        assert abs(len(seqs) - 60 * dt) <= 0.1 * 60 * dt + 2, (len(seqs), dt)
         tel = counts[keys.telemetry(rid)]
-        assert abs(tel - len(cmds)) <= 3, (tel, len(cmds))  # one telemetry per command
+        assert abs(tel - len(seqs)) <= 0.02 * span + 3, (tel, len(seqs))  # one per command
     schemas = {m.topic: m.schema for m in msgs}
     assert schemas[keys.pose(0)] == "Pose" and schemas[keys.cmd(0)] == "Cmd"
     assert schemas[keys.telemetry(0)] == "Telemetry" and schemas[keys.TRUTH] == "Truth"
