@@ -315,6 +315,8 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
                 await ws.close(code=1008, reason=str(exc)[:120])
                 return
         await ws.accept()
+        if bc.clients == 0:  # the snapshot below covers everything up to now
+            bc.version = state.version
         bc.clients += 1
         metrics.ws_clients.inc()
         seq = bc.seq

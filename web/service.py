@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import zenoh
-from pydantic import Field, SecretStr
+from pydantic import Field, SecretStr, field_validator
 
 from host import bus
 from host.bus import keys
@@ -49,7 +49,12 @@ class WebSettings(ServiceSettings):
     ws_rate_hz: float = Field(default=30.0, gt=0.0, le=60.0)
     estop_repeat_s: float = Field(default=0.5, gt=0.0)
     cors_origins: list[str] = []
-    api_token: SecretStr | None = None  # env SOCCER_API_TOKEN
+    api_token: SecretStr | None = None  # env SOCCER_API_TOKEN; empty means unset
+
+    @field_validator("api_token", mode="after")
+    @classmethod
+    def _empty_is_unset(cls, v: SecretStr | None) -> SecretStr | None:
+        return None if v is None or not v.get_secret_value() else v
 
 
 def check_bind(settings: WebSettings) -> None:
