@@ -159,6 +159,9 @@ def live(
     times, err = tracking_errors(tel_a, truth_a, period)
     result.update(summarise(times, err))
     result["period_s"] = period
+    t0 = float(times[0]) if len(times) else 0.0
+    result["series"] = {"t": [round(float(t) - t0, 4) for t in times],
+                        "error_m": [round(float(e), 5) for e in err]}
     return result
 
 

@@ -225,3 +225,24 @@ def test_run_stops_on_the_stop_event_and_on_a_dead_child() -> None:
     assert "FAILED: a exited with code -9; stopping everything" in out.getvalue()
     assert not any(group_alive(p) for p in up.pids().values())
 
+
+
+def test_health_command_reports_a_token(tmp_path: Path) -> None:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    up = Up([router_child(ep), fake("svc", ep, ("router",))], connect=ep, out=io.StringIO())
+
+    def health(service: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [sys.executable, "-m", "host.cli", "health", "--service", service, "--timeout", "2"],
+            capture_output=True, text=True, timeout=60, cwd=REPO,
+            env={**os.environ, "SOCCER_CONNECT": f'["{ep}"]'},
+        )
+
+    try:
+        up.start()
+        ok = health("fake-svc")
+        assert ok.returncode == 0 and "alive" in ok.stdout, ok.stdout + ok.stderr
+        missing = health("nobody")
+        assert missing.returncode == 1 and "NOT alive" in missing.stdout
+    finally:
+        up.shutdown()

@@ -241,3 +241,31 @@ def test_record_frames_when_asked(
     assert frames[0].publish_time_ns == int(round(header.t_capture * 1e9))
     hdr, px = record.raw_image_to_frame(frames[0].data)
     assert FrameHeader.model_validate_json(hdr) == header and px == bytes(12)
+
+
+def test_replay_cli_publishes_the_file(
+    session: zenoh.Session, router_endpoint: str, tmp_path: Path
+) -> None:
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO
+
+    path = tmp_path / "cli.mcap"
+    _write_file(path, 10, 20_000_000)
+    got: list[str] = []
+    sub = session.declare_subscriber("soccer/**", lambda s: got.append(str(s.key_expr)))
+    out = subprocess.run(
+        [sys.executable, "-m", "host.cli", "replay", str(path), "--connect", router_endpoint,
+         "--speed", "2"],
+        capture_output=True, text=True, timeout=60, cwd=REPO,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "replayed 11 messages on 2 topics" in out.stdout
+    assert wait_until(lambda: len(got) == 11, 10), got
+    sub.undeclare()
+    bad = subprocess.run(
+        [sys.executable, "-m", "host.cli", "replay", str(path), "--speed", "1000"],
+        capture_output=True, text=True, timeout=60, cwd=REPO,
+    )
+    assert bad.returncode == 2 and "speed" in bad.stderr.lower()
