@@ -95,7 +95,9 @@ class FaultInjector:
         c.offered += 1
         if rng.random() < cfg.loss:
             c.dropped += 1
-            return self._release_held(now)
+            released = self._release_held(now)
+            c.delivered += len(released)
+            return released
         copies = [pkt]
         if rng.random() < cfg.duplicate:
             c.duplicated += 1
@@ -120,12 +122,13 @@ class FaultInjector:
         if self._held is None:
             return []
         held, self._held = self._held, None
-        self.counts.delivered += 1
         return [(now + self.config.delay_s, held)]
 
     def flush(self, now: float) -> list[tuple[float, bytes]]:
         """Release a held-back packet (end of stream)."""
-        return self._release_held(now)
+        out = self._release_held(now)
+        self.counts.delivered += len(out)
+        return out
 
 
 class FaultyTransport:

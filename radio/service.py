@@ -5,6 +5,7 @@ Owns the session, the transport and the clock; all decisions are in `radio.link.
 
 from __future__ import annotations
 
+import json
 import logging
 import signal
 import threading
@@ -141,14 +142,14 @@ def main(
                 next_t = now  # fell behind (loaded machine): skip, do not burst
             stop.wait(max(0.0, next_t - time.monotonic()))
         with lock:
-            stats_pub.put(core.stats(time.time(), extra_corrupt=link.bad_frames))
+            final = core.stats(time.time(), extra_corrupt=link.bad_frames)
+        stats_pub.put(final)
         stop.set()
         rx.join(2)
         token.undeclare()
         bus.close_quietly(subs)
         link.close()
         log.info("radio stopped; malformed %s", core.malformed)
-        print(f"radio stats: sent={core.packets_sent} received={core.packets_received} "
-              f"corrupt={core.corrupt} malformed={core.malformed} replays={core.replays}",
-              flush=True)
+        print(f"radio final stats: {final.model_dump_json()}", flush=True)
+        print(f"radio malformed: {json.dumps(core.malformed)} replays: {core.replays}", flush=True)
     return core

@@ -8,6 +8,7 @@ the true exposure time). All behaviour is in simbot.world / simbot.firmware / si
 from __future__ import annotations
 
 import collections
+import json
 import logging
 import math
 import signal
@@ -161,7 +162,7 @@ def main(
             ready.set()
         dt = 1.0 / settings.physics_hz
         truth_every = max(1, round(settings.physics_hz / settings.truth_hz))
-        t0 = time.monotonic()
+        t0 = t_start = time.monotonic()
         k = 0
         while not stop.is_set():
             if duration_s is not None and time.monotonic() - t0 >= duration_s:
@@ -188,14 +189,15 @@ def main(
             t.join(3)
         token.undeclare()
         link.close()
-        print(
-            f"simbot stats: packets={bank.packets} applied={bank.applied} "
-            f"rx_bad={bank.rx_bad} malformed={dict(sorted(bank.malformed.items()))} "
-            f"steps={k} frames={camera_stats['frames']} late_frames={camera_stats['late']} "
-            f"render_ms_mean="
-            f"{1000 * camera_stats['render_s'] / max(1, camera_stats['frames']):.2f}",
-            flush=True,
-        )
+        summary = {
+            "packets": bank.packets, "applied": bank.applied, "rx_bad": bank.rx_bad,
+            "applied_per_robot": {r.robot_id: r.applied for r in bank.robots},
+            "malformed": dict(sorted(bank.malformed.items())), "steps": k,
+            "physics_hz_achieved": k / max(1e-9, time.monotonic() - t_start),
+            "frames": camera_stats["frames"], "late_frames": camera_stats["late"],
+            "render_ms_mean": 1000 * camera_stats["render_s"] / max(1, camera_stats["frames"]),
+        }
+        print(f"simbot final stats: {json.dumps(summary)}", flush=True)
     return bank
 
 
