@@ -246,3 +246,57 @@ def test_health_command_reports_a_token(tmp_path: Path) -> None:
         assert missing.returncode == 1 and "NOT alive" in missing.stdout
     finally:
         up.shutdown()
+
+
+def _up_cli(*args: str, log: Path) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "host.cli", "up", *args],
+        stdout=open(log, "wb"), stderr=subprocess.STDOUT, cwd=REPO,  # noqa: SIM115
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+
+
+def _kids(pid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                    out.append(int(d.name))
+            except (OSError, IndexError, ValueError):
+                pass
+    return out
+
+
+def test_up_cli_names_the_child_that_failed(tmp_path: Path) -> None:
+    import socket
+
+    with socket.socket() as busy:  # the router's port is taken: it cannot listen
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        log = tmp_path / "up.log"
+        p = _up_cli("--listen", f"tcp/127.0.0.1:{port}", "--port", str(free_port()),
+                    "--data-dir", str(tmp_path), log=log)
+        assert p.wait(120) == 1
+    text = log.read_text()
+    assert "FAILED: router did not come up" in text, text[-2000:]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_up_cli_stops_cleanly_on_a_signal_during_start_up(tmp_path: Path, sig: int) -> None:
+    log = tmp_path / "up.log"
+    p = _up_cli("--listen", f"tcp/127.0.0.1:{free_port()}", "--port", str(free_port()),
+                "--radio-port", str(free_port()), "--data-dir", str(tmp_path), log=log)
+    try:
+        assert wait_until(lambda: "simbot ready" in log.read_text() or p.poll() is not None, 90)
+        kids = _kids(p.pid)
+        assert kids, log.read_text()[-2000:]
+        p.send_signal(sig)
+        assert p.wait(60) == 0, log.read_text()[-2000:]
+        assert wait_until(lambda: not any(group_alive(k) for k in kids), 10)
+        assert "stopped router" in log.read_text()
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait(10)
