@@ -26,6 +26,8 @@ from fastapi import (
     WebSocketDisconnect,
 )
 from fastapi.exceptions import RequestValidationError
+from fastapi.routing import APIRoute
+from starlette.exceptions import HTTPException as StarletteHTTPException
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
@@ -174,6 +176,17 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
     async def invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
         return JSONResponse({"detail": _json_safe(list(exc.errors()))}, status_code=422)
 
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:  # Starlette lists only the first matching route's methods
+            allowed: set[str] = set()
+            for route in app.routes:
+                if isinstance(route, APIRoute) and route.path_regex.match(request.url.path):
+                    allowed |= set(route.methods or ())
+            headers["Allow"] = ", ".join(sorted(allowed))
+        return JSONResponse({"detail": exc.detail}, status_code=exc.status_code, headers=headers)
+
     @app.middleware("http")
     async def count(request: Any, call_next: Any) -> Any:
         response = await call_next(request)
@@ -200,6 +213,7 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
     Auth = [Depends(require_token)]
     r404 = {404: {"model": Problem, "description": "unknown robot"}}
     r401 = {401: {"model": Problem, "description": "missing or wrong bearer token"}}
+    r400 = {400: {"model": Problem, "description": "the body is not JSON"}}
 
     def summary(rid: int) -> dict[str, Any]:
         g = backend.get_goal(rid)
@@ -226,7 +240,7 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
         return summary(robot_id)
 
     @app.put("/api/robots/{robot_id}/goal", response_model=GoalOut, dependencies=Auth,
-             responses={**r404, **r401}, tags=["goals"])  # fmt: skip
+             responses={**r404, **r401, **r400}, tags=["goals"])  # fmt: skip
     def put_goal(robot_id: Known, body: GoalIn) -> dict[str, Any]:
         """Set the goal pose; stored (survives restarts) and published on Zenoh."""
         t0 = time.perf_counter()
@@ -274,7 +288,8 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
         """Current e-stop state (as last seen on Zenoh)."""
         return estop_out(state.estop)
 
-    @app.post("/api/estop", response_model=EstopOut, dependencies=Auth, responses=r401,
+    @app.post("/api/estop", response_model=EstopOut, dependencies=Auth,
+              responses={**r401, **r400},
               tags=["estop"])  # fmt: skip
     def post_estop(body: EstopIn | None = None) -> dict[str, Any]:
         """Emergency stop for all robots."""

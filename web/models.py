@@ -20,7 +20,7 @@ Y_MIN, Y_MAX = FIELD.y_min + ROBOT_RADIUS_M, FIELD.y_max - ROBOT_RADIUS_M
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
 class GoalIn(_Strict):
