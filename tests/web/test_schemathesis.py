@@ -38,7 +38,8 @@ def _openapi() -> dict:
 
 
 # schemathesis.pytest.from_fixture does not work with pytest 9, so the schema is the app's
-# document built at import; the requests go over HTTP to the live app (uvicorn, real Zenoh) from `live_app`.
+# document built at import; the requests go over HTTP to the live app (uvicorn, real
+# Zenoh) from `live_app`.
 schema = schemathesis.openapi.from_dict(_openapi())
 
 

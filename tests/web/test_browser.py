@@ -1,0 +1,178 @@
+"""A real browser (Debian's chromium via Playwright) against a running system.
+
+By default the test starts its own system: a Zenoh router, `soccer-host web` as a
+real process and `FakeWorld` (tests/web/fakeworld.py: robots that drive to their goals
+and stop on e-stop, publishing real Telemetry over Zenoh). To run it against the full
+system instead (e.g. `soccer-host up` with simbot), point it there:
+
+    SOCCER_E2E_URL=http://127.0.0.1:8000 SOCCER_E2E_CONNECT=tcp/127.0.0.1:7447 \\
+        [SOCCER_E2E_ROBOTS=0,1,2] [SOCCER_API_TOKEN=...] pytest tests/web/test_browser.py
+
+It saves a screenshot to docs/dashboard.png.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+import pytest
+
+from host import bus
+from host.bus import keys
+from host.messages import Estop, Goal
+from tests.conftest import REPO, free_port, wait_until
+
+CHROMIUM = Path("/usr/bin/chromium")
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]
+SCREENSHOT = REPO / "docs" / "dashboard.png"
+
+pytestmark = pytest.mark.skipif(not CHROMIUM.exists(),
+                                reason="/usr/bin/chromium is absent (apt-get install chromium)")
+
+
+@dataclass
+class System:
+    url: str
+    session: object  # zenoh session on the system's router, to watch goals and e-stop
+    robots: tuple[int, ...]
+    headers: dict[str, str]
+    external: bool
+
+
+@pytest.fixture
+def system(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[System]:
+    token = os.environ.get("SOCCER_API_TOKEN", "")
+    headers = {"Authorization": f"Bearer {token}"} if token else {}
+    if os.environ.get("SOCCER_E2E_URL"):
+        ids = tuple(bus.parse_ids(os.environ.get("SOCCER_E2E_ROBOTS", "0,1,2")))
+        s = bus.open_session([os.environ.get("SOCCER_E2E_CONNECT", bus.DEFAULT_ENDPOINT)])
+        yield System(os.environ["SOCCER_E2E_URL"].rstrip("/"), s, ids, headers, True)
+        s.close()
+        return
+    from tests.web.fakeworld import FakeWorld
+
+    endpoint = request.getfixturevalue("router_endpoint")
+    procs = request.getfixturevalue("procs")
+    port = free_port()
+    s = bus.open_session([endpoint])
+    web = procs("web", "--port", str(port), "--connect", endpoint, "--db",
+                str(tmp_path / "goals.sqlite"), "--robots", "4")
+    assert bus.wait_alive(s, keys.alive("web", "0"), timeout_s=60), web.output()
+    world = FakeWorld([endpoint], ids=(0, 1, 2)).start()
+    yield System(f"http://127.0.0.1:{port}", s, (0, 1, 2), headers, False)
+    world.close()
+    s.close()
+
+
+def _robot(system: System, rid: int) -> dict:
+    return httpx.get(f"{system.url}/api/robots/{rid}", timeout=10).json()
+
+
+def test_dashboard_end_to_end(system: System) -> None:
+    from playwright.sync_api import sync_playwright
+
+    goals: list[Goal] = []
+    estops: list[Estop] = []
+    lock = threading.Lock()
+
+    def on_goal(_k: str, g: Goal) -> None:
+        with lock:
+            goals.append(g)
+
+    subs = [bus.subscribe(system.session, keys.ALL_GOALS, Goal, on_goal),
+            bus.subscribe(system.session, keys.ESTOP, Estop, lambda _k, e: estops.append(e))]
+    a, b, c = system.robots[:3]
+    api = httpx.Client(base_url=system.url, headers=system.headers, timeout=10)
+    api.delete("/api/estop")
+    # get two robots moving before the page opens, so there are paths to draw
+    assert api.put(f"/api/robots/{b}/goal", json={"x": 2.4, "y": 2.0, "theta": 1.0}).is_success
+    assert api.put(f"/api/robots/{c}/goal", json={"x": -0.5, "y": 1.8, "theta": 3.0}).is_success
+
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=ARGS)
+        page = browser.new_page(viewport={"width": 1500, "height": 900})
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        if system.headers:
+            page.add_init_script(
+                f"localStorage.setItem('soccer_token', {system.headers['Authorization'][7:]!r})")
+        page.goto(system.url + "/")
+
+        # the page loads and draws the robots
+        page.wait_for_function(f"window.dash && window.dash.drawnRobots >= {len(system.robots)}",
+                               timeout=30_000)
+        # ... and they move (robot b drives towards its goal)
+        start = page.evaluate(f"window.dash.robots.get({b}).measured")
+        page.wait_for_function(
+            f"(s) => {{ const m = window.dash.robots.get({b}).measured;"
+            " return Math.hypot(m[0] - s[0], m[1] - s[1]) > 0.05; }", arg=start, timeout=30_000)
+
+        # select robot a by clicking it, then click the field: a goal is set
+        ax, ay = page.evaluate(
+            f"window.dash.fieldToClient(...window.dash.robots.get({a}).measured)")
+        page.mouse.click(ax, ay)
+        page.wait_for_function(f"window.dash.selected === {a}", timeout=10_000)
+        gx, gy = page.evaluate("window.dash.fieldToClient(2.0, 1.5)")
+        page.mouse.click(gx, gy)
+
+        def goal_a() -> dict | None:
+            return _robot(system, a)["goal"]
+
+        assert wait_until(lambda: goal_a() is not None and abs(goal_a()["x"] - 2.0) < 0.02, 15)
+        assert abs(goal_a()["y"] - 1.5) < 0.02
+        assert wait_until(lambda: any(g.robot_id == a and abs(g.x - 2.0) < 0.02 for g in goals),
+                          15)  # seen on Zenoh
+
+        # drag sets the heading: press at (1.0, 2.0), drag towards +y, release -> theta ~ pi/2
+        px, py = page.evaluate("window.dash.fieldToClient(1.0, 2.0)")
+        qx, qy = page.evaluate("window.dash.fieldToClient(1.0, 2.4)")
+        page.mouse.move(px, py)
+        page.mouse.down()
+        page.mouse.move(qx, qy, steps=8)
+        page.mouse.up()
+        assert wait_until(lambda: abs(goal_a()["y"] - 2.0) < 0.02, 15)
+        assert abs(goal_a()["theta"] - math.pi / 2) < 0.1, goal_a()
+        assert wait_until(lambda: any(g.robot_id == a and abs(g.y - 2.0) < 0.02
+                                      and abs(g.theta - math.pi / 2) < 0.1 for g in goals), 15)
+
+        # robot a now moves towards its goal; take the README screenshot while things move
+        a0 = _robot(system, a)["pose"]
+        assert wait_until(lambda: math.dist((a0["x"], a0["y"]), (
+            _robot(system, a)["pose"]["x"], _robot(system, a)["pose"]["y"])) > 0.05, 30)
+        page.wait_for_timeout(700)  # let the trails grow a little for the picture
+        SCREENSHOT.parent.mkdir(exist_ok=True)
+        page.screenshot(path=str(SCREENSHOT))
+
+        # the e-stop button stops them
+        page.click("#estop")
+        assert wait_until(lambda: any(e.active for e in estops), 10)
+        assert wait_until(lambda: api.get("/api/estop").json()["active"], 10)
+        page.wait_for_function("window.dash.estop === true", timeout=10_000)
+
+        def poses() -> list[tuple[float, float]]:
+            return [(r["pose"]["x"], r["pose"]["y"]) for r in (_robot(system, i)
+                                                                for i in system.robots)]
+
+        assert wait_until(lambda: all(_robot(system, i)["state"] == "estop"
+                                      for i in system.robots), 15)
+        before = poses()
+        time.sleep(0.5)  # stopped means: no motion over this interval
+        after = poses()
+        assert all(math.dist(p, q) < 0.01 for p, q in zip(before, after, strict=True)), (
+            before, after)
+        assert errors == [], errors
+        browser.close()
+    api.delete("/api/estop")
+    if not system.external:
+        for rid in system.robots:
+            api.delete(f"/api/robots/{rid}/goal")
+    bus.close_quietly(subs)
+    api.close()
