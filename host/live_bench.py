@@ -81,6 +81,8 @@ def live(
     goal: tuple[float, float, float] = (2.0, 2.0, 90.0),
     simbot_args: tuple[str, ...] = (),
     out: Any = None,
+    settle_s: float = 3.0,
+    goal_tol_m: float = 0.01,
 ) -> dict[str, Any]:
     """One live run through up's process set; the robot's tracking error summary."""
     import httpx
@@ -100,20 +102,28 @@ def live(
                        *simbot_args],
             "control": ["--controller", controller],
         },
+        # the offline run keeps controlling while it settles; control would stop at its
+        # 3 cm holding tolerance, so tighten that to keep the comparison fair
+        env={"control": {"SOCCER_GOAL_TOL_M": f"{goal_tol_m:g}"}},
     )
     runner = up.Up(up.plan(opts), connect=ep, out=out or io.StringIO(), log_dir=Path(data))
     lock = threading.Lock()
     tel: list[tuple[float, float, float]] = []
+    phase: list[bool] = []  # True while tracking (the reference moves), False holding
     truth: list[tuple[float, float, float]] = []
     states: list[str] = []
     result: dict[str, Any] = {"controller": controller, "delay_ms": delay_ms, "mode": "live"}
+
+    def states_ok() -> bool:  # from the first tracking sample on (the goal's reference)
+        return "tracking" in states
 
     def on_tel(s: zenoh.Sample) -> None:
         m = decode(Telemetry, s.payload.to_bytes())
         with lock:
             states.append(m.state)
-            if m.state == "tracking" and m.reference is not None:
+            if m.state in ("tracking", "holding") and m.reference is not None and states_ok():
                 tel.append((m.t, m.reference.x, m.reference.y))
+                phase.append(m.state == "tracking")
 
     def on_truth(s: zenoh.Sample) -> None:
         m = decode(Truth, s.payload.to_bytes())
@@ -142,9 +152,11 @@ def live(
                 done = bool(tel) and states[-1] == "holding"
             if done:
                 break
-            time.sleep(0.1)
+            time.sleep(0.05)
         result["reached"] = done
         result["time_to_holding_s"] = time.monotonic() - t_set if done else None
+        if done:  # the offline experiment also keeps measuring while the robot settles
+            time.sleep(settle_s)
         bus.close_quietly(subs)
         session.close()
     except up.StartError as exc:
@@ -158,6 +170,13 @@ def live(
     period = float(np.median(np.diff(tel_a[:, 0]))) if len(tel_a) > 2 else 1 / 60
     times, err = tracking_errors(tel_a, truth_a, period)
     result.update(summarise(times, err))
+    trk = np.array(phase, bool)
+    if len(truth_a) >= 2 and len(tel_a):
+        inside = (tel_a[:, 0] + period >= truth_a[0, 0]) & (tel_a[:, 0] + period <= truth_a[-1, 0])
+        moving = trk[inside]
+        if moving.any():
+            result["tracking_phase_max_error_m"] = float(err[moving].max())
+            result["tracking_phase_rms_error_m"] = float(np.sqrt(np.mean(err[moving] ** 2)))
     result["period_s"] = period
     t0 = float(times[0]) if len(times) else 0.0
     result["series"] = {"t": [round(float(t) - t0, 4) for t in times],
@@ -166,7 +185,12 @@ def live(
 
 
 def offline(delays_ms: list[float], controller: str) -> dict[float, dict[str, Any]]:
-    """The offline experiment's numbers for the same scenario (its own CLI)."""
+    """The offline experiment's numbers for the same scenario, mean over its seeds.
+
+    Uses `soccer-host experiment --json` (the documented contract); falls back to
+    `host.control.experiment` in-process where that command is not there.
+    """
+    rows: list[dict[str, Any]]
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "offline.json"
         cmd = [
@@ -174,13 +198,24 @@ def offline(delays_ms: list[float], controller: str) -> dict[float, dict[str, An
             "--delays-ms", ",".join(f"{x:g}" for x in delays_ms), "--json", str(path),
         ]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-        if r.returncode != 0 or not path.exists():
+        if r.returncode == 0 and path.exists():
+            rows = json.loads(path.read_text())["results"]
+        elif "No such command" in r.stderr:
+            from host.control.experiment import Scenario, run_experiment
+
+            sc = Scenario(controllers=(controller,), delays_s=tuple(x / 1e3 for x in delays_ms))
+            rows = run_experiment(sc, keep_series=False)
+        else:
             raise RuntimeError(f"offline experiment failed: {r.stderr[-2000:]}")
-        doc = json.loads(path.read_text())
     out: dict[float, dict[str, Any]] = {}
-    for row in doc["results"]:
-        if row["controller"] == controller:
-            out.setdefault(float(row["delay_ms"]), row)
+    for d_ms in delays_ms:
+        mine = [x for x in rows if x["controller"] == controller
+                and abs(float(x["delay_ms"]) - d_ms) < 1e-6]
+        if mine:
+            out[float(d_ms)] = {
+                k: float(np.mean([x[k] for x in mine]))
+                for k in ("max_error_m", "rms_error_m", "final_error_m")
+            } | {"runs": len(mine)}
     return out
 
 

@@ -63,6 +63,7 @@ class UpOptions:
     data_dir: str = ".soccer"  # web's goal database lives here
     log_level: str = "INFO"
     extra: Mapping[str, Sequence[str]] = field(default_factory=dict)  # per-child extra args
+    env: Mapping[str, Mapping[str, str]] = field(default_factory=dict)  # per-child SOCCER_*
 
 
 def connect_endpoint(listen: str) -> str:
@@ -93,7 +94,8 @@ def plan(opts: UpOptions) -> list[Child]:
 
     def child(name: str, env: dict[str, str], deps: tuple[str, ...]) -> Child:
         return Child(
-            name, (name, *x.get(name, ())), keys.alive(name, "0"), deps, {**common, **env}
+            name, (name, *x.get(name, ())), keys.alive(name, "0"), deps,
+            {**common, **env, **opts.env.get(name, {})},
         )
 
     children = [
