@@ -9,9 +9,10 @@ Per step, for each robot:
    the command, exactly discretised, and their change is limited by max_accel (rim
    acceleration, m/s^2, i.e. max_accel / wheel_radius rad/s^2);
 3. slip: the ground speed of each wheel is its angular speed times r times (1 + e) with e
-   white Gaussian noise, independent per wheel and step. Its intensity is defined per
-   10 ms (`SLIP_REF_DT_S`): e has std slip * sqrt(SLIP_REF_DT_S / dt), so the statistics
-   of the resulting pose error do not depend on the integration step;
+   white Gaussian noise, independent per wheel and step. `slip` is the std of e for a
+   1 ms step (`SLIP_REF_DT_S`, the offline experiment's plant step); for another dt, e has
+   std slip * sqrt(SLIP_REF_DT_S / dt), so the statistics of the resulting pose error do
+   not depend on the integration step (docs/control.md shows the effect of stronger slip);
 4. the pose moves along the exact arc of eq. (9) with the mean ground speeds of the step.
 """
 
@@ -24,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from host.control.kinematics import unicycle_step, wheels_to_body
 
-SLIP_REF_DT_S = 0.01
+SLIP_REF_DT_S = 0.001
 
 
 @dataclass(frozen=True)
@@ -34,7 +35,7 @@ class RobotParams:
     max_wheel_speed: float = 100.0  # rad/s (2 m/s at the rim)
     max_accel: float = 3.0  # m/s^2 at the wheel rim
     motor_tau: float = 0.03  # s, first-order motor lag
-    slip: float = 0.03  # relative std of wheel ground speed (per 10 ms, see module doc)
+    slip: float = 0.03  # relative std of wheel ground speed (per 1 ms step, see module doc)
 
     @property
     def max_speed(self) -> float:
@@ -55,9 +56,14 @@ def initial_state(poses: ArrayLike) -> PlantState:
 
 
 def wheel_response(
-    wheels: NDArray[np.float64], cmd: NDArray[np.float64], dt: float, params: RobotParams
+    wheels: NDArray[np.float64],
+    cmd: NDArray[np.float64],
+    dt: float | NDArray[np.float64],
+    params: RobotParams,
 ) -> NDArray[np.float64]:
-    """Deterministic wheel speeds (rad/s) after dt under command `cmd` (clip, lag, accel)."""
+    """Deterministic wheel speeds (rad/s) after dt under command `cmd` (clip, lag, accel).
+
+    dt may be an array broadcasting against `wheels` (one duration per element)."""
     target = np.clip(np.nan_to_num(cmd, nan=0.0), -params.max_wheel_speed, params.max_wheel_speed)
     if params.motor_tau > 0.0:
         lagged = target + (wheels - target) * np.exp(-dt / params.motor_tau)

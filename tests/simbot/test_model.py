@@ -77,8 +77,8 @@ def test_slip_statistics_do_not_depend_on_dt():
         for _ in range(int(round(1.0 / dt))):
             s = plant_step(s, cmd, dt, p, rng)
         finals[dt] = s.pose[:, 0].std()
-    # std of the distance travelled after 1 s at 1 m/s: ~ 0.03*sqrt(0.01)/sqrt(2) = 2.1 mm
-    assert 0.0012 < finals[0.001] < 0.0032
+    # std of the distance travelled after 1 s at 1 m/s: ~ 0.03*sqrt(0.001)/sqrt(2) = 0.67 mm
+    assert 0.00045 < finals[0.001] < 0.001
     assert 0.6 < finals[0.001] / finals[0.005] < 1.6
 
 

@@ -1,0 +1,337 @@
+"""The five tracking controllers behind one step interface (see docs/control.md).
+
+- ``pid``: the paper's baseline. PID on the error between the measured pose and its target
+  point (by default the next reference point, `pid_target="goal"` uses the final goal).
+- ``fuzzy``: conventional fuzzy control, Table I on E = Y_r(k+1) - Y(k) (measured pose).
+- ``pfc``: the paper's predictive fuzzy controller read literally: eq. (9) one period
+  ahead from the (delayed) measurement with the last command, eq. (10) compensation with
+  the previous prediction, Table I with max-criterion (mean of maxima), absolute outputs.
+- ``pfc-delay``: ours. Delay-aware prediction (roll the measurement forward from its
+  t_capture through the commands actually sent), lateral-error correction folded into
+  E_theta, reference feedforward (the fuzzy output is a correction), centroid
+  defuzzification and scaled inputs.
+- ``kanayama``: the classical tracking law with the same delay-aware predictor.
+
+All controllers are vectorised over N robots; time is passed in (s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from host.control.fuzzy import FuzzyController, paper_fuzzy
+from host.control.kinematics import body_to_wheels, pose_error, wheels_to_body, wrap_angle
+from host.control.predictor import CommandHistory, compensate, predict, rollout
+from simbot.model import RobotParams
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+CONTROLLER_NAMES = ("pid", "fuzzy", "pfc", "pfc-delay", "kanayama")
+
+
+@dataclass(frozen=True)
+class ControlParams:
+    """Controller settings. Gains were tuned on the offline experiment (docs/control.md)."""
+
+    period_s: float = 1.0 / 60.0  # control period T (s); the camera's frame period
+    robot: RobotParams = field(default_factory=RobotParams)
+    history_s: float = 1.5  # longest sensor delay the delay-aware predictor covers (s)
+    max_speed: float = 2.0  # |V| limit of the commands (m/s); wheels are clipped as well
+    # paper-faithful fuzzy / pfc
+    fuzzy_output: str = "absolute"  # "absolute" | "incremental" (V(k) = V(k-1) + fuzzy)
+    heading_error: str = "tangent"  # "tangent" (theta_r - theta) | "point" (towards Y_r)
+    pfc_compensation: str = "literal"  # "literal" eq. (10) | "none"
+    # pfc-delay
+    pfc_method: str = "centroid"  # defuzzification: "mom" | "centroid" | "weighted"
+    pfc_feedforward: bool = True
+    pfc_lateral_gain: float = 12.0  # rad/m: E_theta += atan(k * lateral error)
+    pfc_gain_theta: float = 2.5  # input scaling of E_theta before fuzzification
+    pfc_gain_d: float = 1.0  # input scaling of E_d before fuzzification
+    pfc_delay_aware: bool = True  # False: literal eq. (9)-(10) prediction instead
+    # kanayama: v = v_r cos e_th + kx e_x; omega = omega_r + v_r (ky e_y + kth sin e_th)
+    kanayama_kx: float = 6.0  # 1/s
+    kanayama_ky: float = 40.0  # 1/m^2
+    kanayama_kth: float = 12.0  # 1/m
+    # pid (measured pose, no prediction)
+    pid_target: str = "reference"  # "reference" (Y_r(k+1)) | "goal"
+    pid_kp_v: float = 5.0
+    pid_ki_v: float = 2.0
+    pid_kd_v: float = 0.1
+    pid_kp_w: float = 8.0
+    pid_ki_w: float = 1.0
+    pid_kd_w: float = 0.1
+    pid_i_limit: float = 0.3  # anti-windup clamp of each integral (m*s or rad*s)
+
+
+@dataclass
+class ControlOutput:
+    v: FloatArray  # (N,) m/s
+    omega: FloatArray  # (N,) rad/s
+    omega_left: FloatArray  # (N,) wheel rad/s, clipped
+    omega_right: FloatArray  # (N,) wheel rad/s, clipped
+    predicted: FloatArray  # (N, 3) Y_m(k+1)
+    compensated: FloatArray  # (N, 3) Y_c(k+1)
+    error: FloatArray  # (N, 4) E_x, E_y, E_theta, E_d
+
+
+class Controller(Protocol):
+    name: str
+
+    def reset(self, mask: BoolArray) -> None: ...
+
+    def step(
+        self,
+        t: float,
+        pose: FloatArray,
+        t_capture: FloatArray,
+        ref_next: FloatArray,
+        ref_vel: FloatArray,
+        goal: FloatArray,
+    ) -> ControlOutput: ...
+
+
+class _Base:
+    name = "base"
+
+    def __init__(self, n_robots: int, params: ControlParams) -> None:
+        self.n = n_robots
+        self.p = params
+        cap = int(math.ceil(params.history_s / params.period_s)) + 4
+        self.history = CommandHistory(n_robots, cap, params.robot)
+        self.last_v = np.zeros(n_robots)
+        self.last_omega = np.zeros(n_robots)
+
+    # -- hooks -----------------------------------------------------------------------
+    def _estimate(
+        self, t: float, pose: FloatArray, t_capture: FloatArray, ok: BoolArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """(predicted Y_m(k+1), compensated Y_c(k+1)); default: the measured pose."""
+        return pose, pose
+
+    def _law(
+        self, err: FloatArray, yc: FloatArray, ref: FloatArray, ref_vel: FloatArray,
+        goal: FloatArray, ok: BoolArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        raise NotImplementedError
+
+    def _reset_extra(self, mask: BoolArray) -> None:
+        pass
+
+    # -- interface ---------------------------------------------------------------------
+    def reset(self, mask: BoolArray) -> None:
+        mask = np.asarray(mask, dtype=bool)
+        self.history.reset(mask)
+        self.last_v[mask] = 0.0
+        self.last_omega[mask] = 0.0
+        self._reset_extra(mask)
+
+    def step(
+        self,
+        t: float,
+        pose: FloatArray,
+        t_capture: FloatArray,
+        ref_next: FloatArray,
+        ref_vel: FloatArray,
+        goal: FloatArray,
+    ) -> ControlOutput:
+        pose = np.asarray(pose, dtype=float).reshape(self.n, 3)
+        tc = np.asarray(t_capture, dtype=float).reshape(self.n)
+        ref = np.asarray(ref_next, dtype=float).reshape(self.n, 3)
+        rv = np.asarray(ref_vel, dtype=float).reshape(self.n, 2)
+        gl = np.asarray(goal, dtype=float).reshape(self.n, 3)
+        ok = (
+            np.isfinite(pose).all(axis=1) & np.isfinite(tc) & np.isfinite(ref).all(axis=1)
+            & np.isfinite(rv).all(axis=1)
+        )
+        okc = ok[:, None]
+        pose = np.where(okc, pose, 0.0)
+        tc = np.where(ok, tc, t)
+        ref = np.where(okc, ref, 0.0)
+        rv = np.where(okc, rv, 0.0)
+        gl = np.where(okc & np.isfinite(gl), gl, ref)
+        ym, yc = self._estimate(t, pose, tc, ok)
+        err = pose_error(ref, yc)
+        v, w = self._law(err, yc, ref, rv, gl, ok)
+        v = np.where(ok, np.clip(v, -self.p.max_speed, self.p.max_speed), 0.0)
+        w = np.where(ok, w, 0.0)
+        wl, wr, v, w = self._limit(v, w)
+        self.history.record(t, np.stack([wl, wr], axis=1))
+        self.last_v, self.last_omega = v, w
+        nan3 = np.where(okc, 0.0, np.nan)
+        return ControlOutput(
+            v=v, omega=w, omega_left=wl, omega_right=wr,
+            predicted=ym + nan3, compensated=yc + nan3, error=err + np.where(okc, 0.0, np.nan),
+        )
+
+    def _limit(
+        self, v: FloatArray, w: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Wheel speeds for (v, w), scaled down together to the wheel limit (keeps curvature)."""
+        rp = self.p.robot
+        wl, wr = body_to_wheels(v, w, rp.wheel_radius, rp.wheel_base)
+        peak = np.maximum(np.abs(wl), np.abs(wr))
+        scale = np.where(peak > rp.max_wheel_speed, rp.max_wheel_speed / np.maximum(peak, 1e-12), 1)
+        wl, wr = wl * scale, wr * scale
+        v2, w2 = wheels_to_body(wl, wr, rp.wheel_radius, rp.wheel_base)
+        return wl, wr, v2, w2
+
+
+class _FuzzyBase(_Base):
+    """Table I on (E_theta, E_d) with the paper's universes and max criterion."""
+
+    def __init__(self, n_robots: int, params: ControlParams) -> None:
+        super().__init__(n_robots, params)
+        self.fz: FuzzyController = paper_fuzzy("mom")
+
+    def _law(self, err, yc, ref, ref_vel, goal, ok):  # type: ignore[no-untyped-def]
+        e_theta = err[:, 2]
+        if self.p.heading_error == "point":
+            dist = np.hypot(err[:, 0], err[:, 1])
+            to_ref = wrap_angle(np.arctan2(err[:, 1], err[:, 0]) - yc[:, 2])
+            e_theta = np.where(dist > 0.02, to_ref, e_theta)
+        v, w = self.fz.infer(e_theta, err[:, 3])
+        if self.p.fuzzy_output == "incremental":
+            return self.last_v + v, self.last_omega + w
+        return v, w
+
+
+class FuzzyCtl(_FuzzyBase):
+    name = "fuzzy"
+
+
+class PfcCtl(_FuzzyBase):
+    """The paper's predictive fuzzy controller, read literally."""
+
+    name = "pfc"
+
+    def __init__(self, n_robots: int, params: ControlParams) -> None:
+        super().__init__(n_robots, params)
+        self.ym_prev = np.full((n_robots, 3), np.nan)  # Y_m(k) predicted at the previous step
+
+    def _reset_extra(self, mask: BoolArray) -> None:
+        self.ym_prev[mask] = np.nan
+
+    def _estimate(self, t, pose, t_capture, ok):  # type: ignore[no-untyped-def]
+        ym_next = predict(pose, self.last_v, self.last_omega, self.p.period_s)  # eq. (9)
+        ym_now = np.where(np.isfinite(self.ym_prev), self.ym_prev, pose)
+        if self.p.pfc_compensation == "literal":
+            yc = compensate(ym_next, pose, ym_now)  # eq. (10)
+        else:
+            yc = ym_next
+        self.ym_prev = np.where(ok[:, None], ym_next, np.nan)
+        return ym_next, yc
+
+
+class _DelayAware(_Base):
+    def _estimate(self, t, pose, t_capture, ok):  # type: ignore[no-untyped-def]
+        y = rollout(self.history, pose, t_capture, t + self.p.period_s)
+        return y, y
+
+
+class PfcDelayCtl(_DelayAware):
+    """Delay-aware predictive fuzzy control (ours)."""
+
+    name = "pfc-delay"
+
+    def __init__(self, n_robots: int, params: ControlParams) -> None:
+        super().__init__(n_robots, params)
+        self.fz = paper_fuzzy(params.pfc_method)
+        self._literal = PfcCtl(n_robots, params) if not params.pfc_delay_aware else None
+
+    def _estimate(self, t, pose, t_capture, ok):  # type: ignore[no-untyped-def]
+        if self._literal is not None:
+            self._literal.last_v, self._literal.last_omega = self.last_v, self.last_omega
+            return self._literal._estimate(t, pose, t_capture, ok)
+        return super()._estimate(t, pose, t_capture, ok)
+
+    def _law(self, err, yc, ref, ref_vel, goal, ok):  # type: ignore[no-untyped-def]
+        p = self.p
+        c, s = np.cos(yc[:, 2]), np.sin(yc[:, 2])
+        e_lat = -s * err[:, 0] + c * err[:, 1]
+        direction = np.where(ref_vel[:, 0] < 0, -1.0, 1.0)
+        e_theta = wrap_angle(err[:, 2] + direction * np.arctan(p.pfc_lateral_gain * e_lat))
+        dv, dw = self.fz.infer(p.pfc_gain_theta * e_theta, p.pfc_gain_d * err[:, 3])
+        if p.pfc_feedforward:
+            return ref_vel[:, 0] * np.cos(err[:, 2]) + dv, ref_vel[:, 1] + dw
+        return dv, dw
+
+
+class KanayamaCtl(_DelayAware):
+    name = "kanayama"
+
+    def _law(self, err, yc, ref, ref_vel, goal, ok):  # type: ignore[no-untyped-def]
+        p = self.p
+        c, s = np.cos(yc[:, 2]), np.sin(yc[:, 2])
+        ex = c * err[:, 0] + s * err[:, 1]
+        ey = -s * err[:, 0] + c * err[:, 1]
+        vr, wr = ref_vel[:, 0], ref_vel[:, 1]
+        v = vr * np.cos(err[:, 2]) + p.kanayama_kx * ex
+        w = wr + vr * (p.kanayama_ky * ey + p.kanayama_kth * np.sin(err[:, 2]))
+        # at rest (end of the reference) still align to the goal heading
+        w = w + np.where(np.abs(vr) < 1e-3, 4.0 * err[:, 2], 0.0)
+        return v, w
+
+
+class PidCtl(_Base):
+    """Go-to-point PID on the measured pose (the paper's traditional baseline)."""
+
+    name = "pid"
+
+    def __init__(self, n_robots: int, params: ControlParams) -> None:
+        super().__init__(n_robots, params)
+        self.i_d = np.zeros(n_robots)
+        self.i_a = np.zeros(n_robots)
+        self.prev_d = np.full(n_robots, np.nan)
+        self.prev_a = np.full(n_robots, np.nan)
+
+    def _reset_extra(self, mask: BoolArray) -> None:
+        self.i_d[mask] = 0.0
+        self.i_a[mask] = 0.0
+        self.prev_d[mask] = np.nan
+        self.prev_a[mask] = np.nan
+
+    def _law(self, err, yc, ref, ref_vel, goal, ok):  # type: ignore[no-untyped-def]
+        p = self.p
+        T = p.period_s
+        target = goal if p.pid_target == "goal" else ref
+        e = pose_error(target, yc)
+        e_d = e[:, 3]
+        rho = np.hypot(e[:, 0], e[:, 1])
+        to_target = wrap_angle(np.arctan2(e[:, 1], e[:, 0]) - yc[:, 2])
+        to_target = np.where(e_d < 0, wrap_angle(to_target + np.pi), to_target)  # reverse
+        wgt = rho / (rho + 0.05)
+        alpha = wrap_angle(wgt * to_target + (1 - wgt) * e[:, 2])
+        lim = p.pid_i_limit
+        self.i_d = np.where(ok, np.clip(self.i_d + e_d * T, -lim, lim), self.i_d)
+        self.i_a = np.where(ok, np.clip(self.i_a + alpha * T, -lim, lim), self.i_a)
+        d_d = np.where(np.isfinite(self.prev_d), (e_d - self.prev_d) / T, 0.0)
+        d_a = np.where(np.isfinite(self.prev_a), wrap_angle(alpha - self.prev_a) / T, 0.0)
+        self.prev_d = np.where(ok, e_d, np.nan)
+        self.prev_a = np.where(ok, alpha, np.nan)
+        v = p.pid_kp_v * e_d + p.pid_ki_v * self.i_d + p.pid_kd_v * d_d
+        w = p.pid_kp_w * alpha + p.pid_ki_w * self.i_a + p.pid_kd_w * d_a
+        return v, w
+
+
+_CLASSES: dict[str, type[_Base]] = {
+    "pid": PidCtl,
+    "fuzzy": FuzzyCtl,
+    "pfc": PfcCtl,
+    "pfc-delay": PfcDelayCtl,
+    "kanayama": KanayamaCtl,
+}
+
+
+def make_controller(name: str, n_robots: int, params: ControlParams | None = None) -> Controller:
+    """A controller by name (one of CONTROLLER_NAMES) for n_robots robots."""
+    if name not in _CLASSES:
+        raise ValueError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLER_NAMES)}")
+    if n_robots < 1:
+        raise ValueError("n_robots must be >= 1")
+    return _CLASSES[name](n_robots, params or ControlParams())
