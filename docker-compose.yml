@@ -134,6 +134,8 @@ services:
       <<: *env
       SOCCER_CAMERA: "0"
       SOCCER_SOURCE: device:0
+      # from `soccer-host vision calibrate-intrinsics` + `calibrate-field` (see docs/running.md)
+      SOCCER_CALIBRATION: /calibration/camera.json
     devices:
       - "${SOCCER_CAMERA_DEVICE:-/dev/video0}:/dev/video0"
     volumes:

@@ -73,6 +73,7 @@ def test_compose_structure_pins_and_profiles() -> None:
     assert svc["radio-hw"]["environment"]["SOCCER_LINK"].startswith("serial:///dev/ttyUSB0")
     assert svc["radio-hw"]["devices"] == ["/dev/ttyUSB0:/dev/ttyUSB0"]
     assert svc["vision-hw"]["devices"] == ["/dev/video0:/dev/video0"]
+    assert svc["vision-hw"]["volumes"] == ["./calibration:/calibration:ro"]
     for name, s in svc.items():
         assert "healthcheck" in s, f"{name} has no healthcheck"
         if name == "router":
@@ -140,6 +141,13 @@ class Localiser:
         self.pty = os.ttyname(slave)
         self._slave = slave
         self.video = _video_file(tmp / "camera.avi")
+        self.calibration = tmp / "calibration"
+        self.calibration.mkdir()
+        subprocess.run(
+            [sys.executable, "-m", "host.cli", "vision", "calibrate-field", "--virtual",
+             "--size", "320x256", "--out", str(self.calibration / "camera.json")],
+            check=True, capture_output=True, timeout=60, cwd=REPO,
+        )
 
     def env(self, name: str, env: dict[str, str]) -> dict[str, str]:
         out = {}
@@ -150,6 +158,7 @@ class Localiser:
             v = v.replace("0.0.0.0:47300", f"127.0.0.1:{self.udp_port}")
             v = v.replace("/dev/ttyUSB0", self.pty)
             v = v.replace("device:0", f"file:{self.video}")
+            v = v.replace("/calibration/", f"{self.calibration}/")
             if k == "SOCCER_PORT":
                 v = str(self.web_port)
             if k == "SOCCER_DB":
