@@ -26,6 +26,10 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         noise_mm: float | None = typer.Option(None, "--noise-mm", help="drawn pose noise, mm"),
         noise_deg: float | None = typer.Option(None, "--noise-deg", help="heading noise, deg"),
         blur: float | None = typer.Option(None, "--blur", help="blur sigma, px"),
+        pixel_noise: float | None = typer.Option(None, "--pixel-noise", help="grey-level std"),
+        noise_mode: str | None = typer.Option(
+            None, "--noise-mode", help="static (baked once, fast) or frame (fresh every frame)"
+        ),
         seed: int | None = typer.Option(None, "--seed"),
         watchdog_ms: float | None = typer.Option(None, "--watchdog-ms"),
         physics_hz: float | None = typer.Option(None, "--physics-hz"),
@@ -42,7 +46,8 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             service.SimbotSettings, config, section="simbot", robots=robots, radio=radio,
             connect=connect, start=start, ball=ball, camera=camera, camera_fps=camera_fps,
             width=width, height=height, delay_ms=delay_ms, noise_mm=noise_mm,
-            noise_deg=noise_deg, blur=blur, seed=seed, watchdog_ms=watchdog_ms,
+            noise_deg=noise_deg, blur=blur, seed=seed, pixel_noise=pixel_noise,
+            noise_mode=noise_mode, watchdog_ms=watchdog_ms,
             physics_hz=physics_hz, key_hex=key_hex, faults=faults, instance=instance,
         )
         if ball == "":
@@ -62,10 +67,21 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         height: int = typer.Option(1024, "--height"),
         frames: int = typer.Option(300, "--frames"),
         publish: bool = typer.Option(True, "--publish/--no-publish", help="also put on zenoh"),
+        live: bool = typer.Option(
+            False, "--live/--no-live", help="measure a real simbot process instead"
+        ),
+        fps: float = typer.Option(60.0, "--fps", help="camera rate for --live"),
+        seconds: float = typer.Option(10.0, "--seconds", help="measured seconds for --live"),
+        delay_ms: float = typer.Option(150.0, "--delay-ms", help="sensor delay for --live"),
+        noise_mode: str = typer.Option("static", "--noise-mode", help="for --live"),
         json_path: Path | None = typer.Option(None, "--json"),
     ) -> None:
         """Virtual-camera render (and publish) rate at a resolution with N robots."""
-        from simbot.bench import run
+        from simbot import bench as b
 
-        run(robots=robots, width=width, height=height, frames=frames, publish=publish,
-            json_path=json_path)
+        if live:
+            b.live(robots=robots, width=width, height=height, fps=fps, seconds=seconds,
+                   delay_ms=delay_ms, noise_mode=noise_mode, json_path=json_path)
+        else:
+            b.run(robots=robots, width=width, height=height, frames=frames, publish=publish,
+                  json_path=json_path)

@@ -52,7 +52,15 @@ class SimbotSettings(ServiceSettings):
     noise_deg: float = 0.57
     blur: float = 0.8
     pixel_noise: float = 3.0
+    noise_mode: str = "static"  # "static": baked into the background once (cheap); "frame"
     seed: int = 0
+
+    @field_validator("noise_mode")
+    @classmethod
+    def _mode(cls, v: str) -> str:
+        if v not in ("static", "frame"):
+            raise ValueError("noise_mode must be 'static' or 'frame'")
+        return v
 
     @field_validator("robots")
     @classmethod
@@ -225,12 +233,19 @@ def _camera_loop(settings, session, ids, history, lock, stop, stats) -> None:  #
     from vision.geometry import CameraModel
 
     model = CameraModel.virtual(settings.width, settings.height)
+    per_frame = settings.noise_mode == "frame"
     params = RenderParams(
-        pixel_noise_std=settings.pixel_noise, blur_sigma_px=settings.blur,
+        pixel_noise_std=settings.pixel_noise if per_frame else 0.0, blur_sigma_px=settings.blur,
         pose_noise_m=settings.noise_mm / 1000.0, pose_noise_rad=math.radians(settings.noise_deg),
         noise_seed=settings.seed,
     )
     renderer = Renderer(model, params)
+    if not per_frame and settings.pixel_noise > 0:
+        # cheap noise: one fixed sensor-noise pattern baked into the background; the per-frame
+        # variation is the pose noise and the anti-aliased edges (saves two full-frame passes)
+        n = np.random.default_rng(settings.seed).normal(0.0, settings.pixel_noise,
+                                                        renderer.background.shape)
+        renderer.background = np.clip(renderer.background + np.rint(n), 0, 255).astype(np.uint8)
     rng = np.random.default_rng(settings.seed + 7)
     pub = session.declare_publisher(
         keys.frame(settings.camera_id), congestion_control=zenoh.CongestionControl.DROP
