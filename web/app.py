@@ -107,8 +107,14 @@ class Broadcaster:
                 "ball": self.state.ball_json(), "estop": bool(est and est.active)}  # fmt: skip
 
     async def run(self) -> None:
-        while True:
-            await asyncio.sleep(self.period)
+        loop = asyncio.get_running_loop()
+        tick = loop.time()
+        while True:  # fixed-rate ticks (not sleep(period) after the work, which drifts)
+            tick += self.period
+            now = loop.time()
+            if tick < now - self.period:
+                tick = now
+            await asyncio.sleep(max(0.0, tick - now))
             if self.clients == 0:
                 self.version = self.state.version
                 continue
