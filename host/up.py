@@ -31,6 +31,39 @@ from host.bus import DEFAULT_ENDPOINT, keys
 
 ROUTER_ALIVE = keys.alive("router", "0")
 
+# The guardian: a tiny process that outlives `up` only to clean up after it. `up` tells
+# it each child's process group ("+PGID" / "-PGID" lines on its stdin); when its stdin
+# closes without "-" for a group (`up` was SIGKILLed or crashed), it terminates and then
+# kills those groups. No prctl, no cooperation from the children needed.
+GUARDIAN = """
+import os, signal, sys, time
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+signal.signal(signal.SIGTERM, signal.SIG_IGN)
+groups = set()
+for line in sys.stdin:
+    line = line.strip()
+    if line[:1] == "+":
+        groups.add(int(line[1:]))
+    elif line[:1] == "-":
+        groups.discard(int(line[1:]))
+def alive(g):
+    try:
+        os.killpg(g, 0)
+        return True
+    except OSError:
+        return False
+for sig, wait in ((signal.SIGTERM, 5.0), (signal.SIGKILL, 0.0)):
+    for g in list(groups):
+        try:
+            os.killpg(g, sig)
+        except OSError:
+            groups.discard(g)
+    end = time.monotonic() + wait
+    while groups and time.monotonic() < end:
+        groups = {g for g in groups if alive(g)}
+        time.sleep(0.1)
+"""
+
 
 @dataclass(frozen=True)
 class Child:
@@ -199,6 +232,21 @@ class Up:
         self._width = max(len(n) for n in names) if names else 0
         self._session: Any = None
         self._live_sub: Any = None
+        self._guardian: subprocess.Popen[str] | None = None
+
+    def _guard(self, line: str) -> None:
+        """Tell the guardian about a process group (starting it on first use)."""
+        if self._guardian is None or self._guardian.poll() is not None:
+            self._guardian = subprocess.Popen(
+                [sys.executable, "-c", GUARDIAN], stdin=subprocess.PIPE, text=True,
+                start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            )
+        try:
+            assert self._guardian.stdin is not None
+            self._guardian.stdin.write(line + "\n")
+            self._guardian.stdin.flush()
+        except (BrokenPipeError, OSError):
+            pass
 
     # ---- output -------------------------------------------------------------------
     def say(self, text: str, name: str = "up") -> None:
@@ -277,6 +325,7 @@ class Up:
             env={**self.env, **c.env},
             start_new_session=True,  # own process group: Ctrl-C goes to `up` only
         )
+        self._guard(f"+{proc.pid}")
         tail: deque[str] = deque(maxlen=25)
         assert proc.stdout is not None
         reader = threading.Thread(
@@ -360,6 +409,7 @@ class Up:
                 _killpg(r.proc.pid, signal.SIGKILL)
                 r.proc.wait(5)
         _killpg(r.proc.pid, signal.SIGKILL)  # anything left in its group
+        self._guard(f"-{r.proc.pid}")
         r.reader.join(2)
         return r.proc.returncode
 
@@ -383,6 +433,14 @@ class Up:
             if was_running:
                 self.say(f"stopped {name} (exit code {code})")
         self._close_session()
+        if self._guardian is not None:
+            try:
+                assert self._guardian.stdin is not None
+                self._guardian.stdin.close()  # nothing left for it to do: it exits
+                self._guardian.wait(10)
+            except (OSError, subprocess.TimeoutExpired):
+                self._guardian.kill()
+            self._guardian = None
 
     def _close_session(self) -> None:
         if self._session is not None:

@@ -300,3 +300,39 @@ def test_up_cli_stops_cleanly_on_a_signal_during_start_up(tmp_path: Path, sig: i
         if p.poll() is None:
             p.kill()
             p.wait(10)
+
+
+def test_children_do_not_outlive_a_killed_up(tmp_path: Path) -> None:
+    """SIGKILL leaves `up` no chance to clean up: its guardian does it."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    script = textwrap.dedent(
+        f"""
+        import json, sys, threading
+        sys.path.insert(0, {str(REPO)!r})
+        from tests.test_up import fake, router_child
+        from host.up import Up
+        up = Up([router_child({ep!r}), fake("a", {ep!r}, ("router",), "fork")],
+                connect={ep!r}, out=sys.stderr)
+        up.start()
+        print(json.dumps(up.pids()), flush=True)
+        threading.Event().wait()
+        """
+    )
+    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, cwd=REPO)
+    try:
+        assert p.stdout is not None
+        line = p.stdout.readline()
+        assert line, p.stderr.read() if p.stderr else ""
+        import json
+
+        pids = list(json.loads(line).values())
+        assert all(group_alive(g) for g in pids)
+        p.kill()
+        p.wait(10)
+        assert wait_until(lambda: not any(group_alive(g) for g in pids), 20), [
+            g for g in pids if group_alive(g)
+        ]
+    finally:
+        if p.poll() is None:
+            p.kill()

@@ -172,9 +172,13 @@ def test_up_three_robots_reach_rest_goals_and_record(tmp_path: Path) -> None:
             watch.close()
         if session is not None:
             session.close()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
+        if proc.poll() is None:  # a failed assertion: still stop it cleanly
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(60)
+            except subprocess.TimeoutExpired:
+                proc.kill()  # its guardian then stops the children
+                proc.wait(10)
         log.close()
 
 
