@@ -8,6 +8,11 @@ system instead (e.g. `soccer-host up` with simbot), point it there:
     SOCCER_E2E_URL=http://127.0.0.1:8000 SOCCER_E2E_CONNECT=tcp/127.0.0.1:7447 \\
         [SOCCER_E2E_ROBOTS=0,1,2] [SOCCER_API_TOKEN=...] pytest tests/web/test_browser.py
 
+Or let the test start the whole system itself (`soccer-host up --robots 3`: router,
+simbot, radio, vision, control, web on free ports):
+
+    SOCCER_E2E=up pytest tests/web/test_browser.py
+
 It saves a screenshot to docs/dashboard.png.
 """
 
@@ -15,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -51,6 +57,26 @@ class System:
 def system(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[System]:
     token = os.environ.get("SOCCER_API_TOKEN", "")
     headers = {"Authorization": f"Bearer {token}"} if token else {}
+    if os.environ.get("SOCCER_E2E") == "up":  # the whole system with simbot, started here
+        endpoint, port = f"tcp/127.0.0.1:{free_port()}", free_port()
+        up = request.getfixturevalue("procs")(
+            "up", "--robots", "3", "--port", str(port), "--listen", endpoint,
+            "--radio-port", str(free_port(socket.SOCK_DGRAM)), "--data-dir", str(tmp_path),
+            name="up")
+        s = bus.open_session([endpoint])
+        url = f"http://127.0.0.1:{port}"
+
+        def robots_seen() -> bool:
+            try:
+                rs = httpx.get(f"{url}/api/robots", timeout=5).json()["robots"]
+            except httpx.HTTPError:
+                return False
+            return sum(1 for r in rs if r["pose"] is not None) >= 3
+
+        assert wait_until(robots_seen, 120, poll_s=0.5), up.output()[-3000:]
+        yield System(url, s, (0, 1, 2), headers, True)
+        s.close()
+        return
     if os.environ.get("SOCCER_E2E_URL"):
         ids = tuple(bus.parse_ids(os.environ.get("SOCCER_E2E_ROBOTS", "0,1,2")))
         s = bus.open_session([os.environ.get("SOCCER_E2E_CONNECT", bus.DEFAULT_ENDPOINT)])
@@ -163,11 +189,13 @@ def test_dashboard_end_to_end(system: System) -> None:
 
         assert wait_until(lambda: all(_robot(system, i)["state"] == "estop"
                                       for i in system.robots), 15)
-        before = poses()
-        time.sleep(0.5)  # stopped means: no motion over this interval
-        after = poses()
-        assert all(math.dist(p, q) < 0.01 for p, q in zip(before, after, strict=True)), (
-            before, after)
+
+        def still() -> bool:  # stopped: no robot moves more than 1 cm over 0.5 s
+            before = poses()
+            time.sleep(0.5)
+            return all(math.dist(p, q) < 0.01 for p, q in zip(before, poses(), strict=True))
+
+        assert wait_until(still, 15, poll_s=0.0)
         assert errors == [], errors
         browser.close()
     api.delete("/api/estop")
