@@ -245,6 +245,35 @@ def alive_tokens(
     return found
 
 
+def alive_snapshot(session: zenoh.Session, key: str, settle_s: float = 0.5) -> set[str]:
+    """Live liveliness tokens matching `key`, collected for `settle_s` seconds.
+
+    Uses a liveliness subscriber with history (reported on declaration) plus a get.
+    Right after `zenoh.open` a single liveliness `get` can come back empty although
+    tokens exist (seen with zenoh 1.10 in peer mode); the history subscriber does not.
+    """
+    seen: set[str] = set()
+    lock = threading.Lock()
+
+    def on_change(sample: zenoh.Sample) -> None:
+        with lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                seen.add(str(sample.key_expr))
+            else:
+                seen.discard(str(sample.key_expr))
+
+    sub = session.liveliness().declare_subscriber(key, on_change, history=True)
+    try:
+        found = set(alive_tokens(session, key, timeout_s=settle_s))
+        deadline = time.monotonic() + settle_s
+        while time.monotonic() < deadline:  # a bounded collection window, not a sync
+            time.sleep(0.02)
+    finally:
+        sub.undeclare()
+    with lock:
+        return seen | found
+
+
 def wait_alive(
     session: zenoh.Session, key: str, timeout_s: float = 10.0, poll_s: float = 0.1
 ) -> bool:

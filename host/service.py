@@ -1,0 +1,441 @@
+"""The control service: poses/goals/e-stop in, `cmd` + `telemetry` out, every period.
+
+Thin shell around the pure `host.control.loop.ControlLoop`: this module owns the Zenoh
+session, the clock and the schedule. Per robot it subscribes to
+`soccer/robot/{id}/pose` (latest value only) and `soccer/robot/{id}/goal` (a DELETE on
+the key clears the goal), plus `soccer/estop`; at start it asks for the current goals
+(`host.goals.fetch_goals`). It claims each robot with a liveliness token
+(`keys.claim(id)`) and refuses to start when a live instance already holds one.
+Ticks follow a drift-free grid (`host.control.schedule`), phase-aligned to the pose
+arrivals by default. An e-stop wakes the loop at once and zeroes every robot.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import os
+import signal
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from host import bus
+from host.bus import keys
+from host.config import ServiceSettings
+from host.control.loop import ControlLoop, LoopParams, TickResult
+from host.control.schedule import PhaseAligner, Schedule
+from host.control.supervisor import STATE_NAMES, SupervisorParams
+from host.goals import fetch_goals
+from host.messages import (
+    Cmd,
+    Command,
+    Estop,
+    Goal,
+    MessageError,
+    Pose,
+    Pose2D,
+    PoseError,
+    Telemetry,
+    decode,
+    encode,
+)
+
+log = logging.getLogger(__name__)
+
+
+class ControlSettings(ServiceSettings):
+    """`soccer-host control` settings (env `SOCCER_...`, TOML table `[control]`)."""
+
+    robots: str = "0-10"
+    period_ms: float = 1000.0 / 60.0
+    stale_ms: float = 250.0
+    delay_ms: float = 150.0
+    """Expected sensor delay; a pose older than delay_ms + stale_ms is stale."""
+    controller: str = "pfc-delay"
+    goal_tol_m: float = 0.03
+    goal_tol_deg: float = 10.0
+    align: bool = True
+    """Phase-align ticks to pose arrivals (period unchanged)."""
+    align_margin_ms: float = 0.5
+    goal_fetch_s: float = 1.0
+    claim_check_s: float = 0.5
+    telemetry: bool = True
+    instance: str = ""
+    """Instance name; empty -> `<host>-<pid>`."""
+
+    def robot_ids(self) -> list[int]:
+        return bus.parse_ids(self.robots)
+
+    def loop_params(self) -> LoopParams:
+        return LoopParams(
+            period_s=self.period_ms / 1000.0,
+            supervisor=SupervisorParams(
+                expected_delay_s=self.delay_ms / 1000.0,
+                stale_age_s=self.stale_ms / 1000.0,
+                goal_tol_m=self.goal_tol_m,
+                goal_tol_rad=float(np.radians(self.goal_tol_deg)),
+            ),
+            default_controller=self.controller,
+        )
+
+    def instance_name(self) -> str:
+        return self.instance or f"{socket.gethostname()}-{os.getpid()}"
+
+
+class ClaimError(RuntimeError):
+    """Another live control instance already drives one of our robots."""
+
+
+@dataclass
+class PoseBoard:
+    """Latest pose per robot slot (ring of one), written by Zenoh callbacks."""
+
+    robot_ids: list[int]
+    pose: np.ndarray = field(init=False)
+    t_capture: np.ndarray = field(init=False)
+    arrival: np.ndarray = field(init=False)
+    received: int = 0
+    rejected: int = 0
+    out_of_order: int = 0
+
+    def __post_init__(self) -> None:
+        n = len(self.robot_ids)
+        self.pose = np.full((n, 3), np.nan)
+        self.t_capture = np.full(n, np.nan)
+        self.arrival = np.full(n, -np.inf)
+        self._lock = threading.Lock()
+
+    def on_sample(self, slot: int, robot_id: int, sample: zenoh.Sample) -> None:
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        now = time.monotonic()
+        try:
+            msg = decode(Pose, sample.payload.to_bytes())
+            if msg.robot_id != robot_id:
+                raise MessageError(f"pose for robot {msg.robot_id} on {sample.key_expr}")
+        except MessageError as exc:
+            self.rejected += 1
+            log.warning("dropped pose: %s", exc)
+            return
+        with self._lock:
+            self.received += 1
+            if msg.t_capture < self.t_capture[slot]:
+                self.out_of_order += 1
+                return
+            self.pose[slot] = (msg.x, msg.y, msg.theta)
+            self.t_capture[slot] = msg.t_capture
+            self.arrival[slot] = now
+
+    def snapshot(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        with self._lock:
+            return self.pose.copy(), self.t_capture.copy(), self.arrival.copy()
+
+
+class GoalInbox:
+    """Goal changes since the last tick: robot id -> Goal, or None for cleared."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._pending: dict[int, Goal | None] = {}
+        self._live_seen: set[int] = set()
+        self.rejected = 0
+
+    def on_sample(self, robot_id: int, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.DELETE:
+            with self._lock:
+                self._pending[robot_id] = None
+                self._live_seen.add(robot_id)
+            return
+        try:
+            goal = decode(Goal, sample.payload.to_bytes())
+            if goal.robot_id != robot_id:
+                raise MessageError(f"goal for robot {goal.robot_id} on {sample.key_expr}")
+        except MessageError as exc:
+            self.rejected += 1
+            log.warning("dropped goal: %s", exc)
+            return
+        with self._lock:
+            self._pending[robot_id] = goal
+            self._live_seen.add(robot_id)
+
+    def offer_fetched(self, goals: dict[int, Goal]) -> None:
+        """Goals from the late-join query; a live update received meanwhile wins."""
+        with self._lock:
+            for rid, g in goals.items():
+                if rid not in self._live_seen:
+                    self._pending[rid] = g
+
+    def drain(self) -> dict[int, Goal | None]:
+        with self._lock:
+            out, self._pending = self._pending, {}
+            return out
+
+
+class EstopFlag:
+    def __init__(self, wake: threading.Event) -> None:
+        self.active = False
+        self.reason = ""
+        self._wake = wake
+        self.changes = 0
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        try:
+            msg = decode(Estop, sample.payload.to_bytes())
+        except MessageError as exc:
+            log.warning("dropped estop: %s", exc)
+            return
+        if msg.active != self.active:
+            self.changes += 1
+            log.warning("e-stop %s %s", "ACTIVE" if msg.active else "released", msg.reason)
+        self.active, self.reason = msg.active, msg.reason
+        if msg.active:
+            self._wake.set()
+
+
+def _p2(row: list[float]) -> Pose2D | None:
+    x, y, th = row
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+        return None
+    return Pose2D(x=x, y=y, theta=th)
+
+
+def _f(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def check_claims(session: zenoh.Session, robot_ids: list[int], timeout_s: float) -> None:
+    """Raise ClaimError if a live control instance already claims one of `robot_ids`."""
+    taken: set[int] = set()
+    for key in bus.alive_snapshot(session, "soccer/alive/control-robot/*", settle_s=timeout_s):
+        try:
+            taken.add(int(key.rsplit("/", 1)[1]))
+        except ValueError:
+            continue
+    clash = sorted(taken & set(robot_ids))
+    if clash:
+        raise ClaimError(
+            f"robots {clash} are already claimed by a live control instance "
+            f"(liveliness keys soccer/alive/control-robot/<id>); pick a disjoint --robots set"
+        )
+
+
+class ControlService:
+    """Everything `main` runs, reachable for the bench and tests."""
+
+    def __init__(self, session: zenoh.Session, settings: ControlSettings) -> None:
+        self.session = session
+        self.settings = settings
+        self.instance = settings.instance_name()
+        self.robot_ids = settings.robot_ids()
+        self.loop = ControlLoop(self.robot_ids, settings.loop_params())
+        self.period = settings.period_ms / 1000.0
+        self.wake = threading.Event()
+        self.board = PoseBoard(self.robot_ids)
+        self.goals = GoalInbox()
+        self.estop = EstopFlag(self.wake)
+        self.seq = np.zeros(len(self.robot_ids), dtype=np.int64)
+        self.aligner = (
+            PhaseAligner(self.period, margin_s=settings.align_margin_ms / 1000.0)
+            if settings.align
+            else None
+        )
+        self.ticks = 0
+        self.estop_ticks = 0
+        self.max_tick_s = 0.0
+        self.cmd_done_s: collections.deque[float] = collections.deque(maxlen=10000)
+        self._decls: list[Any] = []
+        self._last_arrival = np.full(len(self.robot_ids), -np.inf)
+
+    # -- set-up ---------------------------------------------------------------------------
+    def declare(self) -> None:
+        s, st = self.session, self.settings
+        check_claims(s, self.robot_ids, st.claim_check_s)
+        for rid in self.robot_ids:
+            self._decls.append(s.liveliness().declare_token(keys.claim(rid)))
+        for slot, rid in enumerate(self.robot_ids):
+            self._decls.append(
+                s.declare_subscriber(
+                    keys.pose(rid), lambda smp, i=slot, r=rid: self.board.on_sample(i, r, smp)
+                )
+            )
+            self._decls.append(
+                s.declare_subscriber(
+                    keys.goal(rid), lambda smp, r=rid: self.goals.on_sample(r, smp)
+                )
+            )
+        self._decls.append(s.declare_subscriber(keys.ESTOP, self.estop.on_sample))
+        self.goals.offer_fetched(fetch_goals(s, self.robot_ids, timeout_s=st.goal_fetch_s))
+        self.cmd_pubs = [
+            s.declare_publisher(
+                keys.cmd(r), encoding=bus.JSON, priority=zenoh.Priority.REAL_TIME, express=True
+            )
+            for r in self.robot_ids
+        ]
+        self.tel_pubs = [
+            s.declare_publisher(keys.telemetry(r), encoding=bus.JSON, priority=zenoh.Priority.DATA)
+            for r in self.robot_ids
+        ]
+        self._decls.extend(self.cmd_pubs + self.tel_pubs)
+        self._decls.append(s.liveliness().declare_token(keys.alive("control", self.instance)))
+
+    def undeclare(self) -> None:
+        bus.close_quietly(reversed(self._decls))
+        self._decls.clear()
+
+    # -- one tick -------------------------------------------------------------------------
+    def apply_goals(self) -> None:
+        for rid, goal in self.goals.drain().items():
+            if goal is None:
+                self.loop.clear_goal(rid)
+                log.info("robot %d: goal cleared", rid)
+                continue
+            self.loop.set_goal(
+                rid, (goal.x, goal.y, goal.theta), goal.max_speed, goal.controller
+            )
+            log.info("robot %d: goal %s", rid, goal.model_dump(exclude_none=True))
+
+    def tick(self, now_mono: float) -> TickResult:
+        t = time.time()
+        self.apply_goals()
+        pose, t_capture, arrival = self.board.snapshot()
+        res = self.loop.tick(t, pose, t_capture, self.estop.active)
+        zero = res.decision.zero.tolist()
+        wl, wr = res.omega_left.tolist(), res.omega_right.tolist()
+        v, w, tcs, seq = res.v.tolist(), res.omega.tolist(), t_capture.tolist(), self.seq.tolist()
+        for i, rid in enumerate(self.robot_ids):
+            tc = tcs[i]
+            self.cmd_pubs[i].put(
+                encode(
+                    Cmd(
+                        robot_id=rid,
+                        seq=seq[i],
+                        omega_left=wl[i],
+                        omega_right=wr[i],
+                        v=v[i],
+                        omega=w[i],
+                        t_issue=t,
+                        t_capture=tc if math.isfinite(tc) else None,
+                        stop=zero[i],
+                    )
+                )
+            )
+        self.seq += 1
+        self.cmd_done_s.append(time.time() - t)
+        if self.aligner is not None:
+            new = arrival > self._last_arrival
+            wait = float(np.min(now_mono - arrival[new])) if new.any() else None
+            shift = self.aligner.observe(wait)
+            if shift:
+                self.schedule.shift(shift)
+        self._last_arrival = arrival
+        if self.settings.telemetry:
+            self.publish_telemetry(res)
+        self.ticks += 1
+        return res
+
+    def publish_telemetry(self, res: TickResult) -> None:
+        d = res.decision
+        states = d.state.tolist()
+        meas, pred, comp = res.measured.tolist(), res.predicted.tolist(), res.compensated.tolist()
+        ref, goal, err = res.reference.tolist(), res.goal.tolist(), res.error.tolist()
+        delay, terr = res.delay.tolist(), res.tracking_error.tolist()
+        v, w = res.v.tolist(), res.omega.tolist()
+        wl, wr = res.omega_left.tolist(), res.omega_right.tolist()
+        for i, rid in enumerate(self.robot_ids):
+            e = err[i]
+            self.tel_pubs[i].put(
+                encode(
+                    Telemetry(
+                        robot_id=rid,
+                        t=res.t,
+                        state=STATE_NAMES[states[i]],  # type: ignore[arg-type]
+                        controller=res.controller[i],  # type: ignore[arg-type]
+                        measured=_p2(meas[i]),
+                        predicted=_p2(pred[i]),
+                        compensated=_p2(comp[i]),
+                        reference=_p2(ref[i]),
+                        goal=_p2(goal[i]),
+                        error=PoseError(x=e[0], y=e[1], theta=e[2], d=e[3])
+                        if all(map(math.isfinite, e))
+                        else None,
+                        delay=_f(delay[i]),
+                        tracking_error=_f(terr[i]),
+                        command=Command(v=v[i], omega=w[i], omega_left=wl[i], omega_right=wr[i]),
+                        instance=self.instance,
+                    )
+                )
+            )
+
+    # -- the loop -------------------------------------------------------------------------
+    def run(self, stop: threading.Event, duration_s: float | None = None) -> None:
+        start = time.monotonic()
+        end = start + duration_s if duration_s is not None else float("inf")
+        self.schedule = Schedule(origin=start, period=self.period)
+        handled_estop = False
+        while not stop.is_set():
+            now = time.monotonic()
+            if now >= end:
+                break
+            due = self.schedule.next_time
+            if now < due:
+                self.wake.wait(min(due - now, end - now))
+                self.wake.clear()
+                if self.estop.active and not handled_estop:
+                    # e-stop: zero everyone now, do not wait for the grid
+                    handled_estop = True
+                    self.estop_ticks += 1
+                    self.tick(time.monotonic())
+                continue
+            handled_estop = self.estop.active
+            self.tick(now)
+            self.max_tick_s = max(self.max_tick_s, time.monotonic() - now)
+            self.schedule.advance(time.monotonic())
+
+
+def main(
+    settings: ControlSettings,
+    *,
+    stop: threading.Event | None = None,
+    ready: threading.Event | None = None,
+    duration_s: float | None = None,
+) -> None:
+    """Run the control service until `stop`, SIGINT/SIGTERM or `duration_s`.
+
+    Raises ClaimError (before declaring anything) if one of the robots is already claimed.
+    """
+    stop = stop or threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
+    with zenoh.open(bus.make_config(settings.connect)) as session:
+        svc = ControlService(session, settings)
+        svc.declare()
+        log.info(
+            "control %s ready: robots %s, period %.2f ms", svc.instance, svc.robot_ids,
+            settings.period_ms,
+        )
+        print(f"control {svc.instance} ready robots={svc.robot_ids}", flush=True)
+        if ready is not None:
+            ready.set()
+        try:
+            svc.run(stop, duration_s)
+        finally:
+            svc.undeclare()
+            cd = np.asarray(svc.cmd_done_s) * 1e3
+            log.info(
+                "control %s stopped: %d ticks, %d skipped, max tick %.2f ms, tick -> last cmd "
+                "put p50 %.2f p99 %.2f ms, poses %d (%d bad)",
+                svc.instance, svc.ticks, svc.schedule.skipped, svc.max_tick_s * 1e3,
+                np.percentile(cd, 50) if cd.size else np.nan,
+                np.percentile(cd, 99) if cd.size else np.nan,
+                svc.board.received, svc.board.rejected,
+            )

@@ -1,0 +1,246 @@
+"""`soccer-host bench loop`: pose published -> cmd received, across processes.
+
+A router and a `soccer-host control` process are started as subprocesses; this
+process plays vision (publishes one pose per robot per frame at the camera rate, all
+robots of a frame in one burst, stamped `t_sent`) and the radio (receives every cmd,
+stamped on arrival). A pose's latency is the arrival of the first cmd whose
+`t_capture` is that pose's, minus the pose's `t_sent` (one host: one wall clock).
+Poses that no command ever used (a newer frame replaced them before a tick) are
+counted as superseded. The split `wait` (pose published -> tick) / `tick -> cmd`
+(the cmd's `t_issue` -> received) shows where the time goes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from host import bus
+from host.bus import keys
+from host.messages import Goal, Pose, encode
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _spawn(args: list[str], log_path: Path) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "host.cli", *args],
+        stdout=open(log_path, "wb"),  # noqa: SIM115 - child owns it
+        stderr=subprocess.STDOUT,
+        cwd=REPO,
+    )
+
+
+def _stop(p: subprocess.Popen[bytes]) -> None:
+    if p.poll() is None:
+        p.terminate()
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(5)
+
+
+def _pct(a: np.ndarray, q: float) -> float:
+    return float(np.percentile(a, q)) if a.size else float("nan")
+
+
+def measure(
+    session: Any, endpoint: str, n: int, rate_hz: float, seconds: float, align: bool, tmp: Path
+) -> dict[str, Any]:
+    """One run: a control process for robots 0..n-1; returns latency statistics (ms)."""
+    from host.goals import GoalServer, GoalStore
+
+    period = 1.0 / rate_hz
+    instance = f"bench{n}"
+    ctl = _spawn(
+        [
+            "control", "--robots", f"0-{n - 1}", "--connect", endpoint,
+            "--period-ms", f"{period * 1e3:.6f}", "--instance", instance,
+            "--align" if align else "--no-align",
+        ],
+        tmp / f"control-{n}.log",
+    )
+    server = GoalServer(session, GoalStore())
+    received: dict[tuple[int, float], tuple[float, float]] = {}
+    lock = threading.Lock()
+
+    def on_cmd(sample: Any) -> None:
+        t_rx = time.time()
+        d = json.loads(sample.payload.to_bytes())
+        tc = d.get("t_capture")
+        if tc is None:
+            return
+        k = (int(d["robot_id"]), float(tc))
+        with lock:
+            if k not in received:
+                received[k] = (t_rx, float(d["t_issue"]))
+
+    sub = session.declare_subscriber(keys.ALL_CMDS, on_cmd)
+    pubs = [session.declare_publisher(keys.pose(i), encoding=bus.JSON) for i in range(n)]
+    try:
+        for i in range(n):  # far goals, slow: every robot keeps tracking through the run
+            server.set(Goal(robot_id=i, x=2.5, y=-0.5 + 0.1 * i, theta=0.0, max_speed=0.05))
+        if not bus.wait_alive(session, keys.alive("control", instance), timeout_s=20):
+            raise RuntimeError(f"control did not start; see {tmp / f'control-{n}.log'}")
+        sent: list[tuple[int, float, float]] = []  # (robot, t_capture, t_sent)
+        warmup = 2.0
+        start = time.monotonic()
+        k = 0
+        frames = int((warmup + seconds) * rate_hz)
+        while k < frames:
+            due = start + k * period
+            now = time.monotonic()
+            if now < due:
+                time.sleep(due - now)
+            t_cap = time.time()
+            for i in range(n):
+                t_sent = time.time()
+                pubs[i].put(
+                    encode(
+                        Pose(
+                            robot_id=i, x=0.0, y=-0.5 + 0.1 * i, theta=0.0, t_capture=t_cap,
+                            t_sent=t_sent, camera=0, frame=k, confidence=1.0,
+                        )
+                    )
+                )
+                if k >= warmup * rate_hz:
+                    sent.append((i, t_cap, t_sent))
+            k += 1
+        time.sleep(0.2)  # let the last commands arrive (bounded, measurement only)
+        with lock:
+            got = dict(received)
+    finally:
+        sub.undeclare()
+        for p in pubs:
+            p.undeclare()
+        server.undeclare()
+        _stop(ctl)
+    lat, wait, proc = [], [], []
+    for rid, tc, ts in sent:
+        r = got.get((rid, tc))
+        if r is None:
+            continue
+        t_rx, t_issue = r
+        lat.append(t_rx - ts)
+        wait.append(t_issue - ts)
+        proc.append(t_rx - t_issue)
+    la, wa, pa = (np.asarray(x) * 1e3 for x in (lat, wait, proc))
+    return {
+        "robots": n,
+        "rate_hz": rate_hz,
+        "align": align,
+        "poses_sent": len(sent),
+        "poses_used": int(la.size),
+        "superseded": len(sent) - int(la.size),
+        "latency_ms": {"p50": _pct(la, 50), "p99": _pct(la, 99), "max": float(la.max(initial=0))},
+        "wait_ms": {"p50": _pct(wa, 50), "p99": _pct(wa, 99)},
+        "tick_to_cmd_ms": {
+            "p50": _pct(pa, 50), "p99": _pct(pa, 99), "max": float(pa.max(initial=0))
+        },
+    }
+
+
+def tick_cost(n: int, ticks: int = 200) -> dict[str, float]:
+    """In-process cost of one tick (loop step + encoding 2 messages per robot), ms."""
+    from host.control.loop import ControlLoop, LoopParams
+    from host.service import ControlService, ControlSettings
+
+    class _Pub:
+        def put(self, _b: bytes) -> None:
+            pass
+
+    svc = ControlService.__new__(ControlService)
+    st = ControlSettings(robots="0", align=False)
+    svc.settings, svc.instance = st, "cost"
+    svc.robot_ids = list(range(n))
+    svc.loop = ControlLoop(svc.robot_ids, LoopParams())
+    svc.cmd_pubs = svc.tel_pubs = [_Pub()] * n  # type: ignore[list-item]
+    svc.seq = np.zeros(n, dtype=np.int64)
+    from host.service import EstopFlag, GoalInbox, PoseBoard
+
+    svc.board, svc.goals = PoseBoard(svc.robot_ids), GoalInbox()
+    svc.estop, svc.aligner = EstopFlag(threading.Event()), None
+    svc.ticks = 0
+    svc._last_arrival = np.full(n, -np.inf)
+    t0 = time.time()
+    svc.board.pose[:] = np.c_[np.zeros(n), np.linspace(-0.5, 2.5, n), np.zeros(n)]
+    for i in range(n):
+        svc.loop.set_goal(i, (2.5, -0.5 + 3.0 * i / max(n, 1), 0.0), 0.05, None)
+    costs = []
+    for k in range(ticks):
+        svc.board.t_capture[:] = t0 + k / 60
+        a = time.perf_counter()
+        svc.tick(time.monotonic())
+        costs.append(time.perf_counter() - a)
+    c = np.asarray(costs[20:]) * 1e3
+    return {"robots": n, "p50_ms": _pct(c, 50), "p99_ms": _pct(c, 99)}
+
+
+def run_bench(
+    robots: int, rate_hz: float, seconds: float, sweep: list[int], align: bool,
+    json_path: Path | None,
+) -> dict[str, Any]:
+    import tempfile
+
+    period_ms = 1e3 / rate_hz
+    tmp = Path(tempfile.mkdtemp(prefix="bench-loop-"))
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    router = _spawn(["router", "--listen", endpoint], tmp / "router.log")
+    results: dict[str, Any] = {"period_ms": period_ms, "runs": [], "tick_cost": []}
+    try:
+        with bus.open_session([endpoint]) as session:
+            if not bus.wait_alive(session, keys.alive("router", "0"), timeout_s=20):
+                raise RuntimeError("router did not start")
+            counts = [robots] + [s for s in sweep if s != robots]
+            for n in counts:
+                r = measure(session, endpoint, n, rate_hz, seconds, align, tmp)
+                results["runs"].append(r)
+                lat = r["latency_ms"]
+                print(
+                    f"{n:3d} robots @ {rate_hz:g} Hz (align={align}): pose->cmd p50 "
+                    f"{lat['p50']:.2f} ms  p99 {lat['p99']:.2f} ms  max {lat['max']:.2f} ms | "
+                    f"wait p50 {r['wait_ms']['p50']:.2f} | tick->cmd p50 "
+                    f"{r['tick_to_cmd_ms']['p50']:.2f} p99 {r['tick_to_cmd_ms']['p99']:.2f} | "
+                    f"used {r['poses_used']}/{r['poses_sent']}",
+                    flush=True,
+                )
+    finally:
+        _stop(router)
+    for n in (8, 16, 22, 32):
+        c = tick_cost(n)
+        results["tick_cost"].append(c)
+        print(f"in-process tick cost {n:3d} robots: p50 {c['p50_ms']:.2f} ms p99 "
+              f"{c['p99_ms']:.2f} ms", flush=True)
+    ok = [r["robots"] for r in results["runs"] if r["latency_ms"]["p99"] < period_ms]
+    results["max_robots_p99_under_period"] = max(ok) if ok else 0
+    fit = [c["robots"] for c in results["tick_cost"] if c["p99_ms"] < period_ms]
+    results["tick_cost_robots_under_period"] = max(fit) if fit else 0
+    print(
+        f"most robots measured with p99 < {period_ms:.2f} ms: "
+        f"{results['max_robots_p99_under_period']} (ids are 0..31, so 32 is the ceiling); "
+        f"in-process tick cost stays under one period up to "
+        f"{results['tick_cost_robots_under_period']} robots",
+        flush=True,
+    )
+    if math.isfinite(results["runs"][0]["latency_ms"]["p99"]) and json_path is not None:
+        json_path.write_text(json.dumps(results, indent=2))
+    elif json_path is not None:
+        json_path.write_text(json.dumps(results, indent=2, default=str))
+    return results

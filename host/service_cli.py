@@ -1,0 +1,82 @@
+"""CLI: `soccer-host control ...` and `soccer-host bench loop ...`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+
+def register(app: typer.Typer, bench: typer.Typer) -> None:
+    @app.command("control")
+    def control(
+        robots: str | None = typer.Option(None, "--robots", help="ids: '0-10', '0,3,5-7'"),
+        connect: list[str] = typer.Option([], "--connect", help="zenoh endpoint (repeatable)"),
+        config: Path | None = typer.Option(None, "--config", help="TOML file ([control] table)"),
+        period_ms: float | None = typer.Option(None, "--period-ms", help="control period"),
+        stale_ms: float | None = typer.Option(
+            None, "--stale-ms", help="pose stale after expected delay + this"
+        ),
+        delay_ms: float | None = typer.Option(None, "--delay-ms", help="expected sensor delay"),
+        controller: str | None = typer.Option(
+            None, "--controller", help="default controller (pid, fuzzy, pfc, pfc-delay, kanayama)"
+        ),
+        instance: str | None = typer.Option(None, "--instance", help="instance name"),
+        align: bool | None = typer.Option(
+            None, "--align/--no-align", help="phase-align ticks to pose arrivals"
+        ),
+        telemetry: bool | None = typer.Option(None, "--telemetry/--no-telemetry"),
+        duration: float | None = typer.Option(None, "--duration", help="stop after N seconds"),
+    ) -> None:
+        """Run the per-robot control loops (poses/goals/e-stop in, cmd/telemetry out)."""
+        from host import service
+        from host.bus import parse_ids
+        from host.config import ConfigError, load_settings
+
+        settings = load_settings(
+            service.ControlSettings,
+            config,
+            section="control",
+            robots=robots,
+            connect=connect,
+            period_ms=period_ms,
+            stale_ms=stale_ms,
+            delay_ms=delay_ms,
+            controller=controller,
+            instance=instance,
+            align=align,
+            telemetry=telemetry,
+        )
+        try:
+            parse_ids(settings.robots)
+            settings.loop_params()
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        try:
+            service.main(settings, duration_s=duration)
+        except service.ClaimError as exc:
+            typer.echo(f"error: {exc}", err=True)
+            raise typer.Exit(3) from None
+
+    @bench.command("loop")
+    def bench_loop(
+        robots: int = typer.Option(22, "--robots", help="robots for the latency run"),
+        rate: float = typer.Option(60.0, "--rate", help="pose rate and control rate, Hz"),
+        seconds: float = typer.Option(5.0, "--seconds", help="measured seconds per run"),
+        sweep: str = typer.Option(
+            "22,32", "--sweep", help="robot counts for the capacity sweep ('' to skip)"
+        ),
+        align: bool = typer.Option(True, "--align/--no-align"),
+        json_path: Path | None = typer.Option(None, "--json", help="also write results here"),
+    ) -> None:
+        """Pose published -> cmd received latency across processes over a real router."""
+        from host.service_bench import run_bench
+
+        run_bench(
+            robots=robots,
+            rate_hz=rate,
+            seconds=seconds,
+            sweep=[int(s) for s in sweep.split(",") if s.strip()],
+            align=align,
+            json_path=json_path,
+        )

@@ -1,0 +1,187 @@
+"""The control service end to end: real router, real `soccer-host control` processes,
+the pure plant + delay line as the robots and camera (tests/host/harness.py)."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from host import bus
+from host.bus import keys
+from host.goals import GoalServer, GoalStore
+from host.messages import Estop, Goal, Telemetry, decode
+from tests.conftest import wait_until
+from tests.host.harness import PlantHarness
+
+PERIOD = 1 / 60
+GOAL = (2.0, 2.0, math.pi / 2)  # the paper's scenario: (0, 0, 0 deg) -> (2, 2, 90 deg)
+
+
+class Telemetries:
+    def __init__(self, session) -> None:
+        self.by_robot: dict[int, list[Telemetry]] = {}
+        self._lock = threading.Lock()
+        self._sub = session.declare_subscriber(keys.ALL_TELEMETRY, self._on)
+
+    def _on(self, sample) -> None:
+        m = decode(Telemetry, sample.payload.to_bytes())
+        with self._lock:
+            self.by_robot.setdefault(m.robot_id, []).append(m)
+
+    def of(self, rid: int) -> list[Telemetry]:
+        with self._lock:
+            return list(self.by_robot.get(rid, []))
+
+    def state(self, rid: int) -> str | None:
+        ms = self.of(rid)
+        return ms[-1].state if ms else None
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+def start_control(procs, endpoint, robots, instance, *extra):
+    p = procs(
+        "control", "--robots", robots, "--connect", endpoint, "--instance", instance, *extra,
+        name=f"control-{instance}",
+    )
+    return p
+
+
+def wait_ready(session, p, instance, timeout=40.0):
+    assert bus.wait_alive(session, keys.alive("control", instance), timeout), p.output()
+
+
+def offline_measured_error(delay_s: float, window_s: float) -> tuple[float, float]:
+    """(rms, max) of |reference(t_capture) - measured| over the first `window_s` of the
+    control-core's offline experiment, same scenario and delay, mean over seeds."""
+    from host.control.experiment import Scenario, run_experiment
+
+    sc = Scenario(controllers=("pfc-delay",), delays_s=(delay_s,), seeds=3)
+    rms, mx = [], []
+    for r in run_experiment(sc):
+        t = np.asarray(r["series"]["t"])
+        e = np.asarray(r["series"]["measured_error_m"])[t <= window_s]
+        rms.append(float(np.sqrt(np.mean(e**2))))
+        mx.append(float(e.max()))
+    return float(np.mean(rms)), float(np.mean(mx))
+
+
+@pytest.mark.slow
+def test_late_joiner_drives_the_paper_scenario_over_zenoh(router_endpoint, session, procs):
+    """Must show 1 and 4: goal set before control starts; closed loop to (2, 2, 90 deg)."""
+    delay = 0.15
+    web = GoalServer(session, GoalStore())
+    web.set(Goal(robot_id=0, x=GOAL[0], y=GOAL[1], theta=GOAL[2], controller="pfc-delay"))
+    tel = Telemetries(session)
+    h = PlantHarness(session, [0], np.zeros((1, 3)), delay_s=delay).start()
+    try:
+        p = start_control(procs, router_endpoint, "0", "lj", "--delay-ms", "150")
+        wait_ready(session, p, "lj")
+        assert wait_until(lambda: tel.state(0) == "tracking", 15), p.output()
+        assert wait_until(lambda: tel.state(0) == "holding", 40), (tel.state(0), p.output())
+        final = h.pose_of(0)
+        assert math.hypot(final[0] - GOAL[0], final[1] - GOAL[1]) < 0.06, final
+        from host.control.reference import plan_reference
+
+        window = plan_reference(np.zeros(3), np.array(GOAL), 0.0).t_end + 1.0
+        ms = tel.of(0)
+        t0 = next(m.t for m in ms if m.state == "tracking")
+        e = np.array(
+            [m.tracking_error for m in ms if m.t - t0 <= window and m.tracking_error is not None]
+        )
+        live = (float(np.sqrt(np.mean(e**2))), float(e.max()))
+        offline = offline_measured_error(delay, window)
+        print(f"tracking error (rms, max) m: live {live}, offline {offline}")
+        assert live[0] <= 1.5 * offline[0], (live, offline)
+        assert live[1] <= 1.5 * offline[1], (live, offline)
+        assert {m.controller for m in tel.of(0)} == {"pfc-delay"}
+    finally:
+        h.close()
+        tel.close()
+        web.undeclare()
+
+
+@pytest.mark.slow
+def test_stale_pose_zeroes_within_two_periods_and_resumes(router_endpoint, session, procs):
+    """Must show 2 (and a goal DELETE -> idle)."""
+    delay_ms, stale_ms = 50.0, 100.0
+    web = GoalServer(session, GoalStore())
+    tel = Telemetries(session)
+    h = PlantHarness(session, [3], np.array([[0.0, 0.0, 0.0]]), delay_s=delay_ms / 1e3).start()
+    try:
+        p = start_control(
+            procs, router_endpoint, "3", "st", "--delay-ms", str(delay_ms), "--stale-ms",
+            str(stale_ms),
+        )
+        wait_ready(session, p, "st")
+        web.set(Goal(robot_id=3, x=2.5, y=0.0, theta=0.0, max_speed=0.3))
+        assert wait_until(
+            lambda: any(not c.stop and abs(c.v) > 0.01 for _, c in h.cmds_of(3)), 15
+        ), p.output()
+        h.publishing.clear()
+        assert wait_until(lambda: tel.state(3) == "stale", 10), p.output()
+        threshold = float(h.last_t_capture[0]) + (delay_ms + stale_ms) / 1e3
+        after = [c for _, c in h.cmds_of(3) if c.t_issue > threshold]
+        assert after and after[0].stop and after[0].v == 0.0
+        # the first tick past the threshold already stops (allow one skipped tick on load)
+        assert after[0].t_issue - threshold <= 2 * PERIOD, after[0].t_issue - threshold
+        assert all(c.omega_left == 0 and c.omega_right == 0 for c in after)
+        n_before = len(h.cmds_of(3))
+        h.publishing.set()
+        assert wait_until(
+            lambda: any(not c.stop for _, c in h.cmds_of(3)[n_before:]), 10
+        ), p.output()
+        assert wait_until(lambda: tel.state(3) == "tracking", 5)
+        web.clear(3)  # a DELETE on the goal key
+        assert wait_until(lambda: tel.state(3) == "idle", 5)
+    finally:
+        h.close()
+        tel.close()
+        web.undeclare()
+
+
+@pytest.mark.slow
+def test_two_instances_estop_and_overlap_refused(router_endpoint, session, procs):
+    """Must show 3 and 5: disjoint instances both drive; e-stop zeroes all; overlap refused."""
+    ids = [0, 1, 2, 3]
+    web = GoalServer(session, GoalStore())
+    tel = Telemetries(session)
+    start = np.array([[0.0, -0.4 + 0.3 * i, 0.0] for i in ids])
+    h = PlantHarness(session, ids, start, delay_s=0.05).start()
+    try:
+        a = start_control(procs, router_endpoint, "0-1", "a", "--delay-ms", "50")
+        b = start_control(procs, router_endpoint, "2,3", "b", "--delay-ms", "50")
+        wait_ready(session, a, "a")
+        wait_ready(session, b, "b")
+        dup = start_control(procs, router_endpoint, "1-2", "dup")
+        assert wait_until(lambda: not dup.alive(), 30)
+        assert dup.p.returncode == 3 and "already claimed" in dup.output(), dup.output()
+        assert "[1, 2]" in dup.output()
+        for i in ids:
+            web.set(Goal(robot_id=i, x=2.5, y=start[i, 1], theta=0.0, max_speed=0.3))
+        moving = lambda i: any(not c.stop and abs(c.v) > 0.01 for _, c in h.cmds_of(i))  # noqa: E731
+        assert wait_until(lambda: all(moving(i) for i in ids), 15), (a.output(), b.output())
+        assert {tel.of(i)[-1].instance for i in ids} == {"a", "b"}
+        t_e = time.time()
+        bus.put(session, keys.ESTOP, Estop(active=True, reason="test", t=t_e))
+        stopped = lambda i: any(c.stop and c.t_issue >= t_e for _, c in h.cmds_of(i))  # noqa: E731
+        assert wait_until(lambda: all(stopped(i) for i in ids), 5)
+        for i in ids:
+            after = [c for _, c in h.cmds_of(i) if c.t_issue >= t_e]
+            first = next(c for c in after if c.stop)
+            lag_ms = 1e3 * (first.t_issue - t_e)
+            print(f"robot {i}: e-stop -> zero cmd issued after {lag_ms:.2f} ms")
+            assert first.t_issue - t_e <= PERIOD, first.t_issue - t_e
+            assert all(c.stop and c.v == 0 for c in after if c.t_issue >= t_e + PERIOD)
+        assert wait_until(lambda: all(tel.state(i) == "estop" for i in ids), 5)
+        bus.put(session, keys.ESTOP, Estop(active=False, reason="", t=time.time()))
+        assert wait_until(lambda: all(tel.state(i) == "tracking" for i in ids), 10)
+    finally:
+        h.close()
+        tel.close()
+        web.undeclare()
