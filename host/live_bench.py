@@ -82,7 +82,8 @@ def live(
     simbot_args: tuple[str, ...] = (),
     out: Any = None,
     settle_s: float = 3.0,
-    goal_tol_m: float = 0.01,
+    goal_tol_m: float = 0.004,
+    radio_tick_ms: float | None = None,
 ) -> dict[str, Any]:
     """One live run through up's process set; the robot's tracking error summary."""
     import httpx
@@ -104,12 +105,16 @@ def live(
         },
         # the offline run keeps controlling while it settles; control would stop at its
         # 3 cm holding tolerance, so tighten that to keep the comparison fair
-        env={"control": {"SOCCER_GOAL_TOL_M": f"{goal_tol_m:g}"}},
+        env={
+            "control": {"SOCCER_GOAL_TOL_M": f"{goal_tol_m:g}"},
+            **({"radio": {"SOCCER_TICK_MS": f"{radio_tick_ms:g}"}} if radio_tick_ms else {}),
+        },
     )
     runner = up.Up(up.plan(opts), connect=ep, out=out or io.StringIO(), log_dir=Path(data))
     lock = threading.Lock()
     tel: list[tuple[float, float, float]] = []
-    phase: list[bool] = []  # True while tracking (the reference moves), False holding
+    phase: list[bool] = []
+    delays: list[float] = []  # True while tracking (the reference moves), False holding
     truth: list[tuple[float, float, float]] = []
     states: list[str] = []
     result: dict[str, Any] = {"controller": controller, "delay_ms": delay_ms, "mode": "live"}
@@ -121,6 +126,8 @@ def live(
         m = decode(Telemetry, s.payload.to_bytes())
         with lock:
             states.append(m.state)
+            if m.delay is not None and m.state == "tracking":
+                delays.append(m.delay)
             if m.state in ("tracking", "holding") and m.reference is not None and states_ok():
                 tel.append((m.t, m.reference.x, m.reference.y))
                 phase.append(m.state == "tracking")
@@ -178,6 +185,9 @@ def live(
             result["tracking_phase_max_error_m"] = float(err[moving].max())
             result["tracking_phase_rms_error_m"] = float(np.sqrt(np.mean(err[moving] ** 2)))
     result["period_s"] = period
+    with lock:
+        result["states"] = {k: states.count(k) for k in sorted(set(states))}
+        result["delay_mean_s"] = float(np.mean(delays)) if delays else None
     t0 = float(times[0]) if len(times) else 0.0
     result["series"] = {"t": [round(float(t) - t0, 4) for t in times],
                         "error_m": [round(float(e), 5) for e in err]}
@@ -226,6 +236,8 @@ def main(
     offline_too: bool = True,
     simbot_args: tuple[str, ...] = (),
     verbose: bool = False,
+    radio_tick_ms: float | None = None,
+    repeats: int = 1,
 ) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     ref: dict[float, dict[str, Any]] = {}
@@ -235,8 +247,19 @@ def main(
         except (RuntimeError, KeyError, ValueError, subprocess.TimeoutExpired) as exc:
             print(f"offline experiment unavailable: {exc}", file=sys.stderr)
     for d in delays_ms:
-        row = live(d, controller, timeout_s, simbot_args=simbot_args,
-                   out=sys.stderr if verbose else None)
+        runs = [
+            live(d, controller, timeout_s, simbot_args=simbot_args,
+                 out=sys.stderr if verbose else None, radio_tick_ms=radio_tick_ms)
+            for _ in range(max(1, repeats))
+        ]
+        row = dict(runs[0])
+        ok = [r for r in runs if r.get("max_error_m") is not None]
+        if len(runs) > 1 and ok:  # mean over repeated live runs, like the offline seeds
+            for k in ("max_error_m", "rms_error_m", "final_error_m"):
+                row[k] = float(np.mean([r[k] for r in ok]))
+            row["runs"] = len(ok)
+            row["reached"] = all(r.get("reached") for r in runs)
+            row.pop("series", None)
         off = ref.get(float(d))
         if off is not None:
             row["offline_max_error_m"] = off.get("max_error_m")

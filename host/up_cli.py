@@ -164,6 +164,10 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         json_path: Path | None = typer.Option(None, "--json"),
         offline: bool = typer.Option(True, "--offline/--no-offline", help="also run offline"),
         verbose: bool = typer.Option(False, "--verbose", help="show the services' logs"),
+        radio_tick_ms: float | None = typer.Option(
+            None, "--radio-tick-ms", min=1, max=100, help="radio tick (default radio's)"
+        ),
+        repeats: int = typer.Option(1, "--repeats", min=1, max=20, help="live runs per delay"),
     ) -> None:
         """The paper's scenario live through every process; tracking error vs offline."""
         from host import live_bench
@@ -176,7 +180,8 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         rows = live_bench.main(
             delays_ms=[float(d) for d in delays_ms.split(",") if d.strip()],
             controller=controller, timeout_s=timeout, offline_too=offline,
-            simbot_args=tuple(cam), verbose=verbose,
+            simbot_args=tuple(cam), verbose=verbose, radio_tick_ms=radio_tick_ms,
+            repeats=repeats,
         )
         typer.echo(live_bench.table(rows))
         if json_path:
