@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,32 +22,57 @@ class WebEnv:
     db: Path
 
 
-def _make(router_endpoint: str, db: Path, token: str | None, robots: int = 22) -> Iterator[WebEnv]:
+def _make(sessions: tuple[str, object, object], db: Path, token: str | None,
+          robots: int = 22) -> Iterator[WebEnv]:
     from fastapi.testclient import TestClient
 
-    from host import bus
     from web.app import AppConfig, create_app
     from web.service import WebSettings, ZenohBackend
 
-    settings = WebSettings(connect=[router_endpoint], db=db, robots=robots, history_s=30.0)
-    web_session = bus.open_session([router_endpoint])
-    peer = bus.open_session([router_endpoint])
-    backend = ZenohBackend(web_session, settings)
+    endpoint, web_session, peer = sessions
+    settings = WebSettings(connect=[endpoint], db=db, robots=robots, history_s=30.0)
+    backend = ZenohBackend(web_session, settings)  # type: ignore[arg-type]
     app = create_app(backend, AppConfig(api_token=token, history_s=settings.history_s))
     with TestClient(app) as client:
-        yield WebEnv(client, backend, peer, router_endpoint, db)
+        yield WebEnv(client, backend, peer, endpoint, db)
     backend.close()
+
+
+@pytest.fixture(scope="module")
+def web_router() -> Iterator[str]:
+    """One real Zenoh router per test module (each test still gets fresh sessions/state)."""
+    from host import router
+    from tests.conftest import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    stop, ready = threading.Event(), threading.Event()
+    t = threading.Thread(target=router.main, daemon=True,
+                         kwargs={"listen": [endpoint], "stop": stop, "ready": ready})
+    t.start()
+    assert ready.wait(10), "router did not start"
+    yield endpoint
+    stop.set()
+    t.join(10)
+
+
+@pytest.fixture(scope="module")
+def web_sessions(web_router: str) -> Iterator[tuple[str, object, object]]:
+    """(endpoint, the web's session, a peer session playing the other services)."""
+    from host import bus
+
+    web_session, peer = bus.open_session([web_router]), bus.open_session([web_router])
+    yield web_router, web_session, peer
     peer.close()
     web_session.close()
 
 
 @pytest.fixture
-def web(router_endpoint: str, tmp_path: Path) -> Iterator[WebEnv]:
-    """No API token (the loopback default)."""
-    yield from _make(router_endpoint, tmp_path / "goals.sqlite", None)
+def web(web_sessions: tuple[str, object, object], tmp_path: Path) -> Iterator[WebEnv]:
+    """No API token (the loopback default). Fresh backend, state and goal store per test."""
+    yield from _make(web_sessions, tmp_path / "goals.sqlite", None)
 
 
 @pytest.fixture
-def web_auth(router_endpoint: str, tmp_path: Path) -> Iterator[WebEnv]:
+def web_auth(web_sessions: tuple[str, object, object], tmp_path: Path) -> Iterator[WebEnv]:
     """SOCCER_API_TOKEN set: mutating endpoints need the bearer token."""
-    yield from _make(router_endpoint, tmp_path / "goals.sqlite", TOKEN)
+    yield from _make(web_sessions, tmp_path / "goals.sqlite", TOKEN)
