@@ -219,3 +219,21 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         if json_path is not None:
             json_path.write_text(json.dumps(res, indent=2))
             typer.echo(f"wrote {json_path}")
+
+    @bench.command("vision-live")
+    def bench_vision_live(
+        robots: int = typer.Option(22, help="simulated robots"),
+        seconds: float = typer.Option(10.0, help="measurement window"),
+        delay_ms: float = typer.Option(150.0, help="simulated sensor delay"),
+        noise_mm: float = typer.Option(2.0, help="simbot pose noise, mm"),
+        noise_deg: float = typer.Option(0.57, help="simbot heading noise, deg"),
+        fps: float = typer.Option(60.0, help="camera frame rate"),
+        json_path: Path | None = typer.Option(None, "--json", help="also write results here"),
+    ) -> None:
+        """End to end: simbot camera -> vision poses; added latency and accuracy vs truth."""
+        from vision.live import run_live
+
+        res = run_live(robots, seconds, delay_ms, noise_mm, noise_deg, fps)
+        typer.echo(json.dumps(res, indent=2))
+        if json_path is not None:
+            json_path.write_text(json.dumps(res, indent=2))

@@ -66,7 +66,7 @@ class ColorLut:
                 table = np.asarray(z["table"])
                 bits = int(z["bits"])
                 names = tuple(str(n) for n in z["names"])
-        except (OSError, ValueError, KeyError) as exc:
+        except Exception as exc:  # noqa: BLE001 - zip, pickle, key, value errors alike
             raise LutError(f"cannot read colour table {path}: {exc}") from None
         if names[: len(marker.CLASS_NAMES)] != marker.CLASS_NAMES:
             raise LutError(f"colour table {path}: classes {names} do not match the marker")

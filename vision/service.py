@@ -196,7 +196,7 @@ def main(
                     pub = pubs.get(msg.robot_id)
                     if pub is None:
                         pub = pubs[msg.robot_id] = bus.Publisher(
-                            session, keys.pose(msg.robot_id), express=True
+                            session, keys.pose(msg.robot_id)
                         )
                     pub.put(msg)
                     stats.poses += 1
