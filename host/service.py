@@ -13,6 +13,7 @@ arrivals by default. An e-stop wakes the loop at once and zeroes every robot.
 from __future__ import annotations
 
 import collections
+import gc
 import logging
 import math
 import os
@@ -67,6 +68,8 @@ class ControlSettings(ServiceSettings):
     goal_fetch_s: float = 1.0
     claim_check_s: float = 0.5
     telemetry: bool = True
+    cmd_express: bool = False
+    """Send each cmd at once instead of letting zenoh batch them (see docs/topics.md)."""
     instance: str = ""
     """Instance name; empty -> `<host>-<pid>`."""
 
@@ -276,7 +279,8 @@ class ControlService:
         self.goals.offer_fetched(fetch_goals(s, self.robot_ids, timeout_s=st.goal_fetch_s))
         self.cmd_pubs = [
             s.declare_publisher(
-                keys.cmd(r), encoding=bus.JSON, priority=zenoh.Priority.REAL_TIME, express=True
+                keys.cmd(r), encoding=bus.JSON, priority=zenoh.Priority.REAL_TIME,
+                express=st.cmd_express,
             )
             for r in self.robot_ids
         ]
@@ -419,6 +423,7 @@ def main(
     with zenoh.open(bus.make_config(settings.connect)) as session:
         svc = ControlService(session, settings)
         svc.declare()
+        gc.freeze()  # start-up objects out of the collector's way: shorter GC pauses in ticks
         log.info(
             "control %s ready: robots %s, period %.2f ms", svc.instance, svc.robot_ids,
             settings.period_ms,

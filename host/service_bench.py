@@ -13,7 +13,7 @@ counted as superseded. The split `wait` (pose published -> tick) / `tick -> cmd`
 from __future__ import annotations
 
 import json
-import math
+import os
 import subprocess
 import sys
 import threading
@@ -38,12 +38,21 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+NICE = 0  # niceness increment for the bench's own processes (set by run_bench)
+
+
+def _renice() -> None:
+    if NICE:
+        os.nice(NICE)
+
+
 def _spawn(args: list[str], log_path: Path) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
         [sys.executable, "-m", "host.cli", *args],
         stdout=open(log_path, "wb"),  # noqa: SIM115 - child owns it
         stderr=subprocess.STDOUT,
         cwd=REPO,
+        preexec_fn=_renice,
     )
 
 
@@ -62,7 +71,8 @@ def _pct(a: np.ndarray, q: float) -> float:
 
 
 def measure(
-    session: Any, endpoint: str, n: int, rate_hz: float, seconds: float, align: bool, tmp: Path
+    session: Any, endpoint: str, n: int, rate_hz: float, seconds: float, align: bool, tmp: Path,
+    cmd_express: bool = False,
 ) -> dict[str, Any]:
     """One run: a control process for robots 0..n-1; returns latency statistics (ms)."""
     from host.goals import GoalServer, GoalStore
@@ -74,6 +84,7 @@ def measure(
             "control", "--robots", f"0-{n - 1}", "--connect", endpoint,
             "--period-ms", f"{period * 1e3:.6f}", "--instance", instance,
             "--align" if align else "--no-align",
+            "--cmd-express" if cmd_express else "--no-cmd-express",
         ],
         tmp / f"control-{n}.log",
     )
@@ -146,6 +157,8 @@ def measure(
         "robots": n,
         "rate_hz": rate_hz,
         "align": align,
+        "cmd_express": cmd_express,
+        "load_avg_1min": os.getloadavg()[0],
         "poses_sent": len(sent),
         "poses_used": int(la.size),
         "superseded": len(sent) - int(la.size),
@@ -159,62 +172,71 @@ def measure(
 
 def tick_cost(n: int, ticks: int = 200) -> dict[str, float]:
     """In-process cost of one tick (loop step + encoding 2 messages per robot), ms."""
-    from host.control.loop import ControlLoop, LoopParams
     from host.service import ControlService, ControlSettings
 
     class _Pub:
         def put(self, _b: bytes) -> None:
             pass
 
-    svc = ControlService.__new__(ControlService)
-    st = ControlSettings(robots="0", align=False)
-    svc.settings, svc.instance = st, "cost"
-    svc.robot_ids = list(range(n))
-    svc.loop = ControlLoop(svc.robot_ids, LoopParams())
+    svc = ControlService(None, ControlSettings(robots=f"0-{n - 1}", align=False))
     svc.cmd_pubs = svc.tel_pubs = [_Pub()] * n  # type: ignore[list-item]
-    svc.seq = np.zeros(n, dtype=np.int64)
-    from host.service import EstopFlag, GoalInbox, PoseBoard
-
-    svc.board, svc.goals = PoseBoard(svc.robot_ids), GoalInbox()
-    svc.estop, svc.aligner = EstopFlag(threading.Event()), None
-    svc.ticks = 0
-    svc._last_arrival = np.full(n, -np.inf)
-    t0 = time.time()
     svc.board.pose[:] = np.c_[np.zeros(n), np.linspace(-0.5, 2.5, n), np.zeros(n)]
     for i in range(n):
         svc.loop.set_goal(i, (2.5, -0.5 + 3.0 * i / max(n, 1), 0.0), 0.05, None)
-    costs = []
-    for k in range(ticks):
-        svc.board.t_capture[:] = t0 + k / 60
-        a = time.perf_counter()
+    costs, cpu = [], []
+    for _ in range(ticks):
+        svc.board.t_capture[:] = time.time() - 0.15
+        a, b = time.perf_counter(), time.thread_time()
         svc.tick(time.monotonic())
         costs.append(time.perf_counter() - a)
-    c = np.asarray(costs[20:]) * 1e3
-    return {"robots": n, "p50_ms": _pct(c, 50), "p99_ms": _pct(c, 99)}
+        cpu.append(time.thread_time() - b)
+    c, u = np.asarray(costs[20:]) * 1e3, np.asarray(cpu[20:]) * 1e3
+    return {
+        "robots": n, "p50_ms": _pct(c, 50), "p99_ms": _pct(c, 99),
+        "cpu_p50_ms": _pct(u, 50), "cpu_p99_ms": _pct(u, 99),
+    }
 
 
 def run_bench(
     robots: int, rate_hz: float, seconds: float, sweep: list[int], align: bool,
-    json_path: Path | None,
+    json_path: Path | None, cmd_express: bool = False, nice: int = 0,
 ) -> dict[str, Any]:
+    """Run the latency runs and the tick-cost sweep; print and (optionally) write JSON.
+
+    nice < 0 raises the priority of the router, control and this process (needs the
+    privilege) — what a deployment would do for its control loop on a busy host.
+    """
     import tempfile
+
+    global NICE
+    NICE = nice
+    if nice:
+        try:
+            os.nice(nice)
+        except PermissionError:
+            print(f"cannot renice by {nice}: not permitted; running at normal priority")
+            NICE = 0
 
     period_ms = 1e3 / rate_hz
     tmp = Path(tempfile.mkdtemp(prefix="bench-loop-"))
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     router = _spawn(["router", "--listen", endpoint], tmp / "router.log")
-    results: dict[str, Any] = {"period_ms": period_ms, "runs": [], "tick_cost": []}
+    results: dict[str, Any] = {
+        "period_ms": period_ms, "nice": NICE, "runs": [], "tick_cost": [],
+        "cpus": os.cpu_count(),
+    }
     try:
         with bus.open_session([endpoint]) as session:
             if not bus.wait_alive(session, keys.alive("router", "0"), timeout_s=20):
                 raise RuntimeError("router did not start")
             counts = [robots] + [s for s in sweep if s != robots]
             for n in counts:
-                r = measure(session, endpoint, n, rate_hz, seconds, align, tmp)
+                r = measure(session, endpoint, n, rate_hz, seconds, align, tmp, cmd_express)
                 results["runs"].append(r)
                 lat = r["latency_ms"]
                 print(
-                    f"{n:3d} robots @ {rate_hz:g} Hz (align={align}): pose->cmd p50 "
+                    f"{n:3d} robots @ {rate_hz:g} Hz (align={align}, express={cmd_express}, "
+                    f"load {r['load_avg_1min']:.1f}): pose->cmd p50 "
                     f"{lat['p50']:.2f} ms  p99 {lat['p99']:.2f} ms  max {lat['max']:.2f} ms | "
                     f"wait p50 {r['wait_ms']['p50']:.2f} | tick->cmd p50 "
                     f"{r['tick_to_cmd_ms']['p50']:.2f} p99 {r['tick_to_cmd_ms']['p99']:.2f} | "
@@ -226,21 +248,30 @@ def run_bench(
     for n in (8, 16, 22, 32):
         c = tick_cost(n)
         results["tick_cost"].append(c)
-        print(f"in-process tick cost {n:3d} robots: p50 {c['p50_ms']:.2f} ms p99 "
-              f"{c['p99_ms']:.2f} ms", flush=True)
+        print(
+            f"in-process tick cost {n:3d} robots (loop + 2 msgs/robot encoded): wall p50 "
+            f"{c['p50_ms']:.2f} p99 {c['p99_ms']:.2f} ms, cpu p50 {c['cpu_p50_ms']:.2f} p99 "
+            f"{c['cpu_p99_ms']:.2f} ms",
+            flush=True,
+        )
     ok = [r["robots"] for r in results["runs"] if r["latency_ms"]["p99"] < period_ms]
     results["max_robots_p99_under_period"] = max(ok) if ok else 0
-    fit = [c["robots"] for c in results["tick_cost"] if c["p99_ms"] < period_ms]
-    results["tick_cost_robots_under_period"] = max(fit) if fit else 0
+    tc = results["tick_cost"]
+    n0, c0 = tc[0]["robots"], tc[0]["cpu_p50_ms"]
+    n1, c1 = tc[-1]["robots"], tc[-1]["cpu_p50_ms"]
+    slope = (c1 - c0) / (n1 - n0) if n1 > n0 else float("nan")
+    fixed = c0 - slope * n0
+    cap = int((period_ms - fixed) / slope) if slope > 0 else None
+    results["tick_cpu_ms_per_robot"] = slope
+    results["tick_cpu_ms_fixed"] = fixed
+    results["extrapolated_robots_per_period_cpu"] = cap
     print(
-        f"most robots measured with p99 < {period_ms:.2f} ms: "
-        f"{results['max_robots_p99_under_period']} (ids are 0..31, so 32 is the ceiling); "
-        f"in-process tick cost stays under one period up to "
-        f"{results['tick_cost_robots_under_period']} robots",
+        f"most robots measured with pose->cmd p99 < one period ({period_ms:.2f} ms): "
+        f"{results['max_robots_p99_under_period']} (robot ids are 0..31, so 32 is the ceiling "
+        f"of one instance); tick CPU {fixed:.2f} ms + {slope:.3f} ms/robot -> a period's CPU "
+        f"would hold about {cap} robots",
         flush=True,
     )
-    if math.isfinite(results["runs"][0]["latency_ms"]["p99"]) and json_path is not None:
+    if json_path is not None:
         json_path.write_text(json.dumps(results, indent=2))
-    elif json_path is not None:
-        json_path.write_text(json.dumps(results, indent=2, default=str))
     return results

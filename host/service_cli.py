@@ -26,6 +26,9 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             None, "--align/--no-align", help="phase-align ticks to pose arrivals"
         ),
         telemetry: bool | None = typer.Option(None, "--telemetry/--no-telemetry"),
+        cmd_express: bool | None = typer.Option(
+            None, "--cmd-express/--no-cmd-express", help="send each cmd at once (no batching)"
+        ),
         duration: float | None = typer.Option(None, "--duration", help="stop after N seconds"),
     ) -> None:
         """Run the per-robot control loops (poses/goals/e-stop in, cmd/telemetry out)."""
@@ -46,6 +49,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             instance=instance,
             align=align,
             telemetry=telemetry,
+            cmd_express=cmd_express,
         )
         try:
             parse_ids(settings.robots)
@@ -67,6 +71,10 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             "22,32", "--sweep", help="robot counts for the capacity sweep ('' to skip)"
         ),
         align: bool = typer.Option(True, "--align/--no-align"),
+        cmd_express: bool = typer.Option(False, "--cmd-express/--no-cmd-express"),
+        nice: int = typer.Option(
+            0, "--nice", help="niceness increment for router/control/bench (e.g. -10)"
+        ),
         json_path: Path | None = typer.Option(None, "--json", help="also write results here"),
     ) -> None:
         """Pose published -> cmd received latency across processes over a real router."""
@@ -78,5 +86,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             seconds=seconds,
             sweep=[int(s) for s in sweep.split(",") if s.strip()],
             align=align,
+            cmd_express=cmd_express,
+            nice=nice,
             json_path=json_path,
         )

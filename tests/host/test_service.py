@@ -119,6 +119,8 @@ def test_stale_pose_zeroes_within_two_periods_and_resumes(router_endpoint, sessi
             str(stale_ms),
         )
         wait_ready(session, p, "st")
+        session.put(keys.pose(3), b"{not json")  # bad input: counted, dropped, no crash
+        session.put(keys.goal(3), b'{"robot_id": 3, "x": 1e999, "y": 0, "theta": 0}')
         web.set(Goal(robot_id=3, x=2.5, y=0.0, theta=0.0, max_speed=0.3))
         assert wait_until(
             lambda: any(not c.stop and abs(c.v) > 0.01 for _, c in h.cmds_of(3)), 15
@@ -139,6 +141,8 @@ def test_stale_pose_zeroes_within_two_periods_and_resumes(router_endpoint, sessi
         assert wait_until(lambda: tel.state(3) == "tracking", 5)
         web.clear(3)  # a DELETE on the goal key
         assert wait_until(lambda: tel.state(3) == "idle", 5)
+        out = p.output()
+        assert "dropped pose" in out and "dropped goal" in out and p.alive()
     finally:
         h.close()
         tel.close()
@@ -185,3 +189,23 @@ def test_two_instances_estop_and_overlap_refused(router_endpoint, session, procs
         h.close()
         tel.close()
         web.undeclare()
+
+
+def test_settings_from_toml_env_and_cli(tmp_path, monkeypatch):
+    from host.config import load_settings
+    from host.service import ControlSettings
+
+    f = tmp_path / "c.toml"
+    f.write_text('[control]\nrobots = "4-6"\nperiod_ms = 10.0\nstale_ms = 300\n')
+    monkeypatch.setenv("SOCCER_STALE_MS", "200")
+    st = load_settings(ControlSettings, f, section="control", delay_ms=800.0)
+    assert st.robot_ids() == [4, 5, 6] and st.period_ms == 10.0
+    assert st.stale_ms == 200.0 and st.delay_ms == 800.0
+    lp = st.loop_params()
+    assert lp.supervisor.max_pose_age_s == pytest.approx(1.0) and lp.period_s == 0.01
+
+
+def test_cli_rejects_bad_robot_ids(procs, router_endpoint):
+    p = procs("control", "--robots", "30-40", "--connect", router_endpoint)
+    assert wait_until(lambda: not p.alive(), 30)
+    assert p.p.returncode == 2 and "robot ids must be 0..31" in p.output(), p.output()
