@@ -25,7 +25,7 @@ def _valid_packets(rng: np.random.Generator, n: int, key: bytes | None) -> list[
     for k in range(n):
         m = int(rng.integers(1, cap + 1))
         ids = rng.choice(32, m, replace=False)
-        w = rng.integers(-10000, 10001, (m, 2)) * codec.WHEEL_LSB
+        w = rng.integers(-2000, 2001, (m, 2)) / codec.WHEEL_SCALE
         es = tuple(codec.WheelEntry(int(i), float(a), float(b), bool(rng.random() < 0.1))
                    for i, (a, b) in zip(ids, w, strict=True))
         p = codec.CommandPacket(k & (0xFFFFFFFF if key else 0xFFFF), es)
@@ -41,7 +41,8 @@ def fuzz_decoder(n: int, seed: int = 0, key: bytes | None = None) -> dict[str, A
     """
     rng = np.random.default_rng(seed)
     base = _valid_packets(rng, 4096, key)
-    sent = {p.seq: p for p, _ in base}
+    # what a robot would apply had the original arrived intact
+    sent = {p.seq: codec.decode(data, key) for p, data in base}
     crashes = malformed = valid_sent = 0
     unsent: dict[str, int] = dict.fromkeys(CLASSES, 0)
     passed_crc: dict[str, int] = dict.fromkeys(CLASSES, 0)
@@ -175,7 +176,7 @@ def latency(robots: int, rate_hz: float, seconds: float) -> dict[str, Any]:
                 continue
             datagrams[0] += 1
             for e in pkt.entries:
-                k = (e.robot_id, round(e.omega_left / codec.WHEEL_LSB))
+                k = (e.robot_id, round(e.omega_left * codec.WHEEL_SCALE))
                 if k in published and k not in seen:
                     seen.add(k)
                     lat.append(t - published[k])
@@ -193,8 +194,8 @@ def latency(robots: int, rate_hz: float, seconds: float) -> dict[str, Any]:
             k = 0
             while time.monotonic() - t0 < seconds + warm:
                 for i, p in enumerate(pubs):
-                    counts = (k % 20000) + 1
-                    w = counts * codec.WHEEL_LSB
+                    counts = (k % 2000) + 1
+                    w = counts / codec.WHEEL_SCALE
                     t = time.time()
                     if time.monotonic() - t0 >= warm:
                         published[(i, counts)] = t

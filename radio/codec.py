@@ -7,20 +7,21 @@ Packets fit a 32-byte nRF24L01-class payload. All multi-byte integers are little
                 bits 5-7 reserved (0)
     bytes 2-3   seq, uint16 (low half of the 32-bit sequence number)
     [2 bytes    seq_hi, uint16, only with AUTH: the high half]
-    body        command: count x 5-byte entries; feedback: 12 bytes
+    body        command: count x 4-byte entries; feedback: 12 bytes
     [4 bytes    MAC: HMAC-SHA256(key, every byte before it) truncated, only with AUTH]
-    2 bytes     CRC-16/IBM-3740 of every byte before it
+    4 bytes     CRC-32/ISO-HDLC of every byte before it
 
-Wheel speeds are int16 in units of 0.01 rad/s (range +-327.67 rad/s), saturated on encode.
+Commanded wheel speeds are 12-bit two's complement in units of 0.05 rad/s (range
++-102.35 rad/s), saturated on encode; measured ones (feedback) int16 in 0.01 rad/s.
 Nothing here raises on bad input from the wire: `decode` returns a `Malformed` with a reason.
 """
 
 from __future__ import annotations
 
-import binascii
 import hashlib
 import hmac
 import struct
+import zlib
 from dataclasses import dataclass
 from typing import Final
 
@@ -32,8 +33,8 @@ MAX_PACKET: Final = 32
 HEADER_LEN: Final = 4
 SEQ_HI_LEN: Final = 2
 MAC_LEN: Final = 4
-CRC_LEN: Final = 2
-ENTRY_LEN: Final = 5
+CRC_LEN: Final = 4
+ENTRY_LEN: Final = 4
 FEEDBACK_BODY_LEN: Final = 12
 
 FLAG_COUNT_MASK: Final = 0x07
@@ -51,21 +52,28 @@ STATUS_ESTOP: Final = 0x02  # feedback: e-stop active
 STATUS_STOP: Final = 0x04  # feedback: last applied command had STOP
 STATUS_LOW_BATTERY: Final = 0x08
 
-WHEEL_LSB: Final = 0.01
-"""rad/s per count of a wheel-speed field."""
-WHEEL_MAX: Final = 32767 * WHEEL_LSB
+WHEEL_LSB: Final = 0.05
+"""rad/s per count of a commanded wheel-speed field (12-bit, two's complement)."""
+WHEEL_COUNTS: Final = 2047
+WHEEL_SCALE: Final = 20.0  # counts per rad/s (decode divides, for exact decimals)
+WHEEL_MAX: Final = WHEEL_COUNTS * WHEEL_LSB  # 102.35 rad/s
+FB_WHEEL_LSB: Final = 0.01
+"""rad/s per count of a measured wheel-speed field in feedback (int16)."""
+FB_WHEEL_MAX: Final = 32767 * FB_WHEEL_LSB
+FB_WHEEL_SCALE: Final = 100.0
 
 MAX_ENTRIES_PLAIN: Final = (MAX_PACKET - HEADER_LEN - CRC_LEN) // ENTRY_LEN  # 5
 MAX_ENTRIES_AUTH: Final = (MAX_PACKET - HEADER_LEN - SEQ_HI_LEN - MAC_LEN - CRC_LEN) // ENTRY_LEN
 
 
-def crc16(data: bytes | bytearray | memoryview) -> int:
-    """CRC-16/IBM-3740 (poly 0x1021, init 0xFFFF, no reflection, xorout 0; check 0x29B1).
+def crc32(data: bytes | bytearray | memoryview) -> int:
+    """CRC-32/ISO-HDLC (poly 0x04C11DB7 reflected, init and xorout 0xFFFFFFFF; check
+    0xCBF43926), the zlib/Ethernet CRC.
 
-    binascii's C implementation of the 0x1021 polynomial with init 0xFFFF; equality with the
-    `crc` package's catalogue entry `Crc16.IBM_3740` is checked by the tests.
+    zlib's C implementation; equality with the `crc` package's catalogue entry
+    `Crc32.CRC32` is checked by the tests.
     """
-    return binascii.crc_hqx(data, 0xFFFF)
+    return zlib.crc32(data)
 
 
 def mac4(key: bytes, data: bytes | bytearray | memoryview) -> bytes:
@@ -111,14 +119,22 @@ class Malformed:
 Packet = CommandPacket | FeedbackPacket
 
 
-def wheel_to_counts(omega: float) -> int:
-    """rad/s -> int16 counts of 0.01 rad/s, rounded and saturated (NaN -> 0)."""
+def _counts(omega: float, lsb: float, top: int) -> int:
     if omega != omega:  # NaN
         return 0
-    if abs(omega) >= WHEEL_MAX:
-        return 32767 if omega > 0 else -32767
-    c = round(omega / WHEEL_LSB)
-    return max(-32767, min(32767, c))
+    if abs(omega) >= top * lsb:
+        return top if omega > 0 else -top
+    return max(-top, min(top, round(omega / lsb)))
+
+
+def wheel_to_counts(omega: float) -> int:
+    """Commanded rad/s -> 12-bit counts of 0.05 rad/s, rounded, saturated (NaN -> 0)."""
+    return _counts(omega, WHEEL_LSB, WHEEL_COUNTS)
+
+
+def fb_wheel_to_counts(omega: float) -> int:
+    """Measured rad/s -> int16 counts of 0.01 rad/s, rounded, saturated (NaN -> 0)."""
+    return _counts(omega, FB_WHEEL_LSB, 32767)
 
 
 def _frame(ptype: int, flags: int, seq: int, body: bytes, key: bytes | None) -> bytes:
@@ -130,7 +146,7 @@ def _frame(ptype: int, flags: int, seq: int, body: bytes, key: bytes | None) -> 
         data += mac4(key, data)
     else:
         data = struct.pack("<BBH", (VERSION << 4) | ptype, flags, seq & 0xFFFF) + body
-    return data + struct.pack("<H", crc16(data))
+    return data + struct.pack("<I", crc32(data))
 
 
 def encode_command(pkt: CommandPacket, key: bytes | None = None) -> bytes:
@@ -143,8 +159,9 @@ def encode_command(pkt: CommandPacket, key: bytes | None = None) -> bytes:
         if not 0 <= e.robot_id <= ID_MASK:
             raise ValueError(f"robot id {e.robot_id} outside 0..31")
         b0 = e.robot_id | (ENTRY_STOP if e.stop else 0) | (ENTRY_ESTOP if e.estop else 0)
-        body += struct.pack("<Bhh", b0, wheel_to_counts(e.omega_left),
-                            wheel_to_counts(e.omega_right))
+        wl = wheel_to_counts(e.omega_left) & 0xFFF
+        wr = wheel_to_counts(e.omega_right) & 0xFFF
+        body += struct.pack("<BHB", b0, wl | (wr & 0xF) << 12, wr >> 4)
     flags = len(pkt.entries) | (FLAG_ESTOP_ALL if pkt.estop_all else 0)
     return _frame(TYPE_COMMAND, flags, pkt.seq, bytes(body), key)
 
@@ -158,8 +175,8 @@ def encode_feedback(pkt: FeedbackPacket, key: bytes | None = None) -> bytes:
         pkt.robot_id,
         pkt.status & 0xFF,
         pkt.last_seq & 0xFFFF,
-        wheel_to_counts(pkt.omega_left),
-        wheel_to_counts(pkt.omega_right),
+        fb_wheel_to_counts(pkt.omega_left),
+        fb_wheel_to_counts(pkt.omega_right),
         mv,
         pkt.rx_bad & 0xFFFF,
     )
@@ -180,8 +197,8 @@ def decode(data: bytes | bytearray | memoryview, key: bytes | None = None) -> Pa
     n = len(raw)
     if n < HEADER_LEN + CRC_LEN or n > MAX_PACKET:
         return Malformed("length")
-    (crc_rx,) = struct.unpack_from("<H", raw, n - CRC_LEN)
-    if crc16(memoryview(raw)[: n - CRC_LEN]) != crc_rx:
+    (crc_rx,) = struct.unpack_from("<I", raw, n - CRC_LEN)
+    if crc32(memoryview(raw)[: n - CRC_LEN]) != crc_rx:
         return Malformed("crc")
     b0, flags, seq = struct.unpack_from("<BBH", raw, 0)
     if b0 >> 4 != VERSION:
@@ -221,17 +238,19 @@ def _decode_command(flags: int, seq: int, body: bytes, auth: bool) -> CommandPac
     entries = []
     seen = 0
     for i in range(count):
-        b0, cl, cr = struct.unpack_from("<Bhh", body, i * ENTRY_LEN)
+        b0, lo, hi = struct.unpack_from("<BHB", body, i * ENTRY_LEN)
         if b0 & ENTRY_RESERVED:
             return Malformed("reserved")
-        if cl == -32768 or cr == -32768:
+        word = lo | hi << 16
+        cl, cr = _s12(word & 0xFFF), _s12(word >> 12)
+        if cl == -2048 or cr == -2048:
             return Malformed("range")
         rid = b0 & ID_MASK
         if seen & (1 << rid):
             return Malformed("duplicate-id")
         seen |= 1 << rid
         entries.append(
-            WheelEntry(rid, cl * WHEEL_LSB, cr * WHEEL_LSB, bool(b0 & ENTRY_STOP),
+            WheelEntry(rid, cl / WHEEL_SCALE, cr / WHEEL_SCALE, bool(b0 & ENTRY_STOP),
                        bool(b0 & ENTRY_ESTOP))
         )
     return CommandPacket(seq, tuple(entries), bool(flags & FLAG_ESTOP_ALL))
@@ -247,7 +266,12 @@ def _decode_feedback(flags: int, seq: int, body: bytes) -> FeedbackPacket | Malf
         return Malformed("range")
     if cl == -32768 or cr == -32768:
         return Malformed("range")
-    return FeedbackPacket(seq, rid, status, last, cl * WHEEL_LSB, cr * WHEEL_LSB, mv / 1000.0, bad)
+    return FeedbackPacket(seq, rid, status, last, cl / FB_WHEEL_SCALE, cr / FB_WHEEL_SCALE,
+                          mv / 1000.0, bad)
+
+
+def _s12(v: int) -> int:
+    return v - 0x1000 if v & 0x800 else v
 
 
 def pack_commands(
@@ -269,5 +293,10 @@ def pack_commands(
 
 
 def quantise(omega: float) -> float:
-    """The wheel speed a receiver will see for `omega` (rad/s)."""
-    return wheel_to_counts(omega) * WHEEL_LSB
+    """The commanded wheel speed a robot will see for `omega` (rad/s)."""
+    return wheel_to_counts(omega) / WHEEL_SCALE
+
+
+def quantise_feedback(omega: float) -> float:
+    """The measured wheel speed the host will see for `omega` (rad/s)."""
+    return fb_wheel_to_counts(omega) / FB_WHEEL_SCALE

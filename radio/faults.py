@@ -2,7 +2,7 @@
 
 `FaultInjector` is pure (seeded rng, time passed in): `apply(packet, now)` returns the
 (release_time, bytes) pairs to deliver. `FaultyTransport` wraps any `Transport` with it.
-Corruption flips 1..`max_bit_flips` distinct bits (default 3), so a correct CRC-16 catches
+Corruption flips 1..`max_bit_flips` distinct bits (default 3), so a correct CRC catches
 every corrupted packet and counts can be compared exactly.
 """
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
-from crc import Calculator, Crc16
+from crc import Calculator, Crc32
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -47,7 +47,7 @@ def test_command_round_trip_auth(es: tuple[codec.WheelEntry, ...], seq: int) -> 
 @given(st.floats(allow_nan=True, allow_infinity=True))
 def test_wheel_quantisation_saturates(w: float) -> None:
     c = codec.wheel_to_counts(w)
-    assert -32767 <= c <= 32767
+    assert -codec.WHEEL_COUNTS <= c <= codec.WHEEL_COUNTS
     if abs(w) <= codec.WHEEL_MAX:
         assert abs(c * codec.WHEEL_LSB - w) <= codec.WHEEL_LSB / 2 + 1e-9
 
@@ -57,20 +57,21 @@ def test_wheel_quantisation_saturates(w: float) -> None:
     speeds, speeds, st.floats(0, 65.535), st.integers(0, 0xFFFF),
 )
 def test_feedback_round_trip(seq, rid, status, last, wl, wr, volts, bad) -> None:  # noqa: ANN001
-    pkt = codec.FeedbackPacket(seq, rid, status, last, codec.quantise(wl), codec.quantise(wr),
+    pkt = codec.FeedbackPacket(seq, rid, status, last, codec.quantise_feedback(wl),
+                               codec.quantise_feedback(wr),
                                round(volts * 1000) / 1000, bad)
     got = codec.decode(codec.encode_feedback(pkt))
     assert got == pkt
 
 
 def test_too_many_entries_rejected_on_encode() -> None:
-    es = tuple(codec.WheelEntry(i, 0, 0) for i in range(6))
+    es = tuple(codec.WheelEntry(i, 0, 0) for i in range(7))
     try:
         codec.encode_command(codec.CommandPacket(0, es))
     except ValueError as exc:
-        assert "at most 5" in str(exc)
+        assert "at most 6" in str(exc)
     else:
-        raise AssertionError("six entries must not encode")
+        raise AssertionError("seven entries must not encode")
 
 
 def _all_bit_errors(data: bytes, k: int) -> int:
@@ -86,24 +87,24 @@ def _all_bit_errors(data: bytes, k: int) -> int:
 
 
 def test_every_1_and_2_bit_error_detected_exhaustively() -> None:
-    es = tuple(codec.WheelEntry(i, 12.3 * i, -4.5 * i) for i in range(5))
-    data = codec.encode_command(codec.CommandPacket(0xBEEF, es))  # 31 bytes, 248 bits
-    assert _all_bit_errors(data, 1) == 248
-    assert _all_bit_errors(data, 2) == 248 * 247 // 2
+    es = tuple(codec.WheelEntry(i, 12.3 * i, -4.5 * i) for i in range(6))
+    data = codec.encode_command(codec.CommandPacket(0xBEEF, es))  # 32 bytes, 256 bits
+    assert _all_bit_errors(data, 1) == 256
+    assert _all_bit_errors(data, 2) == 256 * 255 // 2
 
 
 def test_every_3_bit_error_detected_crc_exhaustive() -> None:
     """All C(256,3) = 2,763,520 three-bit patterns over a full 32-byte frame leave a nonzero
-    CRC-16/IBM-3740 syndrome. CRC is linear, so the syndrome of an error pattern does not
+    CRC-32/ISO-HDLC syndrome. CRC is linear, so the syndrome of an error pattern does not
     depend on the data: XOR of the per-bit syndromes must be nonzero for every triple."""
     n = 32 * 8
     zero = bytes(32)
-    base = codec.crc16(zero[:30]) ^ int.from_bytes(zero[30:], "little")
+    base = codec.crc32(zero[:28]) ^ int.from_bytes(zero[28:], "little")
     synd = np.zeros(n, np.int64)
     for b in range(n):
         buf = bytearray(zero)
         buf[b // 8] ^= 1 << (b % 8)
-        synd[b] = codec.crc16(bytes(buf[:30])) ^ int.from_bytes(buf[30:], "little") ^ base
+        synd[b] = codec.crc32(bytes(buf[:28])) ^ int.from_bytes(buf[28:], "little") ^ base
     assert (synd != 0).all()
     pair = synd[:, None] ^ synd[None, :]
     iu = np.triu_indices(n, 1)
@@ -151,11 +152,11 @@ def test_fuzz_bounded_sample_never_applies_unsent() -> None:
 
 
 def test_crc_matches_crc_package_on_random_data() -> None:
-    calc = Calculator(Crc16.IBM_3740)
+    calc = Calculator(Crc32.CRC32)
     rng = np.random.default_rng(0)
     for _ in range(200):
         d = rng.integers(0, 256, int(rng.integers(0, 40)), dtype=np.uint8).tobytes()
-        assert codec.crc16(d) == calc.checksum(d)
+        assert codec.crc32(d) == calc.checksum(d)
 
 
 @given(st.integers(0, 0xFFFF), st.integers(1, 0x7FFF))
@@ -188,8 +189,8 @@ def test_auth_wrong_mac_and_replay_rejected_then_next_accepted() -> None:
     forged = cmd(1001, 50.0, key=b"attacker")
     assert not fw.on_decoded(codec.decode(forged, KEY), 0.01)
     tampered = bytearray(cmd(1001, 50.0))
-    tampered[6] ^= 0x01  # change the wheel speed and fix up the CRC: the MAC still fails
-    tampered[-2:] = codec.crc16(bytes(tampered[:-2])).to_bytes(2, "little")
+    tampered[7] ^= 0x01  # change the wheel speed and fix up the CRC: the MAC still fails
+    tampered[-4:] = codec.crc32(bytes(tampered[:-4])).to_bytes(4, "little")
     assert codec.decode(bytes(tampered), KEY) == codec.Malformed("mac")
     assert not fw.on_decoded(codec.decode(bytes(tampered), KEY), 0.01)
     replay = cmd(1000, 5.0)

@@ -18,12 +18,12 @@ def mk(rid: int, seq: int, wl: float, wr: float, stop: bool = False) -> Cmd:
                t_issue=1.0, t_capture=None, stop=stop)
 
 
-def test_22_robots_fit_in_5_packets_and_all_apply() -> None:
+def test_22_robots_fit_in_4_packets_and_all_apply() -> None:
     ids = list(range(22))
     core, bank = RadioCore(ids), FirmwareBank(ids)
     latest = {i: (mk(i, 100 + i, i, -i), 0.0) for i in ids}
     pkts = core.tick(0.0, latest)
-    assert len(pkts) == math.ceil(22 / codec.MAX_ENTRIES_PLAIN) == 5
+    assert len(pkts) == math.ceil(22 / codec.MAX_ENTRIES_PLAIN) == 4
     assert all(len(p) <= 32 for p in pkts)
     for p in pkts:
         bank.on_packet(p, 0.0)

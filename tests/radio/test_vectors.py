@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 
 import pytest
-from crc import Calculator, Crc16
+from crc import Calculator, Crc32
 
 from radio import codec
 from radio.framing import StreamDecoder, frame
@@ -15,15 +15,16 @@ KEY = bytes.fromhex("000102030405060708090a0b0c0d0e0f")
 
 PACKETS = {
     "cmd1": (codec.CommandPacket(1, (codec.WheelEntry(0, 10.0, -10.0),)), None),
-    "cmd5": (
+    "cmd6": (
         codec.CommandPacket(
             0xFFFF,
             (
                 codec.WheelEntry(3, 1.5, 2.25),
                 codec.WheelEntry(7, 0.0, 0.0, stop=True),
                 codec.WheelEntry(31, -100.0, 100.0),
-                codec.WheelEntry(12, 327.67, -327.67),
+                codec.WheelEntry(12, 102.35, -102.35),
                 codec.WheelEntry(5, 0.0, 0.0, estop=True),
+                codec.WheelEntry(9, -0.05, 0.05),
             ),
         ),
         None,
@@ -58,9 +59,9 @@ def test_vector(name: str) -> None:
     assert StreamDecoder().feed(want_frame) == [want]
 
 
-def test_crc_is_the_catalogue_ibm_3740() -> None:
-    calc = Calculator(Crc16.IBM_3740)
-    assert codec.crc16(b"123456789") == calc.checksum(b"123456789") == 0x29B1
+def test_crc_is_the_catalogue_crc32_iso_hdlc() -> None:
+    calc = Calculator(Crc32.CRC32)
+    assert codec.crc32(b"123456789") == calc.checksum(b"123456789") == 0xCBF43926
     for name in PACKETS:
         p, _ = doc_vectors()[name]
-        assert int.from_bytes(p[-2:], "little") == calc.checksum(p[:-2])
+        assert int.from_bytes(p[-4:], "little") == calc.checksum(p[:-4])
