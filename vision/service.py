@@ -139,20 +139,32 @@ def main(
     ready: threading.Event | None = None,
     duration_s: float | None = None,
 ) -> ServiceStats:
+    try:
+        factory = DetectorFactory(settings)
+    except (CalibrationError, LutError) as exc:
+        raise ConfigError(str(exc)) from None
+    stop = stop or threading.Event()
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    try:
+        return _run(settings, factory, stop, ready, duration_s)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _run(
+    settings: VisionSettings, factory: DetectorFactory, stop: threading.Event,
+    ready: threading.Event | None, duration_s: float | None,
+) -> ServiceStats:
     import zenoh
 
     from host import bus
     from host.bus import keys
     from vision.sources import SourceError, open_source
 
-    try:
-        factory = DetectorFactory(settings)
-    except (CalibrationError, LutError) as exc:
-        raise ConfigError(str(exc)) from None
-    stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
     stats = ServiceStats()
     cam = settings.camera
     with zenoh.open(bus.make_config(settings.connect)) as session:

@@ -71,6 +71,16 @@ def _put_frame(session, img, camera: int, frame: int, t_capture: float) -> None:
     session.put(keys.frame(camera), payload, attachment=att)
 
 
+def _put_until(pred, put, timeout_s: float = 15.0) -> bool:
+    """Publish until `pred` holds (the service's subscription may still be propagating)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        put()
+        if wait_until(pred, 0.5):
+            return True
+    return bool(pred())
+
+
 def test_frames_to_poses_end_to_end_with_bad_frames_in_between(
     router_endpoint: str, session, caplog
 ) -> None:
@@ -92,14 +102,14 @@ def test_frames_to_poses_end_to_end_with_bad_frames_in_between(
             session.put(keys.frame(cam), b"\x00" * 100, attachment=att)
         sc = make_scene(rng, edge_robots=0)
         truth[f] = sc
-        t_cap = time.time()
-        _put_frame(session, rend.render(sc.poses, sc.ids, sc.ball, rng), cam, f, t_cap)
-        assert wait_until(lambda f=f: f in col.frames(), 10), f"no poses for frame {f}"
-    assert wait_until(lambda: len(col.poses) >= 12 * 22, 10)
+        img = rend.render(sc.poses, sc.ids, sc.ball, rng)
+        assert _put_until(lambda f=f: f in col.frames(),
+                          lambda f=f, img=img: _put_frame(session, img, cam, f, time.time())), f
+    assert wait_until(lambda: len({(p.frame, p.robot_id) for p, _ in col.poses}) >= 12 * 22, 10)
     stop.set()
     thread.join(20)
     stats = result["stats"]
-    assert stats.frames == 12 and stats.bad_frames == 3  # type: ignore[attr-defined]
+    assert stats.frames >= 12 and stats.bad_frames == 3  # type: ignore[attr-defined]
     assert "dropped a malformed frame" in caplog.text
     lat = []
     for p, _t_rx in col.poses:
@@ -111,7 +121,7 @@ def test_frames_to_poses_end_to_end_with_bad_frames_in_between(
         lat.append(p.t_sent - p.t_capture)
     per_frame = {f: {p.robot_id for p, _ in col.poses if p.frame == f} for f in truth}
     assert all(per_frame[f] == set(truth[f].ids.tolist()) for f in truth)
-    assert len(col.balls) == 12 and all(b.camera == cam for b in col.balls)
+    assert {b.frame for b in col.balls} == set(truth) and all(b.camera == cam for b in col.balls)
     print(f"vision added latency t_sent - t_capture: p50 {np.percentile(lat, 50) * 1e3:.1f} ms, "
           f"p99 {np.percentile(lat, 99) * 1e3:.1f} ms")
 
@@ -127,14 +137,15 @@ def test_wrong_size_frames_are_logged_and_skipped(router_endpoint: str, session,
     col = Collector(session)
     rng = np.random.default_rng(1)
     small = Renderer(CameraModel.virtual(640, 480)).render([[0, 0, 0]], [1], None, rng)
-    _put_frame(session, small, 0, 0, time.time())
-    assert wait_until(lambda: "640x480 but the calibration is for 1280x1024" in caplog.text, 10)
+    assert _put_until(lambda: "640x480 but the calibration is for 1280x1024" in caplog.text,
+                      lambda: _put_frame(session, small, 0, 0, time.time()))
     big = Renderer(CameraModel.virtual(W, H)).render([[0, 0, 0]], [1], None, rng)
-    _put_frame(session, big, 0, 1, time.time())
-    assert wait_until(lambda: 1 in col.frames(), 10)
+    assert _put_until(lambda: 1 in col.frames(),
+                      lambda: _put_frame(session, big, 0, 1, time.time()))
     stop.set()
     thread.join(20)
-    assert result["stats"].bad_frames == 1  # type: ignore[attr-defined]
+    assert result["stats"].bad_frames >= 1  # type: ignore[attr-defined]
+    assert all(p.frame == 1 for p, _ in col.poses)  # nothing from the wrong-size frame
 
 
 @pytest.mark.parametrize(
@@ -180,12 +191,22 @@ def test_dir_source_replays_images_and_skips_unreadable_ones(
                     rend.render([[0.1 * i, 0.0, 0.0], [1.0, 1.0, 1.0]], [i, 20], None, rng))
     (tmp_path / "f1b.png").write_bytes(b"not an image")
     col = Collector(session)
-    stop, thread, result = _start(
-        VisionSettings(connect=[router_endpoint], source=f"dir:{tmp_path}", camera=1)
+    stop, thread, result = _start(  # looped and paced: late subscriptions still see all ids
+        VisionSettings(connect=[router_endpoint], source=f"dir:{tmp_path}", camera=1,
+                       loop=True, fps=20.0)
     )
-    thread.join(30)
+    assert wait_until(lambda: {p.robot_id for p, _ in col.poses} == {0, 1, 2, 20}, 20)
+    stop.set()
+    thread.join(20)
     assert not thread.is_alive()
-    assert wait_until(lambda: len(col.poses) >= 6, 10)
     assert "skipped unreadable image" in caplog.text
-    assert result["stats"].frames == 3 and result["stats"].bad_frames == 1  # type: ignore
+    assert result["stats"].frames >= 3 and result["stats"].bad_frames >= 1  # type: ignore
     assert {p.robot_id for p, _ in col.poses} == {0, 1, 2, 20}
+
+
+def test_dir_source_ends_by_itself(router_endpoint: str, tmp_path: Path) -> None:
+    rend = Renderer(CameraModel.virtual(640, 480), RenderParams())
+    cv2.imwrite(str(tmp_path / "a.png"), rend.render([], [], None, np.random.default_rng(0)))
+    stats = main(VisionSettings(connect=[router_endpoint], source=f"dir:{tmp_path}"),
+                 duration_s=30)
+    assert stats.frames == 1 and stats.poses == 0
