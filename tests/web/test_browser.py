@@ -1,17 +1,16 @@
 """A real browser (Debian's chromium via Playwright) against a running system.
 
-By default the test starts its own system: a Zenoh router, `soccer-host web` as a
-real process and `FakeWorld` (tests/web/fakeworld.py: robots that drive to their goals
-and stop on e-stop, publishing real Telemetry over Zenoh). To run it against the full
-system instead (e.g. `soccer-host up` with simbot), point it there:
+Three ways to get the system under test (SOCCER_E2E=up|fake|url):
 
-    SOCCER_E2E_URL=http://127.0.0.1:8000 SOCCER_E2E_CONNECT=tcp/127.0.0.1:7447 \\
-        [SOCCER_E2E_ROBOTS=0,1,2] [SOCCER_API_TOKEN=...] pytest tests/web/test_browser.py
+- `up` (the default when every service exists): the test starts the whole system,
+  `soccer-host up --robots 3` (router, simbot, radio, vision, control, web) on free ports.
+- `fake`: a Zenoh router, `soccer-host web` as a real process and `FakeWorld`
+  (tests/web/fakeworld.py: robots that drive to their goals and stop on e-stop,
+  publishing real Telemetry over Zenoh), for testing the web service on its own.
+- `url`: a system that is already running, e.g.
 
-Or let the test start the whole system itself (`soccer-host up --robots 3`: router,
-simbot, radio, vision, control, web on free ports):
-
-    SOCCER_E2E=up pytest tests/web/test_browser.py
+      SOCCER_E2E_URL=http://127.0.0.1:8000 SOCCER_E2E_CONNECT=tcp/127.0.0.1:7447 \\
+          [SOCCER_E2E_ROBOTS=0,1,2] [SOCCER_API_TOKEN=...] pytest tests/web/test_browser.py
 
 It saves a screenshot to docs/dashboard.png.
 """
@@ -44,6 +43,19 @@ pytestmark = pytest.mark.skipif(not CHROMIUM.exists(),
                                 reason="/usr/bin/chromium is absent (apt-get install chromium)")
 
 
+def _mode() -> str:
+    """'url' (a system already running), 'up' (start the full system) or 'fake'."""
+    if os.environ.get("SOCCER_E2E"):
+        return os.environ["SOCCER_E2E"]
+    if os.environ.get("SOCCER_E2E_URL"):
+        return "url"
+    import importlib.util
+
+    full = all(importlib.util.find_spec(m) for m in ("host.up", "simbot.service", "radio.service",
+                                                      "vision.service", "host.service"))
+    return "up" if full else "fake"
+
+
 @dataclass
 class System:
     url: str
@@ -57,7 +69,7 @@ class System:
 def system(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[System]:
     token = os.environ.get("SOCCER_API_TOKEN", "")
     headers = {"Authorization": f"Bearer {token}"} if token else {}
-    if os.environ.get("SOCCER_E2E") == "up":  # the whole system with simbot, started here
+    if _mode() == "up":  # the whole system with simbot, started here
         endpoint, port = f"tcp/127.0.0.1:{free_port()}", free_port()
         up = request.getfixturevalue("procs")(
             "up", "--robots", "3", "--port", str(port), "--listen", endpoint,
@@ -77,7 +89,7 @@ def system(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[System]:
         yield System(url, s, (0, 1, 2), headers, True)
         s.close()
         return
-    if os.environ.get("SOCCER_E2E_URL"):
+    if _mode() == "url":
         ids = tuple(bus.parse_ids(os.environ.get("SOCCER_E2E_ROBOTS", "0,1,2")))
         s = bus.open_session([os.environ.get("SOCCER_E2E_CONNECT", bus.DEFAULT_ENDPOINT)])
         yield System(os.environ["SOCCER_E2E_URL"].rstrip("/"), s, ids, headers, True)
@@ -146,14 +158,15 @@ def test_dashboard_end_to_end(system: System) -> None:
             f"window.dash.fieldToClient(...window.dash.robots.get({a}).measured)")
         page.mouse.click(ax, ay)
         page.wait_for_function(f"window.dash.selected === {a}", timeout=10_000)
-        gx, gy = page.evaluate("window.dash.fieldToClient(2.0, 1.5)")
+        # (a point well away from the other robots' paths: a click near a robot selects it)
+        gx, gy = page.evaluate("window.dash.fieldToClient(2.0, 0.5)")
         page.mouse.click(gx, gy)
 
         def goal_a() -> dict | None:
             return _robot(system, a)["goal"]
 
         assert wait_until(lambda: goal_a() is not None and abs(goal_a()["x"] - 2.0) < 0.02, 15)
-        assert abs(goal_a()["y"] - 1.5) < 0.02
+        assert abs(goal_a()["y"] - 0.5) < 0.02
         assert wait_until(lambda: any(g.robot_id == a and abs(g.x - 2.0) < 0.02 for g in goals),
                           15)  # seen on Zenoh
 
