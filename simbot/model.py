@@ -64,13 +64,14 @@ def wheel_response(
     """Deterministic wheel speeds (rad/s) after dt under command `cmd` (clip, lag, accel).
 
     dt may be an array broadcasting against `wheels` (one duration per element)."""
-    target = np.clip(np.nan_to_num(cmd, nan=0.0), -params.max_wheel_speed, params.max_wheel_speed)
+    m = params.max_wheel_speed
+    target = np.minimum(np.maximum(np.where(cmd == cmd, cmd, 0.0), -m), m)  # NaN -> 0
     if params.motor_tau > 0.0:
-        lagged = target + (wheels - target) * np.exp(-dt / params.motor_tau)
+        step = (target - wheels) * (1.0 - np.exp(-np.asarray(dt) / params.motor_tau))
     else:
-        lagged = target
-    max_dw = params.max_accel / params.wheel_radius * dt
-    return wheels + np.clip(lagged - wheels, -max_dw, max_dw)
+        step = target - wheels
+    max_dw = (params.max_accel / params.wheel_radius) * np.asarray(dt)
+    return wheels + np.minimum(np.maximum(step, -max_dw), max_dw)
 
 
 def plant_step(

@@ -50,8 +50,8 @@ class ControlParams:
     # pfc-delay
     pfc_method: str = "centroid"  # defuzzification: "mom" | "centroid" | "weighted"
     pfc_feedforward: bool = True
-    pfc_lateral_gain: float = 12.0  # rad/m: E_theta += atan(k * lateral error)
-    pfc_gain_theta: float = 2.5  # input scaling of E_theta before fuzzification
+    pfc_lateral_gain: float = 6.0  # rad/m: E_theta += atan(k * lateral error)
+    pfc_gain_theta: float = 4.0  # input scaling of E_theta before fuzzification
     pfc_gain_d: float = 1.0  # input scaling of E_d before fuzzification
     pfc_delay_aware: bool = True  # False: literal eq. (9)-(10) prediction instead
     # kanayama: v = v_r cos e_th + kx e_x; omega = omega_r + v_r (ky e_y + kth sin e_th)
@@ -60,11 +60,11 @@ class ControlParams:
     kanayama_kth: float = 12.0  # 1/m
     # pid (measured pose, no prediction)
     pid_target: str = "reference"  # "reference" (Y_r(k+1)) | "goal"
-    pid_kp_v: float = 5.0
-    pid_ki_v: float = 2.0
+    pid_kp_v: float = 3.0
+    pid_ki_v: float = 1.0
     pid_kd_v: float = 0.1
-    pid_kp_w: float = 8.0
-    pid_ki_w: float = 1.0
+    pid_kp_w: float = 4.0
+    pid_ki_w: float = 0.5
     pid_kd_w: float = 0.1
     pid_i_limit: float = 0.3  # anti-windup clamp of each integral (m*s or rad*s)
 
@@ -150,23 +150,31 @@ class _Base:
             & np.isfinite(rv).all(axis=1)
         )
         okc = ok[:, None]
-        pose = np.where(okc, pose, 0.0)
-        tc = np.where(ok, tc, t)
-        ref = np.where(okc, ref, 0.0)
-        rv = np.where(okc, rv, 0.0)
-        gl = np.where(okc & np.isfinite(gl), gl, ref)
+        all_ok = bool(ok.all())
+        if not all_ok:
+            pose = np.where(okc, pose, 0.0)
+            tc = np.where(ok, tc, t)
+            ref = np.where(okc, ref, 0.0)
+            rv = np.where(okc, rv, 0.0)
+        gl = np.where(np.isfinite(gl), gl, ref)
         ym, yc = self._estimate(t, pose, tc, ok)
         err = pose_error(ref, yc)
         v, w = self._law(err, yc, ref, rv, gl, ok)
-        v = np.where(ok, np.clip(v, -self.p.max_speed, self.p.max_speed), 0.0)
-        w = np.where(ok, w, 0.0)
+        ms = self.p.max_speed
+        v = np.minimum(np.maximum(v, -ms), ms)
+        if not all_ok:
+            v = np.where(ok, v, 0.0)
+            w = np.where(ok, w, 0.0)
         wl, wr, v, w = self._limit(v, w)
-        self.history.record(t, np.stack([wl, wr], axis=1))
+        cmd = np.empty((self.n, 2))
+        cmd[:, 0], cmd[:, 1] = wl, wr
+        self.history.record(t, cmd)
         self.last_v, self.last_omega = v, w
-        nan3 = np.where(okc, 0.0, np.nan)
+        if not all_ok:
+            nan = np.where(okc, 0.0, np.nan)
+            ym, yc, err = ym + nan, yc + nan, err + nan
         return ControlOutput(
-            v=v, omega=w, omega_left=wl, omega_right=wr,
-            predicted=ym + nan3, compensated=yc + nan3, error=err + np.where(okc, 0.0, np.nan),
+            v=v, omega=w, omega_left=wl, omega_right=wr, predicted=ym, compensated=yc, error=err
         )
 
     def _limit(

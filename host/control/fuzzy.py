@@ -31,8 +31,6 @@ SET_NAMES = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")
 _IDX = {n: i for i, n in enumerate(SET_NAMES)}
 TIE_TOL = 1e-9  # strengths within this relative distance count as equal maxima
 _K = np.arange(-3.0, 4.0)  # set centres in units of the set half-width
-_ZGRID = np.arange(-120, 121) / 40.0  # centroid grid, same units
-_ZMU = np.maximum(0.0, 1.0 - np.abs(_ZGRID[:, None] - _K[None, :]))
 
 
 @dataclass(frozen=True)
@@ -90,13 +88,29 @@ def _mom(s: FloatArray, c: FloatArray, w: float, U: float) -> FloatArray:
 
 
 def _centroid(s: FloatArray, c: FloatArray, w: float, U: float) -> FloatArray:
-    # The aggregated shape is piecewise linear; a fine fixed grid (set half-width / 40) with
-    # the trapezoid rule is accurate to ~1e-4 U. Built in units of the half-width with exactly
-    # mirrored grid points, so the result is exactly odd-symmetric.
-    z = _ZGRID
-    agg = np.minimum(s[:, None, :], _ZMU[None, :, :]).max(axis=2)  # (N, n)
-    tot = agg.sum(axis=1)
-    return np.where(tot > 0, (agg @ z) / np.where(tot > 0, tot, 1.0), 0.0) * w
+    """Exact centre of gravity of the aggregated output, in closed form.
+
+    Between two neighbouring centres only those two sets are non-zero; in the local
+    coordinate u in [0, 1] the aggregate is max(min(a, 1-u), min(b, u)) and
+    max(p, q) = p + q - min(p, q), where min(p, q) = min(h, u, 1-u) with h = min(a, b, 1/2).
+    """
+    a, b = s[:, :-1], s[:, 1:]
+    h = np.minimum(np.minimum(a, b), 0.5)
+    p = 1.0 - a
+    # integrals over u of min(a, 1-u), min(b, u), min(h, u, 1-u) ...
+    i1 = a * p + 0.5 * a * a
+    i2 = b - 0.5 * b * b
+    i3 = h - h * h
+    # ... and their first moments (integral of u * f(u))
+    m1 = 0.5 * a * p * p + 0.5 * a * a - a**3 / 3.0  # no cancellation for small a
+    m2 = b**3 / 3.0 + 0.5 * b * (1.0 - b * b)
+    m3 = 0.5 * i3
+    area = i1 + i2 - i3  # per interval, in units of w
+    mom = m1 + m2 - m3
+    left = c[None, :-1]
+    tot = area.sum(axis=1) * w
+    first = (left * area * w + mom * w * w).sum(axis=1)
+    return np.where(tot > 0, first / np.where(tot > 0, tot, 1.0), 0.0)
 
 
 Rule = tuple[str | None, str | None, str, str]  # (E_theta, E_d) -> (omega, V)

@@ -19,9 +19,7 @@ FloatArray = NDArray[np.float64]
 
 def wrap_angle(a: ArrayLike) -> FloatArray:
     """Wrap angles (rad) to the half-open interval (-pi, pi]."""
-    a = np.asarray(a, dtype=float)
-    w = np.mod(a + np.pi, 2.0 * np.pi) - np.pi  # in [-pi, pi)
-    return np.where(w <= -np.pi, w + 2.0 * np.pi, w)
+    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
 
 
 def body_to_wheels(

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from host.control.kinematics import arc_displacement, unicycle_step, wheels_to_body, wrap_angle
+from host.control.kinematics import unicycle_step, wheels_to_body, wrap_angle
 from simbot.model import RobotParams, wheel_response
 
 FloatArray = NDArray[np.float64]
@@ -39,8 +39,10 @@ def compensate(y_m_next: FloatArray, y_meas: FloatArray, y_m_now: FloatArray) ->
 class CommandHistory:
     """Bounded per-robot ring of issued wheel commands, vectorised over robots.
 
-    All robots share the write position (one column per control step); rows that were
-    reset hold NaN times and are ignored. `capacity` entries cover capacity * period s.
+    All robots share the write position and the issue times (one column per control
+    step). Besides each command it keeps the model's wheel speeds at the issue time and
+    the model's dead-reckoned pose ("odometry", an arbitrary per-robot frame) there, so a
+    rollout over any number of recorded commands costs O(N), not O(N x history).
     """
 
     def __init__(self, n_robots: int, capacity: int, robot: RobotParams) -> None:
@@ -49,50 +51,84 @@ class CommandHistory:
         self.n = n_robots
         self.capacity = capacity
         self.robot = robot
-        self.t = np.full((n_robots, capacity), np.nan)  # issue times
+        self.t = np.full(capacity, np.nan)  # shared issue times
         self.cmd = np.zeros((n_robots, capacity, 2))  # wheel commands (left, right)
         self.wheels = np.zeros((n_robots, capacity, 2))  # model wheel speeds at issue time
+        self.odom = np.zeros((n_robots, capacity, 3))  # model pose at issue time
         self.head = 0  # next column to write
-        self._last_t = np.full(n_robots, np.nan)
-        self._last_cmd = np.zeros((n_robots, 2))
-        self._last_wheels = np.zeros((n_robots, 2))
+        self.count = 0
+        self.valid_from = np.full(n_robots, -np.inf)  # history before this time is unknown
+        self.fresh = np.ones(n_robots, dtype=bool)  # no command recorded since reset
 
     def reset(self, mask: NDArray[np.bool_]) -> None:
         """Forget the commands of the robots in `mask` (the model then starts at rest)."""
         mask = np.asarray(mask, dtype=bool)
-        self.t[mask] = np.nan
+        self.fresh |= mask
         self.cmd[mask] = 0.0
         self.wheels[mask] = 0.0
-        self._last_t[mask] = np.nan
-        self._last_cmd[mask] = 0.0
-        self._last_wheels[mask] = 0.0
 
-    def model_wheels(self, t: float) -> FloatArray:
-        """Model wheel speeds (N, 2) at time t (>= the last issue time)."""
-        dt = np.nan_to_num(t - self._last_t, nan=0.0)
-        return _response(self._last_wheels, self._last_cmd, dt, self.robot)
+    def _last(self) -> int:
+        return (self.head - 1) % self.capacity
 
     def record(self, t: float, wheel_cmd: FloatArray) -> None:
-        """Append the command (N, 2) issued at time t for every robot."""
-        w = self.model_wheels(t)
+        """Append the command (N, 2) issued at time t (s, increasing) for every robot."""
+        cmd = np.asarray(wheel_cmd, dtype=float).reshape(self.n, 2)
         c = self.head
-        self.t[:, c] = t
-        self.cmd[:, c] = wheel_cmd
-        self.wheels[:, c] = w
+        if self.count:
+            j = self._last()
+            dt = t - self.t[j]
+            w0, c0, p0 = self.wheels[:, j], self.cmd[:, j], self.odom[:, j]
+            w1 = wheel_response(w0, c0, dt, self.robot)
+            p1 = _arc(p0, w0, w1, dt, self.robot)
+            w1[self.fresh] = 0.0
+        else:
+            w1 = np.zeros((self.n, 2))
+            p1 = np.zeros((self.n, 3))
+        self.valid_from[self.fresh] = t
+        self.fresh[:] = False
+        self.t[c] = t
+        self.cmd[:, c] = cmd
+        self.wheels[:, c] = w1
+        self.odom[:, c] = p1
         self.head = (c + 1) % self.capacity
-        self._last_t[:] = t
-        self._last_cmd = np.array(wheel_cmd, dtype=float)
-        self._last_wheels = w
+        self.count += 1
 
     def ordered(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(t (N, H), cmd (N, H, 2), wheels (N, H, 2)), oldest first."""
+        """(t (N, H), cmd (N, H, 2), wheels (N, H, 2)), oldest first; NaN t = unknown."""
         idx = (self.head + np.arange(self.capacity)) % self.capacity
-        return self.t[:, idx], self.cmd[:, idx], self.wheels[:, idx]
+        t = np.broadcast_to(self.t[idx], (self.n, self.capacity)).copy()
+        t[(t < self.valid_from[:, None]) | self.fresh[:, None]] = np.nan
+        return t, self.cmd[:, idx], self.wheels[:, idx]
+
+    def odometry_at(self, tq: FloatArray) -> FloatArray:
+        """Model odometry poses (M, 3) at times tq (M,) for robots i = m mod N, within the
+        recorded span (earlier times are clamped to the oldest known command, later ones
+        extrapolate the newest command)."""
+        n_rec = min(self.count, self.capacity)
+        idx = (self.head - n_rec + np.arange(n_rec)) % self.capacity
+        ts = self.t[idx]
+        rows = np.arange(tq.shape[0]) % self.n
+        tq = np.maximum(np.maximum(tq, self.valid_from[rows]), ts[0])
+        k = np.searchsorted(ts, tq, side="right") - 1
+        col = idx[np.minimum(np.maximum(k, 0), n_rec - 1)]
+        dt = tq - self.t[col]
+        w0, c0 = self.wheels[rows, col], self.cmd[rows, col]
+        w1 = _response(w0, c0, dt, self.robot)
+        return _arc(self.odom[rows, col], w0, w1, dt, self.robot)
 
 
 def _response(w: FloatArray, cmd: FloatArray, dt: FloatArray, robot: RobotParams) -> FloatArray:
-    """Noise-free wheel response over per-element durations dt (broadcast on the last axis)."""
+    """Noise-free wheel response over per-robot durations dt (N,)."""
     return wheel_response(w, cmd, dt[..., None], robot)
+
+
+def _arc(
+    pose: FloatArray, w0: FloatArray, w1: FloatArray, dt: float | FloatArray, robot: RobotParams
+) -> FloatArray:
+    """Pose after dt moving with the mean of wheel speeds w0 and w1 (exact arc, eq. 9)."""
+    mean = 0.5 * (w0 + w1)
+    v, om = wheels_to_body(mean[..., 0], mean[..., 1], robot.wheel_radius, robot.wheel_base)
+    return unicycle_step(pose, v, om, dt)
 
 
 def rollout(
@@ -100,35 +136,28 @@ def rollout(
 ) -> FloatArray:
     """Predicted pose (N, 3) at t_target from the measured pose (N, 3) taken at t_capture (N,).
 
-    Integrates the model through every recorded command interval overlapping
-    [t_capture, t_target] (the newest command is taken to hold until t_target). On each
-    interval the wheel speeds follow the model (lag + acceleration limit); the pose moves
-    along the exact arc with the interval's mean body velocity. Robots without history
-    (or t_capture after t_target) keep the measured pose.
+    The model's motion between t_capture and t_target under the commands actually sent
+    (wheel lag and acceleration limit included; the newest command is taken to hold until
+    t_target) is composed onto the measured pose: Y_c = Y(k) (+) [O(t_target) (-) O(t_capture)],
+    the SE(2) form of eq. (10) with the model odometry O as Y_m. Robots without history keep
+    the measured pose; motion before the oldest remembered command (or before a reset) is
+    taken as none.
     """
-    robot = history.robot
-    t, cmd, wheels = history.ordered()  # (N, H)
-    t_next = np.concatenate([t[:, 1:], np.full((t.shape[0], 1), np.inf)], axis=1)
-    t_next = np.where(np.isnan(t_next), np.inf, t_next)
-    tc = np.asarray(t_capture, dtype=float)[:, None]
-    a = np.maximum(t, tc)
-    b = np.minimum(t_next, t_target)
-    valid = np.isfinite(t) & (b > a)
-    a = np.where(valid, a, 0.0)
-    b = np.where(valid, b, 0.0)
-    t0 = np.where(valid, t, 0.0)
-    w_a = _response(wheels, cmd, a - t0, robot)
-    w_b = _response(wheels, cmd, b - t0, robot)
-    mean = 0.5 * (w_a + w_b)
-    v, om = wheels_to_body(mean[..., 0], mean[..., 1], robot.wheel_radius, robot.wheel_base)
-    dt = b - a
-    v = np.where(valid, v, 0.0)
-    om = np.where(valid, om, 0.0)
-    dth = om * dt
-    theta0 = pose[:, 2:3] + np.cumsum(dth, axis=1) - dth  # heading at each interval start
-    dx, dy, _ = arc_displacement(theta0, v, om, dt)
-    out = np.array(pose, dtype=float, copy=True)
-    out[:, 0] += dx.sum(axis=1)
-    out[:, 1] += dy.sum(axis=1)
-    out[:, 2] = wrap_angle(pose[:, 2] + dth.sum(axis=1))
+    pose = np.asarray(pose, dtype=float)
+    if history.count == 0:
+        return pose.copy()
+    n = history.n
+    tc = np.minimum(np.asarray(t_capture, dtype=float), t_target)
+    both = history.odometry_at(np.concatenate([tc, np.full(n, float(t_target))]))
+    p_c, p_t = both[:n], both[n:]
+    dx, dy = p_t[:, 0] - p_c[:, 0], p_t[:, 1] - p_c[:, 1]
+    c, s = np.cos(p_c[:, 2]), np.sin(p_c[:, 2])
+    lx, ly = c * dx + s * dy, -s * dx + c * dy  # motion in the model's body frame at t_capture
+    cm, sm = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    out = np.empty_like(pose)
+    out[:, 0] = pose[:, 0] + cm * lx - sm * ly
+    out[:, 1] = pose[:, 1] + sm * lx + cm * ly
+    out[:, 2] = wrap_angle(pose[:, 2] + (p_t[:, 2] - p_c[:, 2]))
+    fresh = history.fresh
+    out[fresh] = pose[fresh]
     return out

@@ -114,3 +114,16 @@ def test_matches_scikit_fuzzy_on_dense_grid():
         assert ok, (et, ed, got, f.infer([et], [ed]))
         checked += 1
     assert checked == len(pts)
+
+
+def test_closed_form_centroid_matches_numerical_integration():
+    u = Universe(1.0)
+    rng = np.random.default_rng(0)
+    s = rng.uniform(0, 1, (100, 7)) * (rng.uniform(0, 1, (100, 7)) < 0.5)
+    y = np.linspace(-1, 1, 40001)
+    mu = np.maximum(0, 1 - np.abs(y[:, None] - u.centres) / u.width)
+    got = u.defuzzify(s, "centroid")
+    for i in range(100):
+        agg = np.minimum(s[i], mu).max(axis=1)
+        ref = (agg * y).sum() / agg.sum() if agg.sum() > 0 else 0.0
+        assert abs(ref - got[i]) < 1e-4
