@@ -13,6 +13,7 @@ import math
 import time
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Annotated, Any, Protocol
 
@@ -129,6 +130,10 @@ class Broadcaster:
                 self.cond.notify_all()
 
 
+def _newer(bc: Broadcaster, seq: int) -> bool:
+    return bc.seq > seq
+
+
 def _finite(obj: Any) -> Any:
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
@@ -217,9 +222,10 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
 
     Known = Annotated[int, Depends(known)]
     Auth = [Depends(require_token)]
-    r404 = {404: {"model": Problem, "description": "unknown robot"}}
-    r401 = {401: {"model": Problem, "description": "missing or wrong bearer token"}}
-    r400 = {400: {"model": Problem, "description": "the body is not JSON"}}
+    Responses = dict[int | str, dict[str, Any]]
+    r404: Responses = {404: {"model": Problem, "description": "unknown robot"}}
+    r401: Responses = {401: {"model": Problem, "description": "missing or wrong bearer token"}}
+    r400: Responses = {400: {"model": Problem, "description": "the body is not JSON"}}
 
     def summary(rid: int) -> dict[str, Any]:
         g = backend.get_goal(rid)
@@ -346,7 +352,7 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
             await ws.send_text(json.dumps(bc.frame(first), allow_nan=False))
             while True:
                 async with bc.cond:
-                    await bc.cond.wait_for(lambda last=seq: bc.seq > last)
+                    await bc.cond.wait_for(partial(_newer, bc, seq))
                 missed = bc.seq > seq + 1
                 seq = bc.seq
                 if missed:  # a slow client: send everything it may have missed

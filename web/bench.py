@@ -164,8 +164,11 @@ def run(*, json_path: Path | None = None, clients: int = 10, robots: int = 22,
 
         # goal PUT latency, telemetry still streaming
         seen: dict[float, float] = {}
-        sub = bus.subscribe(session, keys.ALL_GOALS, Goal,
-                            lambda _k, g: seen.setdefault(g.x, time.perf_counter()))  # fmt: skip
+
+        def on_goal(_k: str, g: Goal) -> None:
+            seen.setdefault(g.x, time.perf_counter())
+
+        sub = bus.subscribe(session, keys.ALL_GOALS, Goal, on_goal)
         http_ms: list[float] = []
         sent: dict[float, float] = {}
         with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as c:
