@@ -255,6 +255,7 @@ class ControlService:
         self.estop_ticks = 0
         self.max_tick_s = 0.0
         self.cmd_done_s: collections.deque[float] = collections.deque(maxlen=10000)
+        self.step_done_s: collections.deque[float] = collections.deque(maxlen=10000)
         self._decls: list[Any] = []
         self._last_arrival = np.full(len(self.robot_ids), -np.inf)
 
@@ -312,6 +313,7 @@ class ControlService:
         self.apply_goals()
         pose, t_capture, arrival = self.board.snapshot()
         res = self.loop.tick(t, pose, t_capture, self.estop.active)
+        self.step_done_s.append(time.time() - t)
         zero = res.decision.zero.tolist()
         wl, wr = res.omega_left.tolist(), res.omega_right.tolist()
         v, w, tcs, seq = res.v.tolist(), res.omega.tolist(), t_capture.tolist(), self.seq.tolist()
@@ -435,12 +437,12 @@ def main(
             svc.run(stop, duration_s)
         finally:
             svc.undeclare()
-            cd = np.asarray(svc.cmd_done_s) * 1e3
+            cd, sd = (np.asarray(x) * 1e3 for x in (svc.cmd_done_s, svc.step_done_s))
             log.info(
-                "control %s stopped: %d ticks, %d skipped, max tick %.2f ms, tick -> last cmd "
-                "put p50 %.2f p99 %.2f ms, poses %d (%d bad)",
+                "control %s stopped: %d ticks, %d skipped, max tick %.2f ms, tick -> step done "
+                "p50 %.2f p99 %.2f ms, -> last cmd put p50 %.2f p99 %.2f ms, poses %d (%d bad)",
                 svc.instance, svc.ticks, svc.schedule.skipped, svc.max_tick_s * 1e3,
-                np.percentile(cd, 50) if cd.size else np.nan,
-                np.percentile(cd, 99) if cd.size else np.nan,
+                *(np.percentile(sd, [50, 99]) if sd.size else (np.nan, np.nan)),
+                *(np.percentile(cd, [50, 99]) if cd.size else (np.nan, np.nan)),
                 svc.board.received, svc.board.rejected,
             )

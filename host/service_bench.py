@@ -39,10 +39,31 @@ def _free_port() -> int:
 
 
 NICE = 0  # niceness increment for the bench's own processes (set by run_bench)
+RT = 0  # SCHED_FIFO priority for the bench's own processes, 0 = normal scheduling
+
+
+def _set_autogroup_nice(value: int) -> None:
+    """Linux autogroup scheduling: `nice` only ranks threads inside one session's group,
+    so the group's own niceness is what counts against other sessions' processes."""
+    try:
+        Path("/proc/self/autogroup").write_text(str(value))
+    except OSError:
+        pass
+
+
+def _set_rt(prio: int) -> None:
+    if prio:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+    else:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
 def _renice() -> None:
+    if RT:
+        _set_rt(RT)
     if NICE:
+        os.setsid()  # a group of its own, so its priority does not lift the caller's shell
+        _set_autogroup_nice(NICE)
         os.nice(NICE)
 
 
@@ -199,30 +220,52 @@ def tick_cost(n: int, ticks: int = 200) -> dict[str, float]:
 
 def run_bench(
     robots: int, rate_hz: float, seconds: float, sweep: list[int], align: bool,
-    json_path: Path | None, cmd_express: bool = False, nice: int = 0,
+    json_path: Path | None, cmd_express: bool = False, nice: int = 0, rt: int = 0,
 ) -> dict[str, Any]:
     """Run the latency runs and the tick-cost sweep; print and (optionally) write JSON.
 
     nice < 0 raises the priority of the router, control and this process (needs the
-    privilege) — what a deployment would do for its control loop on a busy host.
+    privilege); rt > 0 runs them SCHED_FIFO at that priority (e.g. `chrt -f 10` in a
+    deployment) — what one does for a control loop on a busy host.
     """
-    import tempfile
 
-    global NICE
+    global NICE, RT
     NICE = nice
+    if rt:
+        try:
+            _set_rt(rt)
+            RT = rt
+        except PermissionError:
+            print(f"cannot use SCHED_FIFO {rt}: not permitted; normal scheduling")
     if nice:
         try:
             os.nice(nice)
+            _set_autogroup_nice(nice)
         except PermissionError:
             print(f"cannot renice by {nice}: not permitted; running at normal priority")
             NICE = 0
+    try:
+        return _run_bench(robots, rate_hz, seconds, sweep, align, json_path, cmd_express)
+    finally:
+        if NICE:
+            _set_autogroup_nice(0)
+        if RT:
+            _set_rt(0)
+            RT = 0
+
+
+def _run_bench(
+    robots: int, rate_hz: float, seconds: float, sweep: list[int], align: bool,
+    json_path: Path | None, cmd_express: bool,
+) -> dict[str, Any]:
+    import tempfile
 
     period_ms = 1e3 / rate_hz
     tmp = Path(tempfile.mkdtemp(prefix="bench-loop-"))
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     router = _spawn(["router", "--listen", endpoint], tmp / "router.log")
     results: dict[str, Any] = {
-        "period_ms": period_ms, "nice": NICE, "runs": [], "tick_cost": [],
+        "period_ms": period_ms, "nice": NICE, "sched_fifo": RT, "runs": [], "tick_cost": [],
         "cpus": os.cpu_count(),
     }
     try:

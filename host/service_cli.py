@@ -75,6 +75,9 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         nice: int = typer.Option(
             0, "--nice", help="niceness increment for router/control/bench (e.g. -10)"
         ),
+        rt: int = typer.Option(
+            0, "--rt", help="SCHED_FIFO priority for router/control/bench (0: normal)"
+        ),
         json_path: Path | None = typer.Option(None, "--json", help="also write results here"),
     ) -> None:
         """Pose published -> cmd received latency across processes over a real router."""
@@ -88,5 +91,6 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             align=align,
             cmd_express=cmd_express,
             nice=nice,
+            rt=rt,
             json_path=json_path,
         )
