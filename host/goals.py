@@ -31,6 +31,10 @@ class GoalStore:
         if path is not None:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
             self._db = sqlite3.connect(str(path), check_same_thread=False)
+            # WAL + synchronous=NORMAL: survives a crash of the process (the case that
+            # matters: a web restart) without an fsync per goal (~15 ms -> ~0.05 ms per set)
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=NORMAL")
             self._db.execute(
                 "CREATE TABLE IF NOT EXISTS goals (robot_id INTEGER PRIMARY KEY, json TEXT)"
             )
