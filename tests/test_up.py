@@ -26,7 +26,9 @@ from tests.conftest import REPO, free_port, wait_until
 # ignores SIGTERM; "fork" leaves a grandchild in its process group.
 CHILD = textwrap.dedent(
     """
-    import os, signal, subprocess, sys, time
+    import time
+    print(f"start-at {time.time():.6f}", flush=True)
+    import os, signal, subprocess, sys
     from host import bus
     ep, key, mode, deps = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
     if mode == "die":
@@ -39,11 +41,11 @@ CHILD = textwrap.dedent(
         print(f"grandchild {g.pid}", flush=True)
     s = bus.open_session([ep])
     for d in deps:
-        ok = bool(bus.alive_tokens(s, d, timeout_s=2))
+        ok = bus.wait_alive(s, d, timeout_s=10)
         print(f"dep {d} {'live' if ok else 'MISSING'}", flush=True)
     time.sleep(0.3)
     tok = s.liveliness().declare_token(key)
-    print("ready", flush=True)
+    print(f"ready-at {time.time():.6f}", flush=True)
     while True:
         time.sleep(0.2)
     """
@@ -141,8 +143,17 @@ def test_readiness_order_logs_and_clean_shutdown() -> None:
         up.shutdown()
     text = out.getvalue()
     assert "MISSING" not in text
-    assert text.count(" live") == 1 + 2 + 3  # every dependency seen live at its start
-    assert "[a]      ready" in text and "[c]      dep soccer/alive/fake-b/0 live" in text
+    assert text.count(" live") == 1 + 2 + 3  # every dependency seen live
+    stamps = {
+        (ln.split("]")[0][1:], ln.split()[-2]): float(ln.split()[-1])
+        for ln in text.splitlines() if "start-at" in ln or "ready-at" in ln
+    }
+    # each child's process started only after every dependency had declared readiness
+    for c in children[1:]:
+        for d in c.depends_on:
+            if d != "router":
+                assert stamps[(c.name, "start-at")] > stamps[(d, "ready-at")], (c.name, d)
+    assert "[c]      dep soccer/alive/fake-b/0 live" in text
     grandchild = int(text.split("grandchild ")[1].split()[0])
     assert wait_until(lambda: not any(group_alive(p) for p in pids.values()), 10)
     assert not Path(f"/proc/{grandchild}").exists() or "Z" in _state(grandchild)

@@ -163,7 +163,7 @@ def test_up_three_robots_reach_rest_goals_and_record(tmp_path: Path) -> None:
         check_recording(rec_file, rec_out)
         # clean stop: SIGTERM to `up`, every child gone, exit code 0
         kids = _children_of(proc.pid)
-        assert len(kids) == 6, kids
+        assert len(kids) == 7, kids  # six services and the guardian
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(60) == 0, text()[-3000:]
         assert wait_until(lambda: not _pgids_alive(kids), 10), _pgids_alive(kids)
