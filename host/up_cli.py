@@ -92,6 +92,8 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         banner = [
             f"dashboard: {url}",
             f"REST API docs: {url}docs   zenoh router: {listen}",
+            f"set a goal: curl -X PUT {url}api/robots/0/goal -H 'content-type: application/json'"
+            " -d '{\"x\": 1.0, \"y\": 1.0, \"theta\": 1.57}'",
             "Ctrl-C stops everything",
         ]
         code = up_mod.run(runner, stop=stop, duration_s=duration, banner=banner)
