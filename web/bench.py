@@ -5,7 +5,7 @@ be read from /proc), a publisher of synthetic telemetry (`robots` x `rate_hz`, s
 with `time.time()` when published) and `clients` WebSocket clients. Reports:
 
 - the web process's CPU share (CPU seconds / wall seconds, 1.0 = one core) over the
-  measurement window,
+  measurement window, and over a window with no clients (telemetry ingest alone),
 - message lag = client receive time - telemetry `t` (includes the <= 1/30 s batching),
 - frames per second per client,
 - goal PUT latency (HTTP round trip, keep-alive) p50/p99, and PUT -> Goal seen on Zenoh.
@@ -144,6 +144,11 @@ def run(*, json_path: Path | None = None, clients: int = 10, robots: int = 22,
             raise RuntimeError("web did not start: " + (Path(tmp.name) / "web.log").read_text())
         pt = threading.Thread(target=_publish, args=(session, robots, rate_hz, pstop), daemon=True)
         pt.start()
+        # baseline: telemetry coming in, nobody watching (ingest + ring buffers only)
+        time.sleep(warmup_s)
+        c0, w0 = _cpu_seconds(web.pid), time.monotonic()
+        time.sleep(seconds / 2)
+        idle_share = (_cpu_seconds(web.pid) - c0) / (time.monotonic() - w0)
         url = f"ws://127.0.0.1:{port}/api/ws/telemetry"
 
         cpu: dict[str, float] = {}
@@ -207,6 +212,7 @@ def run(*, json_path: Path | None = None, clients: int = 10, robots: int = 22,
         "clients": clients, "robots": robots, "telemetry_rate_hz": rate_hz,
         "window_s": seconds, "cores": os.cpu_count(),
         "web_cpu_share": cpu_share,
+        "web_cpu_share_no_clients": idle_share,
         "ws_frames_per_s_per_client": {"min": min(fps), "mean": float(np.mean(fps)),
                                        "max": max(fps)},
         "ws_lag_ms": {"p50": _pct(all_lags, 50) * 1e3, "p99": _pct(all_lags, 99) * 1e3,
@@ -219,7 +225,8 @@ def run(*, json_path: Path | None = None, clients: int = 10, robots: int = 22,
     }  # fmt: skip
     print(f"bench web: {clients} WebSocket clients, {robots} robots x {rate_hz:g} Hz telemetry, "
           f"{seconds:g} s window, {os.cpu_count()} cores")  # fmt: skip
-    print(f"  web process CPU share     {cpu_share * 100:6.1f} % of one core")
+    print(f"  web process CPU share     {cpu_share * 100:6.1f} % of one core "
+          f"(no clients, telemetry only: {idle_share * 100:.1f} %)")  # fmt: skip
     f = result["ws_frames_per_s_per_client"]
     print(f"  frames/s per client       min {f['min']:.1f}  mean {f['mean']:.1f}  "
           f"max {f['max']:.1f}")  # fmt: skip
