@@ -153,18 +153,21 @@ def timing(
                              "px_per_m": model.pixels_per_metre()}
     for name, d in (("lut", det), ("naive", naive)):
         d.detect(imgs[0])  # warm up
-        ts, found = [], 0
+        ts, cpu, found = [], [], 0
         for i in range(frames):
             img = imgs[i % len(imgs)]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             r = d.detect(img)
             ts.append(time.perf_counter() - t0)
+            cpu.append(time.thread_time() - c0)
             found += len(r.ids)
         a = np.array(ts) * 1e3
         out[f"{name}_ms_median"] = float(np.median(a))
         out[f"{name}_ms_p95"] = float(np.percentile(a, 95))
+        out[f"{name}_cpu_ms_median"] = float(np.median(np.array(cpu) * 1e3))
         out[f"{name}_robots_per_frame"] = found / frames
     out["speedup"] = out["naive_ms_median"] / out["lut_ms_median"]
+    out["speedup_cpu"] = out["naive_cpu_ms_median"] / out["lut_cpu_ms_median"]
     return out
 
 

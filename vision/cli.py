@@ -209,7 +209,9 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
                 f"{t['width']}x{t['height']} ({t['px_per_m']:.0f} px/m, {t['frames']} frames, "
                 f"1 thread): LUT {t['lut_ms_median']:.2f} ms median "
                 f"(p95 {t['lut_ms_p95']:.2f}), naive HSV {t['naive_ms_median']:.2f} ms "
-                f"(p95 {t['naive_ms_p95']:.2f}), speedup {t['speedup']:.1f}x; "
+                f"(p95 {t['naive_ms_p95']:.2f}), speedup {t['speedup']:.1f}x; thread CPU "
+                f"LUT {t['lut_cpu_ms_median']:.2f} ms, naive {t['naive_cpu_ms_median']:.2f} ms "
+                f"({t['speedup_cpu']:.1f}x); "
                 f"robots/frame LUT {t['lut_robots_per_frame']:.2f} "
                 f"naive {t['naive_robots_per_frame']:.2f}"
             )

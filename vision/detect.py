@@ -207,7 +207,7 @@ class ColorDetector:
             x0, y0 = max(int(x) * s - pad, 0), max(int(y) * s - pad, 0)
             x1, y1 = min(int(x + bw) * s + pad, w), min(int(y + bh) * s + pad, h)
             boxes.append((x0, y0, x1, y1))
-        return boxes, (cls if s == 1 else None)
+        return merge_boxes(boxes), (cls if s == 1 else None)
 
     def blobs(self, img: NDArray[np.uint8]) -> Blobs:
         """Blobs of every class in the regions of interest.
@@ -281,6 +281,26 @@ class ColorDetector:
             det.ball = xy[best].copy()
             det.ball_confidence = float(min(1.0, b.area[best] / self._area[marker.ORANGE]))
         return det
+
+
+def merge_boxes(boxes: list[tuple[int, int, int, int]]) -> list[tuple[int, int, int, int]]:
+    """Union overlapping (x0, y0, x1, y1) boxes until none overlap (a pixel in one box only,
+    so no blob is counted twice)."""
+    out = list(boxes)
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                a, b = out[i], out[j]
+                if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+                    out[i] = (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
+                    del out[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return out
 
 
 def _dedupe(

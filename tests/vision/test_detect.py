@@ -100,3 +100,17 @@ def test_naive_pipeline_finds_the_same_robots() -> None:
     assert sorted(fast.ids.tolist()) == sorted(sc.ids.tolist())
     assert sorted(naive.ids.tolist()) == sorted(sc.ids.tolist())
     assert naive.ball is not None and np.hypot(*(naive.ball - sc.ball)) < 0.005
+
+
+def test_overlapping_regions_do_not_duplicate_blobs() -> None:
+    """Two robots close together: their padded regions overlap (seen in 2 of 1000 frames)."""
+    from vision.detect import merge_boxes
+
+    assert merge_boxes([(0, 0, 10, 10), (5, 5, 20, 20), (30, 30, 40, 40)]) == [
+        (0, 0, 20, 20), (30, 30, 40, 40)]
+    rng = np.random.default_rng(0)
+    for k in range(12):
+        a = 0.3 * k
+        poses = [[1.0, 1.0, a], [1.0 + 0.08 * math.cos(a), 1.0 + 0.08 * math.sin(a), -a]]
+        det = DET.detect(REND.render(poses, [21, 3], None, rng))
+        assert sorted(det.ids.tolist()) == [3, 21]
