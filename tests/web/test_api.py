@@ -83,6 +83,11 @@ def test_unknown_robot_is_404(web):
             assert "unknown robot" in r.json()["detail"]
 
 
+def test_unknown_robot_wins_over_a_bad_body(web):
+    assert web.client.put("/api/robots/30/goal", json={"x": 99}).status_code == 404
+    assert web.client.put("/api/robots/3/goal", json={"x": 99}).status_code == 422
+
+
 def test_non_integer_robot_id_is_422(web):
     assert web.client.get("/api/robots/abc").status_code == 422
 
