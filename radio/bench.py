@@ -134,7 +134,8 @@ def codec_speed(iters: int = 20000) -> dict[str, float]:
     return res
 
 
-def latency(robots: int, rate_hz: float, seconds: float) -> dict[str, Any]:
+def latency(robots: int, rate_hz: float, seconds: float,
+            tick_ms: float | None = None) -> dict[str, Any]:
     """cmd published on Zenoh -> the datagram carrying it received, through a real router
     (in-process) and a real `soccer-host radio` process, 22 robots at 60 Hz."""
     from host import bus, router
@@ -142,6 +143,7 @@ def latency(robots: int, rate_hz: float, seconds: float) -> dict[str, Any]:
     from host.messages import Cmd
     from tests.conftest import free_port
 
+    tick = tick_ms if tick_ms is not None else 1000.0 / rate_hz
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     stop, ready = threading.Event(), threading.Event()
     rt = threading.Thread(target=router.main, kwargs={"listen": [endpoint], "stop": stop,
@@ -154,7 +156,7 @@ def latency(robots: int, rate_hz: float, seconds: float) -> dict[str, Any]:
     port = sock.getsockname()[1]
     proc = subprocess.Popen(
         [sys.executable, "-m", "host.cli", "--log-level", "WARNING", "radio", "--link",
-         f"udp://127.0.0.1:{port}", "--connect", endpoint, "--tick-ms", f"{1000 / rate_hz:g}",
+         f"udp://127.0.0.1:{port}", "--connect", endpoint, "--tick-ms", f"{tick:g}",
          "--robots", f"0-{robots - 1}"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )
@@ -214,18 +216,21 @@ def latency(robots: int, rate_hz: float, seconds: float) -> dict[str, Any]:
         sock.close()
     arr = np.array(lat) * 1000.0
     return {
-        "robots": robots, "rate_hz": rate_hz, "seconds": seconds,
+        "robots": robots, "rate_hz": rate_hz, "radio_tick_ms": tick, "seconds": seconds,
         "cmds_published": len(published), "cmds_delivered": len(seen),
+        "cmds_superseded": len(published) - len(seen),
         "datagrams": datagrams[0],
         "latency_ms_p50": float(np.percentile(arr, 50)) if len(arr) else None,
         "latency_ms_p99": float(np.percentile(arr, 99)) if len(arr) else None,
         "latency_ms_max": float(arr.max()) if len(arr) else None,
-        "note": "includes waiting for the next radio tick (up to one tick period)",
+        "note": "includes waiting for the next radio tick (up to one tick period); a cmd "
+                "replaced by a newer one of the same robot before the tick is never sent "
+                "(superseded)",
     }
 
 
 def run(robots: int, rate_hz: float, seconds: float, fuzz: int,
-        json_path: Path | None) -> dict[str, Any]:
+        json_path: Path | None, tick_ms: float | None = None) -> dict[str, Any]:
     res: dict[str, Any] = {"codec": codec_speed()}
     print("codec:", json.dumps(res["codec"], indent=None), flush=True)
     if fuzz:
@@ -238,7 +243,7 @@ def run(robots: int, rate_hz: float, seconds: float, fuzz: int,
         res["fuzz_auth"]["seconds"] = time.perf_counter() - t
         print("fuzz (HMAC key):", json.dumps(res["fuzz_auth"]), flush=True)
     if seconds > 0:
-        res["latency"] = latency(robots, rate_hz, seconds)
+        res["latency"] = latency(robots, rate_hz, seconds, tick_ms)
         print("cmd -> datagram:", json.dumps(res["latency"]), flush=True)
     if json_path:
         Path(json_path).write_text(json.dumps(res, indent=2))

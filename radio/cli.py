@@ -53,9 +53,13 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         rate: float = typer.Option(60.0, "--rate", help="cmd rate per robot and radio tick, Hz"),
         seconds: float = typer.Option(5.0, "--seconds", help="latency run length"),
         fuzz: int = typer.Option(1_000_000, "--fuzz", help="random/mutated packets to decode"),
+        tick_ms: float | None = typer.Option(
+            None, "--tick-ms", help="radio tick for the latency run (default 1000/rate)"
+        ),
         json_path: Path | None = typer.Option(None, "--json", help="also write results here"),
     ) -> None:
         """Codec speed, a fuzz run, and cmd-published -> datagram-received latency."""
         from radio.bench import run
 
-        run(robots=robots, rate_hz=rate, seconds=seconds, fuzz=fuzz, json_path=json_path)
+        run(robots=robots, rate_hz=rate, seconds=seconds, fuzz=fuzz, json_path=json_path,
+            tick_ms=tick_ms)

@@ -16,6 +16,7 @@ import queue
 import select
 import socket
 import threading
+import time
 from typing import Protocol
 from urllib.parse import parse_qs, urlparse
 
@@ -114,16 +115,18 @@ class SerialTransport:
                 self.write_errors += 1
 
     def recv(self, timeout_s: float) -> bytes | None:
-        if self._pending:
-            return self._pending.pop(0)
         fd = self.ser.fileno()
-        r, _, _ = select.select([fd], [], [], max(0.0, timeout_s))
-        if not r:
-            return None
-        data = self.ser.read(4096)
-        if data:
-            self._pending.extend(self.decoder.feed(data))
-        return self._pending.pop(0) if self._pending else None
+        deadline = time.monotonic() + max(0.0, timeout_s)
+        while not self._pending:
+            remaining = deadline - time.monotonic()
+            r, _, _ = select.select([fd], [], [], max(0.0, remaining))
+            if r:
+                data = self.ser.read(4096)
+                if data:
+                    self._pending.extend(self.decoder.feed(data))
+            if not self._pending and time.monotonic() >= deadline:
+                return None
+        return self._pending.pop(0)
 
     def close(self) -> None:
         self.ser.close()
