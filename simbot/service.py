@@ -188,7 +188,7 @@ def main(
             k += 1
             next_t = t0 + k * dt
             lag = time.monotonic() - next_t
-            if lag > 0.1:  # hopelessly behind (machine overloaded): re-anchor, keep fixed dt
+            if lag > 0.5:  # hopelessly behind (machine overloaded): re-anchor, keep fixed dt
                 t0 += lag
                 next_t = t0 + k * dt
             stop.wait(max(0.0, next_t - time.monotonic()))
