@@ -91,7 +91,7 @@ def live(
 
     from host import bus, up
     from host.bus import keys
-    from host.messages import Telemetry, Truth, decode
+    from host.messages import Pose, Telemetry, Truth, decode
 
     port, zport, rport = _free_port(), _free_port(), _free_udp_port()
     ep = f"tcp/127.0.0.1:{zport}"
@@ -113,8 +113,9 @@ def live(
     runner = up.Up(up.plan(opts), connect=ep, out=out or io.StringIO(), log_dir=Path(data))
     lock = threading.Lock()
     tel: list[tuple[float, float, float]] = []
-    phase: list[bool] = []
-    delays: list[float] = []  # True while tracking (the reference moves), False holding
+    phase: list[bool] = []  # True while tracking (the reference moves), False holding
+    delays: list[float] = []
+    poses: list[tuple[float, float, float]] = []  # (t_capture, x, y) from vision
     truth: list[tuple[float, float, float]] = []
     states: list[str] = []
     result: dict[str, Any] = {"controller": controller, "delay_ms": delay_ms, "mode": "live"}
@@ -132,6 +133,11 @@ def live(
                 tel.append((m.t, m.reference.x, m.reference.y))
                 phase.append(m.state == "tracking")
 
+    def on_pose(s: zenoh.Sample) -> None:
+        m = decode(Pose, s.payload.to_bytes())
+        with lock:
+            poses.append((m.t_capture, m.x, m.y))
+
     def on_truth(s: zenoh.Sample) -> None:
         m = decode(Truth, s.payload.to_bytes())
         for r in m.robots:
@@ -145,6 +151,7 @@ def live(
         subs = [
             session.declare_subscriber(keys.telemetry(0), on_tel),
             session.declare_subscriber(keys.TRUTH, on_truth),
+            session.declare_subscriber(keys.pose(0), on_pose),
         ]
         t_set = time.monotonic()
         with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
@@ -186,8 +193,14 @@ def live(
             result["tracking_phase_rms_error_m"] = float(np.sqrt(np.mean(err[moving] ** 2)))
     result["period_s"] = period
     with lock:
+        pose_a = np.array(poses, float).reshape(-1, 3)
         result["states"] = {k: states.count(k) for k in sorted(set(states))}
         result["delay_mean_s"] = float(np.mean(delays)) if delays else None
+    # vision's own error: its pose against the truth at the frame's t_capture
+    _, verr = tracking_errors(pose_a, truth_a, 0.0)
+    if len(verr):
+        result["vision_error_p50_m"] = float(np.percentile(verr, 50))
+        result["vision_error_p95_m"] = float(np.percentile(verr, 95))
     t0 = float(times[0]) if len(times) else 0.0
     result["series"] = {"t": [round(float(t) - t0, 4) for t in times],
                         "error_m": [round(float(e), 5) for e in err]}
