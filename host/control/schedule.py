@@ -7,10 +7,14 @@ never accumulates drift: a tick that is late by more than one period is skipped
 `PhaseAligner` (optional, on by default in the service) moves the grid's origin so
 that ticks fall just after the poses of a camera frame arrive: per tick it is told
 how long the freshest pose waited before the tick (the *wait*); every `window` ticks
-it shifts the origin by a low quantile of ``wait - margin`` (wrapped into one period,
-bounded by `max_step_s`). The period itself never changes, so the command rate stays
-exactly 1/period; only the phase follows the camera. Without alignment a pose waits
-on average half a period (8 ms at 60 Hz) for the next tick.
+it looks at the smallest ``wait - margin`` (wrapped into one period): negative (a pose
+came too close to or after its tick) -> the grid moves later by that much at once;
+positive -> it creeps earlier by `gain` x that slack. Steps are bounded by `max_step_s`.
+A pose that clearly missed its tick (waited more than half a period) moves the grid
+later at once. Missing a tick costs that pose a whole period, hence the asymmetry.
+The period never changes, so the command rate stays exactly 1/period; only the
+phase follows the camera. Without alignment a pose waits anywhere between 0 and one
+period (fixed by the arbitrary phase between camera and control clocks).
 """
 
 from __future__ import annotations
@@ -61,8 +65,8 @@ class PhaseAligner:
     period: float
     margin_s: float = 0.0005
     """Target wait of the last pose of a frame before the tick, s."""
-    window: int = 30
-    quantile: float = 0.1
+    window: int = 60
+    gain: float = 0.5
     max_step_s: float = 0.002
     deadband_s: float = 0.0001
     _waits: list[float] = field(default_factory=list)
@@ -72,18 +76,24 @@ class PhaseAligner:
 
         Returns the shift to apply to the schedule now (s, positive = later; usually 0).
         """
+        T = self.period
         if wait_s is not None and math.isfinite(wait_s):
             self._waits.append(float(wait_s))
+            if wait_s > T / 2 + self.margin_s:  # a pose missed its tick: react now
+                self._waits.clear()
+                return min(self.max_step_s, T - wait_s + self.margin_s)
         if len(self._waits) < self.window:
             return 0.0
-        T = self.period
         w = np.asarray(self._waits)
         self._waits.clear()
         # wrap (wait - margin) into [-T/2, T/2): a pose that just missed a tick shows up
         # with a wait of almost a period, i.e. "the tick was slightly too early"
         centred = np.mod(w - self.margin_s + T / 2, T) - T / 2
-        early_by = float(np.quantile(centred, self.quantile))
-        if abs(early_by) < self.deadband_s:
+        slack = float(np.min(centred))
+        if slack < 0.0:
+            # some poses came too close to (or after) their tick: move later at once
+            return min(self.max_step_s, -slack)
+        early_by = self.gain * slack  # all poses had slack: creep earlier, damped
+        if early_by < self.deadband_s:
             return 0.0
-        # ticks should come `early_by` sooner: shift the grid earlier (negative)
-        return -max(-self.max_step_s, min(self.max_step_s, early_by))
+        return -min(self.max_step_s, early_by)

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from host.control.schedule import PhaseAligner, Schedule
 
@@ -40,7 +41,7 @@ def _simulate(arrival_phase: float, jitter: float, ticks: int, seed: int = 1):
 
 def test_aligner_moves_ticks_just_after_arrivals():
     w = _simulate(arrival_phase=0.003, jitter=0.0001, ticks=2000)
-    assert np.median(w[:30]) > 0.010  # unaligned: poses wait ~13.7 ms
+    assert w[0] > 0.010  # unaligned: poses wait ~13.7 ms
     late = w[-300:]
     assert np.median(late) < 0.0015 and np.quantile(late, 0.95) < 0.003
 
@@ -53,3 +54,13 @@ def test_aligner_handles_arrivals_just_after_the_tick():
 def test_aligner_ignores_ticks_without_new_poses():
     al = PhaseAligner(1 / 60, window=5)
     assert all(al.observe(None) == 0.0 for _ in range(100))
+
+
+def test_aligner_reacts_to_a_miss_at_once_and_creeps_back_slowly():
+    T = 1 / 60
+    al = PhaseAligner(T, margin_s=0.0005, window=10, gain=0.5)
+    # a pose that arrived 1 ms after the tick waits T - 1 ms for the next one
+    assert al.observe(T - 0.001) == pytest.approx(0.0015)
+    # ten ticks with 3 ms of slack each: one damped step earlier
+    shifts = [al.observe(0.0035) for _ in range(10)]
+    assert shifts[:-1] == [0.0] * 9 and shifts[-1] == pytest.approx(-0.0015)
