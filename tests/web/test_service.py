@@ -66,3 +66,12 @@ def test_active_estop_is_repeated_and_token_is_enforced(procs, router_endpoint, 
     time.sleep(1.2)  # over two repeat periods: a released e-stop is not repeated
     assert len(seen) == n
     sub.undeclare()
+
+
+def test_config_file_is_read(procs, tmp_path):
+    cfg = tmp_path / "web.toml"
+    cfg.write_text(f'[web]\nhost = "192.0.2.10"\nport = {free_port()}\n')
+    p = procs("web", "--config", str(cfg), "--db", str(tmp_path / "g.sqlite"),
+              env={"SOCCER_API_TOKEN": ""})
+    assert p.p.wait(30) == 2
+    assert "refusing to bind '192.0.2.10'" in p.output()

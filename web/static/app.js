@@ -14,7 +14,7 @@ const dash = {
   info: new Map(),      // id -> REST summary (goal from the store, link quality)
   trails: new Map(),    // id -> {ref: [[x,y]], meas: [[x,y]]}
   series: new Map(),    // id -> [[t, tracking_error, delay]]
-  ball: null, estop: false, selected: null, frames: 0, drawnRobots: 0,
+  ball: null, estop: false, selected: null, frames: 0, drawnRobots: 0, clockOffset: 0,
   drag: null, ws: null, health: null,
 };
 window.dash = dash;
@@ -89,6 +89,7 @@ function connect() {
   ws.onmessage = (ev) => {
     const msg = JSON.parse(ev.data);
     dash.frames += 1;
+    dash.clockOffset = msg.t - Date.now() / 1000;  // server wall clock minus ours, s
     dash.ball = msg.ball; setEstop(msg.estop);
     for (const r of msg.robots) ingest(r);
   };
@@ -189,6 +190,8 @@ function drawRobot(r, sel) {
   if (!r.measured) return false;
   const [x, y, th] = r.measured, [px, py] = toPx(x, y), d = view.dpr;
   const rad = Math.max(dash.field.robot_radius * view.s, 8 * d), col = STATE_COLOURS[r.state] || "#fff";
+  const age = Date.now() / 1000 + dash.clockOffset - r.t;  // no telemetry for 1 s: faded
+  ctx.globalAlpha = age > 1.0 ? 0.35 : 1.0;
   if (sel) {
     ctx.strokeStyle = "#ffffffcc"; ctx.lineWidth = 2 * d; ctx.setLineDash([4 * d, 3 * d]);
     ctx.beginPath(); ctx.arc(px, py, rad + 6 * d, 0, 2 * Math.PI); ctx.stroke(); ctx.setLineDash([]);
@@ -200,6 +203,7 @@ function drawRobot(r, sel) {
   ctx.fillStyle = "#fff"; ctx.font = `700 ${11 * d}px system-ui`; ctx.textAlign = "center";
   ctx.textBaseline = "middle"; ctx.fillText(String(r.id), px, py);
   ctx.textAlign = "start"; ctx.textBaseline = "alphabetic";
+  ctx.globalAlpha = 1.0;
   return true;
 }
 function draw() {
