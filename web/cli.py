@@ -13,7 +13,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         host: str | None = typer.Option(None, "--host", help="bind address [127.0.0.1]"),
         port: int | None = typer.Option(None, "--port", help="HTTP port [8000]"),
         connect: list[str] = typer.Option([], "--connect", help="Zenoh endpoint (repeatable)"),
-        db: Path | None = typer.Option(None, "--db", help="SQLite goal store [data/goals.sqlite]"),
+        db: Path | None = typer.Option(None, "--db", help="SQLite goal store [data/goals.sqlite3]"),
         robots: int | None = typer.Option(None, "--robots", help="ids 0..N-1 are known [22]"),
         instance: str | None = typer.Option(None, "--instance", help="liveliness instance [0]"),
         cors_origin: list[str] = typer.Option([], "--cors-origin", help="allow this origin"),

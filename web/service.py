@@ -43,7 +43,7 @@ log = logging.getLogger(__name__)
 class WebSettings(ServiceSettings):
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=0, le=65535)
-    db: Path = Path("data/goals.sqlite")
+    db: Path = Path("data/goals.sqlite3")
     robots: int = Field(default=22, ge=0, le=MAX_ROBOTS, description="ids 0..N-1 are known")
     history_s: float = Field(default=30.0, gt=0.0, le=600.0)
     ws_rate_hz: float = Field(default=30.0, gt=0.0, le=60.0)

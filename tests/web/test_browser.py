@@ -186,7 +186,7 @@ def test_dashboard_end_to_end(system: System) -> None:
         a0 = _robot(system, a)["pose"]
         assert wait_until(lambda: math.dist((a0["x"], a0["y"]), (
             _robot(system, a)["pose"]["x"], _robot(system, a)["pose"]["y"])) > 0.05, 30)
-        page.wait_for_timeout(700)  # let the trails grow a little for the picture
+        page.wait_for_timeout(1500)  # let the trails grow a little for the picture
         SCREENSHOT.parent.mkdir(exist_ok=True)
         page.screenshot(path=str(SCREENSHOT))
 
