@@ -158,6 +158,9 @@ def match_markers(
     return out, rejected
 
 
+_GROUPS = ((marker.BLUE, marker.YELLOW), (marker.GREEN, marker.PINK), (marker.ORANGE,))
+
+
 class ColorDetector:
     """Detects colour markers and the ball in frames of one calibrated camera."""
 
@@ -196,16 +199,23 @@ class ColorDetector:
         Also returns the coarse class image when the stride is 1 (it is then the full one).
         """
         s = self.stride
-        sub = img if s == 1 else np.ascontiguousarray(img[::s, ::s])
+        h, w = img.shape[:2]
+        if s == 1:
+            sub = img
+        else:  # nearest-neighbour decimation: a regular grid with a step of at most `s` px
+            sub = np.asarray(cv2.resize(img, ((w + s - 1) // s, (h + s - 1) // s),
+                                        interpolation=cv2.INTER_NEAREST), np.uint8)
+        sx, sy = w / sub.shape[1], h / sub.shape[0]
         cls = self.lut.classify(sub)
         mask = cv2.dilate((cls != marker.NONE).view(np.uint8), self._kernel)
-        n, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        h, w = img.shape[:2]
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         pad = self._pad
         boxes = []
-        for x, y, bw, bh, _a in stats[1:n]:
-            x0, y0 = max(int(x) * s - pad, 0), max(int(y) * s - pad, 0)
-            x1, y1 = min(int(x + bw) * s + pad, w), min(int(y + bh) * s + pad, h)
+        for cnt in contours:
+            x, y, bw, bh = cv2.boundingRect(cnt)
+            x0, y0 = max(int(x * sx) - pad, 0), max(int(y * sy) - pad, 0)
+            x1 = min(int(math.ceil((x + bw) * sx)) + pad, w)
+            y1 = min(int(math.ceil((y + bh) * sy)) + pad, h)
             boxes.append((x0, y0, x1, y1))
         return merge_boxes(boxes), (cls if s == 1 else None)
 
@@ -236,19 +246,30 @@ class ColorDetector:
                                                                           strict=True)], float)
         cls_l, area_l, uv_l = [], [], []
         lo, hi = self.params.min_area_frac, self.params.max_area_frac
-        for k, exp in self._area.items():
-            n, _, stats, cent = cv2.connectedComponentsWithStats(
-                (cls == k).view(np.uint8), connectivity=8
+        # colours that never touch on a valid field share one labelling pass: the two team
+        # colours (centres >= 7.5 cm apart), the two spot colours (>= 14 mm gaps), orange
+        for group in _GROUPS:
+            mask = cls == group[0]
+            if len(group) > 1:
+                mask |= cls == group[1]
+            n, labels, stats, cent = cv2.connectedComponentsWithStats(
+                mask.view(np.uint8), connectivity=8
             )
             if n <= 1:
                 continue
             a = stats[1:, cv2.CC_STAT_AREA].astype(float)
+            exp = self._area[group[0]]
             ok = (a >= max(lo * exp, self.params.min_blob_px)) & (a <= hi * exp)
+            k = np.full(n - 1, group[0], np.uint8)
+            if len(group) > 1:
+                frac = np.bincount(labels[cls == group[0]], minlength=n)[1:] / a
+                k[frac <= 0.2] = group[1]
+                ok &= (frac >= 0.8) | (frac <= 0.2)  # a mixed blob is not trusted
             if not ok.any():
                 continue
             c = cent[1:][ok]
             which = np.searchsorted(starts, c[:, 0], side="right") - 1
-            cls_l.append(np.full(int(ok.sum()), k, np.uint8))
+            cls_l.append(k[ok])
             area_l.append(a[ok])
             uv_l.append(c + offs[which])
         if not cls_l:
