@@ -424,6 +424,7 @@ def main(
             signal.signal(sig, lambda *_: stop.set())
     with zenoh.open(bus.make_config(settings.connect)) as session:
         svc = ControlService(session, settings)
+        svc.loop.warm_up(time.time())
         svc.declare()
         gc.freeze()  # start-up objects out of the collector's way: shorter GC pauses in ticks
         log.info(

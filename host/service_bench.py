@@ -183,6 +183,7 @@ def measure(
         "poses_sent": len(sent),
         "poses_used": int(la.size),
         "superseded": len(sent) - int(la.size),
+        "late_fraction": float(np.mean(la > period * 1e3 / 2)) if la.size else float("nan"),
         "latency_ms": {"p50": _pct(la, 50), "p99": _pct(la, 99), "max": float(la.max(initial=0))},
         "wait_ms": {"p50": _pct(wa, 50), "p99": _pct(wa, 99)},
         "tick_to_cmd_ms": {
@@ -283,7 +284,8 @@ def _run_bench(
                     f"{lat['p50']:.2f} ms  p99 {lat['p99']:.2f} ms  max {lat['max']:.2f} ms | "
                     f"wait p50 {r['wait_ms']['p50']:.2f} | tick->cmd p50 "
                     f"{r['tick_to_cmd_ms']['p50']:.2f} p99 {r['tick_to_cmd_ms']['p99']:.2f} | "
-                    f"used {r['poses_used']}/{r['poses_sent']}",
+                    f"used {r['poses_used']}/{r['poses_sent']}, one tick late "
+                    f"{100 * r['late_fraction']:.1f}%",
                     flush=True,
                 )
     finally:

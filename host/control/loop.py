@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -154,6 +155,16 @@ class ControlLoop:
         self.controller_of: list[str] = [self.params.default_controller] * n
         self.has_goal = np.zeros(n, dtype=bool)
         self._new_goal = np.zeros(n, dtype=bool)
+
+    def warm_up(self, t: float = 0.0) -> None:
+        """Build the default controller and run the planner and a tick once, so the first
+        real goal does not pay for first-call costs (imports, allocations) in its tick."""
+        c: Any = self._controller(self.params.default_controller)
+        plan_reference(np.zeros(3), np.array([1.0, 1.0, 1.0]), t)
+        n = self.n
+        z3 = np.zeros((n, 3))
+        c.step(t, z3, np.full(n, t), z3, np.zeros((n, 2)), z3)
+        c.reset(np.ones(n, dtype=bool))
         self.refs = RefBank(n, self.params.period_s / 4.0)
 
     @property

@@ -44,6 +44,7 @@ class PlantHarness:
         self.wheel_cmd = np.zeros((len(self.ids), 2))
         self.cmds: list[list[tuple[float, Cmd]]] = [[] for _ in self.ids]
         self.truth: list[tuple[float, np.ndarray]] = []
+        self.max_step_s = 0.0
         self.publishing = threading.Event()
         self.publishing.set()
         self.last_t_capture = np.full(len(self.ids), np.nan)
@@ -59,13 +60,27 @@ class PlantHarness:
 
     def _on_cmd(self, i: int, sample: Any) -> None:
         c = decode(Cmd, sample.payload.to_bytes())
+        t_rx = time.time()
         with self._lock:
             self.wheel_cmd[i] = (c.omega_left, c.omega_right)
-            self.cmds[i].append((time.time(), c))
+            self.cmds[i].append((t_rx, c))
 
     def cmds_of(self, robot_id: int) -> list[tuple[float, Cmd]]:
         with self._lock:
             return list(self.cmds[self.slot[robot_id]])
+
+    def overload(self) -> dict[str, float]:
+        """How late things ran: cmd issue -> applied here (p90, ms), longest plant step (ms).
+
+        On an overloaded machine these grow and closed-loop numbers stop being comparable
+        to the offline experiment (which has neither).
+        """
+        with self._lock:
+            lat = [rx - c.t_issue for per in self.cmds for rx, c in per]
+        return {
+            "cmd_late_p90_ms": float(np.percentile(lat, 90)) * 1e3 if lat else float("nan"),
+            "max_step_ms": self.max_step_s * 1e3,
+        }
 
     def pose_of(self, robot_id: int) -> np.ndarray:
         with self._lock:
@@ -99,6 +114,7 @@ class PlantHarness:
             # loaded machine (a late step is a longer step, not a burst of steps)
             step_dt = min(max(now - last, 1e-4), 0.05)
             last = now
+            self.max_step_s = max(self.max_step_s, step_dt)
             new = plant_step(self.state, cmd, step_dt, self.params, self.rng)
             with self._lock:
                 self.state = new
