@@ -155,6 +155,7 @@ class ControlLoop:
         self.controller_of: list[str] = [self.params.default_controller] * n
         self.has_goal = np.zeros(n, dtype=bool)
         self._new_goal = np.zeros(n, dtype=bool)
+        self.refs = RefBank(n, self.params.period_s / 4.0)
 
     def warm_up(self, t: float = 0.0) -> None:
         """Build the default controller and run the planner and a tick once, so the first
@@ -165,7 +166,6 @@ class ControlLoop:
         z3 = np.zeros((n, 3))
         c.step(t, z3, np.full(n, t), z3, np.zeros((n, 2)), z3)
         c.reset(np.ones(n, dtype=bool))
-        self.refs = RefBank(n, self.params.period_s / 4.0)
 
     @property
     def n(self) -> int:

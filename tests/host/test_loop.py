@@ -62,6 +62,14 @@ def test_controllers_per_goal_are_grouped_and_zero_states_send_zero():
     assert not np.any([res.v, res.omega, res.omega_left, res.omega_right])
 
 
+def test_warm_up_leaves_no_history_or_goal():
+    loop = ControlLoop([1, 2])
+    loop.warm_up(5.0)
+    assert "pfc-delay" in loop._controllers and not loop.has_goal.any()
+    res = loop.tick(6.0, np.zeros((2, 3)), np.full(2, 5.9), False)
+    assert not res.decision.run.any() and not np.any(res.v)
+
+
 def test_bad_goal_rejected():
     loop = ControlLoop([0])
     with pytest.raises(ValueError, match="unknown controller"):
