@@ -8,7 +8,7 @@ the lighting gradient. Accuracy compares detections with the poses the renderer 
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import cv2
 import numpy as np
@@ -119,19 +119,21 @@ def accuracy(
     frames: int = 1000, width: int = 1280, height: int = 1024, seed: int = 1,
     params: RenderParams | None = None, fld: Field = FIELD,
 ) -> dict[str, float | int]:
-    """Detections vs the drawn poses over `frames` seeded scenes."""
+    """Detections vs the true poses over `frames` seeded scenes (drawn = true + pose noise)."""
+    prm = params or RenderParams()
     model = CameraModel.virtual(width, height, fld)
-    rend = Renderer(model, params or RenderParams())
+    noisy = Renderer(model, prm)  # only for its pose-noise model
+    rend = Renderer(model, replace(prm, pose_noise_m=0.0, pose_noise_rad=0.0))
     det = ColorDetector(model, marker_lut())
     rng = np.random.default_rng(seed)
     score = Score()
     for _ in range(frames):
         sc = make_scene(rng, fld=fld)
-        drawn = rend.drawn_poses(sc.poses, rng)
+        drawn = noisy.drawn_poses(sc.poses, rng)
         img = rend.render(drawn, sc.ids, sc.ball, rng)
-        truth = Scene(sc.poses if (params and params.pose_noise_m) else drawn, sc.ids, sc.ball)
-        # with pose noise, score against the true pose (what soccer/sim/truth says)
-        score.add(det.detect(img), truth, visible(drawn, model))
+        # score against the true pose (what soccer/sim/truth says), which with pose noise
+        # differs from the drawn one; visibility is judged on what was drawn
+        score.add(det.detect(img), sc, visible(drawn, model))
     return score.summary()
 
 
@@ -181,7 +183,7 @@ def run(frames: int = 200, accuracy_frames: int = 1000, seed: int = 1) -> dict[s
     if accuracy_frames:
         res["accuracy_1280x1024"] = accuracy(accuracy_frames, seed=seed)
         res["accuracy_1280x1024_pose_noise"] = accuracy(
-            max(accuracy_frames // 5, 1), seed=seed + 1,
+            accuracy_frames, seed=seed + 1,
             params=RenderParams(pose_noise_m=0.002, pose_noise_rad=0.01),
         )
     return res

@@ -121,7 +121,13 @@ def run_live(
         session.close()
         stop_r.set()
         rt.join(10)
-    return score(got, tt, tp, robots, delay_ms / 1000.0, seconds, fps)
+    res = score(got, tt, tp, robots, delay_ms / 1000.0, seconds, fps)
+    for name in ("vision", "simbot"):
+        text = (log_dir / f"vision-live-{name}.log").read_text(errors="replace").splitlines()
+        key = "stopped:" if name == "vision" else "simbot stats:"
+        lines = [ln for ln in text if key in ln]
+        res[f"{name}_log"] = lines[-1].split(key, 1)[1].strip() if lines else ""
+    return res
 
 
 def score(poses: list[Pose], truth_t: list[float],

@@ -12,7 +12,8 @@ import logging
 import signal
 import threading
 import time
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, Protocol
 
@@ -56,6 +57,8 @@ class ServiceStats:
     poses: int = 0
     balls: int = 0
     bad_frames: int = 0
+    latency_ms: dict[str, float] = field(default_factory=dict)
+    """p50/p99 of t_sent - t_received (vision's own work) and t_sent - t_capture."""
 
 
 def pose_messages(
@@ -179,12 +182,15 @@ def _run(
                  settings.marker)
         if ready is not None:
             ready.set()
+        own: deque[float] = deque(maxlen=5000)
+        total: deque[float] = deque(maxlen=5000)
         t_end = None if duration_s is None else time.monotonic() + duration_s
         next_stats = time.monotonic() + settings.stats_period_s
         try:
             while not stop.is_set() and (t_end is None or time.monotonic() < t_end):
                 if time.monotonic() >= next_stats:
                     next_stats += settings.stats_period_s
+                    stats.latency_ms = _percentiles(own, total)
                     log.info("vision camera %d: %s, source %s", cam, stats, source.stats)
                 frame = source.read(0.1)
                 if frame is None:
@@ -212,15 +218,28 @@ def _run(
                         )
                     pub.put(msg)
                     stats.poses += 1
+                own.append(t_sent - frame.t_received)
+                total.append(t_sent - frame.t_capture)
                 if det.ball is not None:
                     ball_pub.put(Ball(x=float(det.ball[0]), y=float(det.ball[1]),
                                       t_capture=frame.t_capture, t_sent=t_sent, camera=cam,
                                       frame=frame.frame))
                     stats.balls += 1
         finally:
+            stats.latency_ms = _percentiles(own, total)
             source.close()
             token.undeclare()
             bus.close_quietly([*pubs.values(), ball_pub])
             log.info("vision camera %d stopped: %s, source %s", cam, stats, source.stats)
     stats.bad_frames += source.stats.bad
     return stats
+
+
+def _percentiles(own: deque[float], total: deque[float]) -> dict[str, float]:
+    if not own:
+        return {}
+    o, t = np.array(own) * 1e3, np.array(total) * 1e3
+    return {"own_p50": round(float(np.percentile(o, 50)), 2),
+            "own_p99": round(float(np.percentile(o, 99)), 2),
+            "since_capture_p50": round(float(np.percentile(t, 50)), 2),
+            "since_capture_p99": round(float(np.percentile(t, 99)), 2)}

@@ -42,6 +42,8 @@ class Frame:
     """Wall-clock exposure time, s."""
     frame: int
     """Sequence number of this camera's frame."""
+    t_received: float = 0.0
+    """Wall-clock time the frame reached this process (zenoh), else = t_capture."""
 
 
 @dataclass
@@ -122,6 +124,7 @@ class ZenohSource:
         self._sub = session.declare_subscriber(keys.frame(camera), self._on_sample)
 
     def _on_sample(self, sample: object) -> None:
+        t_rx = time.time()
         try:
             att = sample.attachment  # type: ignore[attr-defined]
             frame = decode_frame(
@@ -132,6 +135,7 @@ class ZenohSource:
             self.stats.bad += 1
             self._warn("dropped a malformed frame: %s", exc)
             return
+        frame.t_received = t_rx
         with self._cond:
             self.stats.received += 1
             if self._latest is not None:
@@ -184,7 +188,7 @@ class CaptureSource:
         self._n += 1
         if img.ndim == 2:
             img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
-        return Frame(np.asarray(img, np.uint8), t, self._n - 1)
+        return Frame(np.asarray(img, np.uint8), t, self._n - 1, t)
 
     def close(self) -> None:
         self._cap.release()
@@ -234,7 +238,7 @@ class DirSource:
             return None
         self.stats.received += 1
         self._n += 1
-        return Frame(np.asarray(img, np.uint8), t, self._n - 1)
+        return Frame(np.asarray(img, np.uint8), t, self._n - 1, t)
 
     def close(self) -> None:
         pass
