@@ -10,7 +10,7 @@ Per step, for each robot:
    acceleration, m/s^2, i.e. max_accel / wheel_radius rad/s^2);
 3. slip: the ground speed of each wheel is its angular speed times r times (1 + e) with e
    white Gaussian noise, independent per wheel and step. `slip` is the std of e for a
-   1 ms step (`SLIP_REF_DT_S`, the offline experiment's plant step); for another dt, e has
+   1 ms step (`SLIP_REF_DT_S`); for another dt, e has
    std slip * sqrt(SLIP_REF_DT_S / dt), so the statistics of the resulting pose error do
    not depend on the integration step (docs/control.md shows the effect of stronger slip);
 4. the pose moves along the exact arc of eq. (9) with the mean ground speeds of the step.

@@ -11,7 +11,7 @@ from host.control.controllers import CONTROLLER_NAMES, ControlParams, make_contr
 from host.control.fuzzy import paper_fuzzy
 
 
-def _time_controller(name: str, n: int, repeat: int, delay_s: float) -> float:
+def _time_controller(name: str, n: int, repeat: int, delay_s: float) -> tuple[float, float]:
     p = ControlParams()
     rng = np.random.default_rng(0)
     c = make_controller(name, n, p)
@@ -23,16 +23,17 @@ def _time_controller(name: str, n: int, repeat: int, delay_s: float) -> float:
     warm = int(delay_s / T) + 5  # fill the command history so the rollout has full work
     for k in range(warm):
         c.step(k * T, pose, np.full(n, k * T - delay_s), ref, vel, goal)
-    best = np.inf
+    best = best_cpu = np.inf
     k = warm
     block = max(1, repeat // 5)
     for _ in range(5):  # best of 5 blocks: robust to other load on a shared machine
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(block):
             c.step(k * T, pose, np.full(n, k * T - delay_s), ref, vel, goal)
             k += 1
         best = min(best, (time.perf_counter() - t0) / block)
-    return best * 1e6
+        best_cpu = min(best_cpu, (time.process_time() - c0) / block)
+    return best * 1e6, best_cpu * 1e6
 
 
 def _time_skfuzzy() -> float | None:
@@ -77,12 +78,14 @@ def bench_controllers(counts: list[int], repeat: int = 200, delay_s: float = 0.8
     """us per step for every controller and robot count, the numpy fuzzy engine alone, and one
     scikit-fuzzy evaluation (one robot) for reference."""
     out: dict[str, Any] = {
-        "delay_s": delay_s, "repeat": repeat, "step_us": {}, "fuzzy_infer_us": {},
+        "delay_s": delay_s, "repeat": repeat, "step_us": {}, "step_cpu_us": {},
+        "fuzzy_infer_us": {},
     }
-    f = paper_fuzzy()
+    f = paper_fuzzy("centroid")
     for n in counts:
-        out["step_us"][str(n)] = {nm: _time_controller(nm, n, repeat, delay_s)
-                                  for nm in CONTROLLER_NAMES}
+        times = {nm: _time_controller(nm, n, repeat, delay_s) for nm in CONTROLLER_NAMES}
+        out["step_us"][str(n)] = {nm: w for nm, (w, _) in times.items()}
+        out["step_cpu_us"][str(n)] = {nm: c for nm, (_, c) in times.items()}
         x, y = np.random.default_rng(1).uniform(-1, 1, (2, n))
         best = np.inf
         for _ in range(5):
@@ -97,12 +100,14 @@ def bench_controllers(counts: list[int], repeat: int = 200, delay_s: float = 0.8
 
 def format_bench(res: dict[str, Any]) -> str:
     names = CONTROLLER_NAMES
-    lines = [f"control step, us per tick (measurement age {res['delay_s'] * 1000:.0f} ms, "
-             f"best of 5 blocks of {max(1, res['repeat'] // 5)} steps)",
-             f"{'robots':>7} " + " ".join(f"{n:>10}" for n in names) + f" {'fuzzy only':>11}"]
+    lines = [f"control step, us per tick, wall (process CPU) (measurement age "
+             f"{res['delay_s'] * 1000:.0f} ms, best of 5 blocks of {max(1, res['repeat'] // 5)} "
+             "steps)",
+             f"{'robots':>7} " + " ".join(f"{n:>15}" for n in names) + f" {'fuzzy only':>11}"]
     for n, row in res["step_us"].items():
-        lines.append(f"{n:>7} " + " ".join(f"{row[nm]:>10.1f}" for nm in names)
-                     + f" {res['fuzzy_infer_us'][n]:>11.1f}")
+        cpu = res["step_cpu_us"][n]
+        cells = " ".join(f"{f'{row[nm]:.0f} ({cpu[nm]:.0f})':>15}" for nm in names)
+        lines.append(f"{n:>7} {cells} {res['fuzzy_infer_us'][n]:>11.1f}")
     sk = res["skfuzzy_one_eval_us"]
     lines.append("scikit-fuzzy, one evaluation (1 robot): "
                  + ("not installed" if sk is None else f"{sk:.0f} us"))

@@ -36,7 +36,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         cmd_loss: float = typer.Option(0.0, "--cmd-loss", help="probability a command is lost"),
         control_period_ms: float = typer.Option(1000 / 60, "--control-period-ms"),
         camera_fps: float = typer.Option(60.0, "--camera-fps"),
-        plant_hz: float = typer.Option(1000.0, "--plant-hz", help="plant integration rate"),
+        plant_hz: float = typer.Option(500.0, "--plant-hz", help="plant integration rate (Hz)"),
         ref_speed: float = typer.Option(0.8, "--ref-speed", help="reference max speed m/s"),
         ref_accel: float = typer.Option(1.0, "--ref-accel", help="reference max accel m/s^2"),
         settle_s: float = typer.Option(3.0, "--settle-s", help="simulated time after t_end"),

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from host.control.fuzzy import FuzzyController, paper_fuzzy
 from host.control.kinematics import body_to_wheels, pose_error, wheels_to_body, wrap_angle
-from host.control.predictor import CommandHistory, compensate, predict, rollout
+from host.control.predictor import CommandHistory, DelayAwarePredictor, compensate, predict
 from simbot.model import RobotParams
 
 FloatArray = NDArray[np.float64]
@@ -54,6 +54,7 @@ class ControlParams:
     pfc_gain_theta: float = 4.0  # input scaling of E_theta before fuzzification
     pfc_gain_d: float = 1.0  # input scaling of E_d before fuzzification
     pfc_delay_aware: bool = True  # False: literal eq. (9)-(10) prediction instead
+    correction_gain: float = 0.5  # delay-aware: fraction of each new innovation taken (1 = all)
     # kanayama: v = v_r cos e_th + kx e_x; omega = omega_r + v_r (ky e_y + kth sin e_th)
     kanayama_kx: float = 6.0  # 1/s
     kanayama_ky: float = 40.0  # 1/m^2
@@ -237,8 +238,15 @@ class PfcCtl(_FuzzyBase):
 
 
 class _DelayAware(_Base):
+    def __init__(self, n_robots: int, params: ControlParams) -> None:
+        super().__init__(n_robots, params)
+        self.estimator = DelayAwarePredictor(self.history, gain=params.correction_gain)
+
+    def _reset_extra(self, mask: BoolArray) -> None:
+        self.estimator.reset(mask)
+
     def _estimate(self, t, pose, t_capture, ok):  # type: ignore[no-untyped-def]
-        y = rollout(self.history, pose, t_capture, t + self.p.period_s)
+        y = self.estimator.predict(pose, t_capture, t + self.p.period_s, ok)
         return y, y
 
 

@@ -42,7 +42,7 @@ class Scenario:
     cmd_loss: float = 0.0
     control_period_s: float = 1.0 / 60.0
     camera_fps: float = 60.0
-    plant_hz: float = 1000.0
+    plant_hz: float = 500.0
     ref_max_speed: float = 0.8  # m/s
     ref_max_accel: float = 1.0  # m/s^2
     settle_s: float = 3.0  # simulated time after the reference has reached the goal

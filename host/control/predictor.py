@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from host.control.kinematics import unicycle_step, wheels_to_body, wrap_angle
+from host.control.kinematics import unicycle_step, wrap_angle
 from simbot.model import RobotParams, wheel_response
 
 FloatArray = NDArray[np.float64]
@@ -118,17 +118,34 @@ class CommandHistory:
 
 
 def _response(w: FloatArray, cmd: FloatArray, dt: FloatArray, robot: RobotParams) -> FloatArray:
-    """Noise-free wheel response over per-robot durations dt (N,)."""
-    return wheel_response(w, cmd, dt[..., None], robot)
+    """Noise-free wheel response over per-robot durations dt (N,) (wheel_response for
+    recorded commands, which are finite and already within the wheel limit)."""
+    d = dt[:, None]
+    step = cmd - w
+    if robot.motor_tau > 0.0:
+        step = step * (1.0 - np.exp(d * (-1.0 / robot.motor_tau)))
+    lim = d * (robot.max_accel / robot.wheel_radius)
+    return w + np.minimum(np.maximum(step, -lim), lim)
 
 
 def _arc(
     pose: FloatArray, w0: FloatArray, w1: FloatArray, dt: float | FloatArray, robot: RobotParams
 ) -> FloatArray:
-    """Pose after dt moving with the mean of wheel speeds w0 and w1 (exact arc, eq. 9)."""
-    mean = 0.5 * (w0 + w1)
-    v, om = wheels_to_body(mean[..., 0], mean[..., 1], robot.wheel_radius, robot.wheel_base)
-    return unicycle_step(pose, v, om, dt)
+    """Pose after dt moving with the mean of wheel speeds w0 and w1 (exact arc, eq. 9).
+
+    Odometry headings are left unwrapped (only differences of them are used)."""
+    ws = w0 + w1  # twice the mean wheel speeds
+    v = (0.25 * robot.wheel_radius) * (ws[:, 0] + ws[:, 1])
+    dth = ((0.5 * robot.wheel_radius / robot.wheel_base) * dt) * (ws[:, 1] - ws[:, 0])
+    half = 0.5 * dth
+    safe = np.where(half == 0.0, 1e-300, half)
+    chord = v * dt * np.where(half == 0.0, 1.0, np.sin(safe) / safe)
+    mid = pose[:, 2] + half
+    out = np.empty_like(pose)
+    out[:, 0] = pose[:, 0] + chord * np.cos(mid)
+    out[:, 1] = pose[:, 1] + chord * np.sin(mid)
+    out[:, 2] = pose[:, 2] + dth
+    return out
 
 
 def rollout(
@@ -161,3 +178,71 @@ def rollout(
     fresh = history.fresh
     out[fresh] = pose[fresh]
     return out
+
+
+class DelayAwarePredictor:
+    """Smith-predictor state estimate with a filtered correction (vectorised).
+
+    Keeps, per robot, the SE(2) map T from the model odometry to the field frame. Each new
+    measurement (a new t_capture) moves T by a fraction `gain` of the innovation
+    (measured pose minus T applied to the odometry at t_capture), rotating about the
+    predicted position; gain 1 reproduces `rollout` exactly, gain < 1 averages pose noise
+    over about 1/gain frames. Innovations above `snap_m` / `snap_rad` (and the first
+    measurement after a reset) are taken in full. The prediction at any time is T applied
+    to the odometry then.
+    """
+
+    def __init__(self, history: CommandHistory, gain: float = 1.0, snap_m: float = 0.15,
+                 snap_rad: float = 0.5) -> None:
+        self.h = history
+        self.gain = gain
+        self.snap_m = snap_m
+        self.snap_rad = snap_rad
+        n = history.n
+        self.T = np.zeros((n, 3))  # (tx, ty, ttheta): field = R(ttheta) odom + t
+        self.known = np.zeros(n, dtype=bool)
+        self.last_tc = np.full(n, np.nan)
+
+    def reset(self, mask: NDArray[np.bool_]) -> None:
+        self.known[np.asarray(mask, dtype=bool)] = False
+        self.last_tc[np.asarray(mask, dtype=bool)] = np.nan
+
+    def _apply(self, odom: FloatArray) -> FloatArray:
+        c, s = np.cos(self.T[:, 2]), np.sin(self.T[:, 2])
+        out = np.empty_like(odom)
+        out[:, 0] = c * odom[:, 0] - s * odom[:, 1] + self.T[:, 0]
+        out[:, 1] = s * odom[:, 0] + c * odom[:, 1] + self.T[:, 1]
+        out[:, 2] = wrap_angle(odom[:, 2] + self.T[:, 2])
+        return out
+
+    def predict(
+        self, pose: FloatArray, t_capture: FloatArray, t_target: float, ok: NDArray[np.bool_]
+    ) -> FloatArray:
+        """Update with the measurements (rows `ok` with a new t_capture), predict at t_target."""
+        h = self.h
+        if h.count == 0 or self.gain >= 1.0:
+            return rollout(h, pose, t_capture, t_target)
+        n = h.n
+        tc = np.minimum(np.asarray(t_capture, dtype=float), t_target)
+        both = h.odometry_at(np.concatenate([tc, np.full(n, float(t_target))]))
+        o_c, o_t = both[:n], both[n:]
+        fresh = h.fresh | ~self.known
+        new = ok & (fresh | (tc != self.last_tc))
+        p_hat = self._apply(o_c)
+        dx, dy = pose[:, 0] - p_hat[:, 0], pose[:, 1] - p_hat[:, 1]
+        dth = wrap_angle(pose[:, 2] - p_hat[:, 2])
+        big = (np.hypot(dx, dy) > self.snap_m) | (np.abs(dth) > self.snap_rad) | fresh
+        g = np.where(new, np.where(big, 1.0, self.gain), 0.0)
+        # rotate T by g*dth about p_hat, then translate by g*(dx, dy)
+        a = g * dth
+        ca, sa = np.cos(a), np.sin(a)
+        rx, ry = self.T[:, 0] - p_hat[:, 0], self.T[:, 1] - p_hat[:, 1]
+        self.T[:, 0] = p_hat[:, 0] + ca * rx - sa * ry + g * dx
+        self.T[:, 1] = p_hat[:, 1] + sa * rx + ca * ry + g * dy
+        self.T[:, 2] = self.T[:, 2] + a
+        self.known |= ok
+        self.last_tc = np.where(ok, tc, self.last_tc)
+        out = self._apply(o_t)
+        unknown = ~self.known
+        out[unknown] = pose[unknown]
+        return out

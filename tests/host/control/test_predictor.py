@@ -59,3 +59,34 @@ def test_rollout_reset_rows_and_no_history():
         hist.record(k * 0.1, np.array([[50.0, 50.0], [50.0, 50.0]]))
     t, _, _ = hist.ordered()
     assert t.shape == (2, 10) and np.nanmin(t[1]) == 3.0
+
+
+def test_filtered_predictor_gain_one_is_rollout_and_gain_half_averages_noise():
+    from host.control.predictor import DelayAwarePredictor
+
+    p = RobotParams(slip=0.0)
+    T = 1 / 60
+    rng = np.random.default_rng(2)
+    errs = {}
+    for gain in (1.0, 0.5):
+        hist = CommandHistory(200, 100, p)
+        est = DelayAwarePredictor(hist, gain=gain)
+        state = initial_state(np.zeros((200, 3)))
+        poses = []
+        e = []
+        for k in range(90):
+            t = k * T
+            poses.append(state.pose.copy())
+            i = max(0, k - 18)  # 0.3 s old measurement with noise
+            meas = poses[i] + rng.normal(0, [0.003, 0.003, 0.02], (200, 3))
+            ok = np.ones(200, dtype=bool)
+            y = est.predict(meas, np.full(200, i * T), t, ok)
+            if gain == 1.0:
+                assert np.allclose(y, rollout(hist, meas, np.full(200, i * T), t))
+            e.append(np.hypot(*(y[:, :2] - state.pose[:, :2]).T))
+            cmd = np.tile([40.0, 44.0], (200, 1))
+            hist.record(t, cmd)
+            for _ in range(8):
+                state = plant_step(state, cmd, T / 8, p, rng)
+        errs[gain] = np.mean(e[40:])
+    assert errs[0.5] < 0.8 * errs[1.0]
