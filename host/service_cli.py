@@ -12,7 +12,9 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
     def control(
         robots: str | None = typer.Option(None, "--robots", help="ids: '0-10', '0,3,5-7'"),
         connect: list[str] = typer.Option([], "--connect", help="zenoh endpoint (repeatable)"),
-        config: Path | None = typer.Option(None, "--config", help="TOML file ([control] table)"),
+        config: Path | None = typer.Option(
+            None, "--config", help="TOML file (a \\[control] table)"
+        ),
         period_ms: float | None = typer.Option(None, "--period-ms", help="control period"),
         stale_ms: float | None = typer.Option(
             None, "--stale-ms", help="pose stale after expected delay + this"
