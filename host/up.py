@@ -344,8 +344,9 @@ class Up:
         deadline = time.monotonic() + timeout_s
         pending = list(names)
         last_query = time.monotonic()
-        self._open_session()
         while pending:
+            if self._session is None and _reachable(self.connect):
+                self._open_session()
             query = time.monotonic() - last_query > 0.5
             if query:
                 last_query = time.monotonic()
@@ -443,16 +444,45 @@ class Up:
             self._guardian = None
 
     def _close_session(self) -> None:
+        """Close the watcher session, waiting at most 1 s: a session still dialling an
+        endpoint that is not a working router can take seconds to close, so that
+        finishes in the background (the `up` CLI exits with os._exit after shutdown)."""
         if self._session is not None:
-            try:
-                self._live_sub.undeclare()
-                self._session.close()
-            except Exception:  # noqa: BLE001 - shutdown path
-                pass
+            session, sub = self._session, self._live_sub
             self._session = None
+
+            def close() -> None:
+                try:
+                    sub.undeclare()
+                    session.close()
+                except Exception:  # noqa: BLE001 - shutdown path
+                    pass
+
+            t = threading.Thread(target=close, daemon=True, name="up-session-close")
+            t.start()
+            t.join(1.0)
 
     def pids(self) -> dict[str, int]:
         return {n: r.proc.pid for n, r in self.running.items()}
+
+
+def _reachable(endpoint: str) -> bool:
+    """Whether a TCP endpoint accepts connections (other protocols: assume so).
+
+    The watcher session is opened only once the router listens: a Zenoh session that
+    is still dialling a router that never came up takes seconds to close.
+    """
+    import socket
+
+    proto, _, addr = endpoint.partition("/")
+    host, _, port = addr.rpartition(":")
+    if proto != "tcp" or not port.isdigit():
+        return True
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=0.2):
+            return True
+    except OSError:
+        return False
 
 
 def _killpg(pgid: int, sig: int) -> None:

@@ -97,7 +97,10 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             "Ctrl-C stops everything",
         ]
         code = up_mod.run(runner, stop=stop, duration_s=duration, banner=banner)
-        raise typer.Exit(code)
+        # every child is stopped; do not wait for Zenoh's background tasks at exit
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
 
     @app.command()
     def health(
