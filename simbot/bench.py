@@ -94,7 +94,7 @@ def _publish(renderer: Any, poses: np.ndarray, ids: np.ndarray, frames: int,
 
 
 def live(robots: int, width: int, height: int, fps: float, seconds: float, delay_ms: float,
-         json_path: Path | None, noise_mode: str = "static") -> dict[str, Any]:
+         json_path: Path | None, noise_mode: str = "static", shm: bool = True) -> dict[str, Any]:
     """A real `soccer-host simbot` process: frames received per second by a subscriber and
     the age of each frame on arrival (should be the configured sensor delay)."""
     import subprocess
@@ -118,7 +118,7 @@ def live(robots: int, width: int, height: int, fps: float, seconds: float, delay
          str(robots), "--radio", f"udp://127.0.0.1:{free_port(2)}", "--connect", ep,
          "--camera-fps", f"{fps:g}", "--width", str(width), "--height", str(height),
          "--delay-ms", f"{delay_ms:g}", "--duration", f"{seconds + 4:g}",
-         "--noise-mode", noise_mode],
+         "--noise-mode", noise_mode, "--shm" if shm else "--no-shm"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )
     arrivals: list[tuple[float, float, int, int]] = []
@@ -155,7 +155,8 @@ def live(robots: int, width: int, height: int, fps: float, seconds: float, delay
     summary = next((ln for ln in out.splitlines() if ln.startswith("simbot final stats:")), "")
     res = {
         "robots": robots, "width": width, "height": height, "target_fps": fps,
-        "noise_mode": noise_mode, "seconds": seconds, "received_fps": len(win) / (t1 - t0),
+        "noise_mode": noise_mode, "shm": shm, "seconds": seconds,
+        "received_fps": len(win) / (t1 - t0),
         "frame_numbers_skipped": gaps,
         "age_on_arrival_ms_p50": float(np.percentile(ages, 50)),
         "age_on_arrival_ms_p99": float(np.percentile(ages, 99)),

@@ -31,6 +31,9 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             None, "--noise-mode", help="static (baked once, fast) or frame (fresh every frame)"
         ),
         seed: int | None = typer.Option(None, "--seed"),
+        shm: bool | None = typer.Option(
+            None, "--shm/--no-shm", help="publish frames from zenoh shared memory"
+        ),
         watchdog_ms: float | None = typer.Option(None, "--watchdog-ms"),
         physics_hz: float | None = typer.Option(None, "--physics-hz"),
         key_hex: str | None = typer.Option(None, "--key-hex", help="HMAC key (hex)"),
@@ -47,7 +50,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             connect=connect, start=start, ball=ball, camera=camera, camera_fps=camera_fps,
             width=width, height=height, delay_ms=delay_ms, noise_mm=noise_mm,
             noise_deg=noise_deg, blur=blur, seed=seed, pixel_noise=pixel_noise,
-            noise_mode=noise_mode, watchdog_ms=watchdog_ms,
+            noise_mode=noise_mode, shm=shm, watchdog_ms=watchdog_ms,
             physics_hz=physics_hz, key_hex=key_hex, faults=faults, instance=instance,
         )
         if ball == "":
@@ -74,6 +77,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         seconds: float = typer.Option(10.0, "--seconds", help="measured seconds for --live"),
         delay_ms: float = typer.Option(150.0, "--delay-ms", help="sensor delay for --live"),
         noise_mode: str = typer.Option("static", "--noise-mode", help="for --live"),
+        shm: bool = typer.Option(True, "--shm/--no-shm", help="for --live"),
         json_path: Path | None = typer.Option(None, "--json"),
     ) -> None:
         """Virtual-camera render (and publish) rate at a resolution with N robots."""
@@ -81,7 +85,8 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
 
         if live:
             b.live(robots=robots, width=width, height=height, fps=fps, seconds=seconds,
-                   delay_ms=delay_ms, noise_mode=noise_mode, json_path=json_path)
+                   delay_ms=delay_ms, noise_mode=noise_mode, shm=shm,
+                   json_path=json_path)
         else:
             b.run(robots=robots, width=width, height=height, frames=frames, publish=publish,
                   json_path=json_path)

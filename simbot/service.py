@@ -53,6 +53,8 @@ class SimbotSettings(ServiceSettings):
     blur: float = 0.8
     pixel_noise: float = 3.0
     noise_mode: str = "static"  # "static": baked into the background once (cheap); "frame"
+    shm: bool = True  # publish frames from Zenoh shared memory (same-host subscribers: no copy
+    # through the TCP transport); falls back to plain bytes if SHM is unavailable
     seed: int = 0
 
     @field_validator("noise_mode")
@@ -157,7 +159,7 @@ def main(
     with bus.open_session(settings.connect) as session:
         truth_pub: bus.Publisher[Truth] = bus.Publisher(session, keys.TRUTH)
         threads = [threading.Thread(target=receiver, name="simbot-rx", daemon=True)]
-        camera_stats = {"frames": 0, "late": 0, "render_s": 0.0}
+        camera_stats = {"frames": 0, "late": 0, "render_s": 0.0, "shm": 0}
         if settings.camera:
             threads.append(threading.Thread(
                 target=_camera_loop, name="simbot-camera", daemon=True,
@@ -203,6 +205,7 @@ def main(
             "malformed": dict(sorted(bank.malformed.items())), "steps": k,
             "physics_hz_achieved": k / max(1e-9, time.monotonic() - t_start),
             "frames": camera_stats["frames"], "late_frames": camera_stats["late"],
+            "shm_frames": camera_stats["shm"],
             "render_ms_mean": 1000 * camera_stats["render_s"] / max(1, camera_stats["frames"]),
         }
         print(f"simbot final stats: {json.dumps(summary)}", flush=True)
@@ -224,6 +227,29 @@ def _pose_at(history: collections.deque, t: float) -> tuple[np.ndarray, np.ndarr
                 return p, b0 if b0 is None or b1 is None else b0 + a * (b1 - b0)
             return p0.copy(), b0
     return history[0][1].copy(), history[0][2]
+
+
+def _shm_provider(nbytes: int):  # noqa: ANN202 - zenoh.shm is an unstable API
+    try:
+        from zenoh import shm
+
+        return shm.ShmProvider.default_backend(nbytes * 8)  # up to 8 frames in flight
+    except Exception as exc:  # noqa: BLE001
+        log.warning("zenoh shared memory unavailable (%s); frames go as plain bytes", exc)
+        return None
+
+
+def _shm_payload(provider, img: np.ndarray):  # noqa: ANN001, ANN202
+    """The frame in a fresh SHM buffer, or None when the pool is exhausted."""
+    import zenoh
+    from zenoh import shm
+
+    try:
+        sbuf = provider.alloc(img.nbytes, shm.GarbageCollect())
+        sbuf[0 : img.nbytes] = bytearray(img.data)
+        return zenoh.ZBytes(sbuf)
+    except Exception:  # noqa: BLE001 - pool full / unsupported: plain bytes this time
+        return None
 
 
 def _camera_loop(settings, session, ids, history, lock, stop, stats) -> None:  # noqa: ANN001
@@ -253,6 +279,7 @@ def _camera_loop(settings, session, ids, history, lock, stop, stats) -> None:  #
     period = 1.0 / settings.camera_fps
     delay = settings.delay_ms / 1000.0
     buf = np.empty((settings.height, settings.width, 3), np.uint8)
+    provider = _shm_provider(buf.nbytes) if settings.shm else None
     render_est = 0.01
     frame = 0
     t_first = time.time() + 0.05
@@ -279,7 +306,12 @@ def _camera_loop(settings, session, ids, history, lock, stop, stats) -> None:  #
         now = time.time()
         if now < due:
             stop.wait(due - now)
-        pub.put(img.tobytes(), attachment=hdr.model_dump_json().encode())
+        payload = _shm_payload(provider, img) if provider is not None else None
+        if payload is None:
+            payload = img.tobytes()
+        else:
+            stats["shm"] += 1
+        pub.put(payload, attachment=hdr.model_dump_json().encode())
         stats["frames"] += 1
         stats["render_s"] += render
         frame += 1
