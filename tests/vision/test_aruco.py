@@ -33,3 +33,40 @@ def test_aruco_bad_dictionary_and_frame_size() -> None:
     det = ArucoMarkerDetector(CameraModel.virtual(640, 480))
     with pytest.raises(ValueError, match="calibration"):
         det.detect(np.zeros((100, 100, 3), np.uint8))
+
+
+def test_service_with_aruco_markers_from_an_image_folder(router_endpoint: str, session,
+                                                         tmp_path) -> None:
+    import threading
+
+    import cv2
+
+    from host import bus
+    from host.bus import keys
+    from host.messages import Pose
+    from tests.conftest import wait_until
+    from vision.service import VisionSettings, main
+
+    model = CameraModel.virtual(1280, 1024, Field(0.0, 1.0, 0.0, 0.8))
+    cal = tmp_path / "closeup.json"
+    model.save(cal)
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    rend = Renderer(model, RenderParams(marker="aruco"))
+    cv2.imwrite(str(frames / "0.png"),
+                rend.render([[0.3, 0.3, 0.5], [0.7, 0.5, -1.0]], [5, 9], None,
+                            np.random.default_rng(1)))
+    got: list[Pose] = []
+    sub = bus.subscribe(session, keys.ALL_POSES, Pose, lambda _k, m: got.append(m))
+    stop = threading.Event()
+    t = threading.Thread(target=main, daemon=True, kwargs={
+        "settings": VisionSettings(connect=[router_endpoint], source=f"dir:{frames}", loop=True,
+                                   fps=20.0, marker="aruco", calibration=cal),
+        "stop": stop, "duration_s": 30})
+    t.start()
+    assert wait_until(lambda: {p.robot_id for p in list(got)} == {5, 9}, 20)
+    stop.set()
+    t.join(20)
+    sub.undeclare()
+    p5 = next(p for p in got if p.robot_id == 5)
+    assert abs(p5.x - 0.3) < 0.003 and abs(p5.y - 0.3) < 0.003 and abs(p5.theta - 0.5) < 0.03
