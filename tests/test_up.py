@@ -213,7 +213,7 @@ def test_start_timeout_names_the_child() -> None:
     ep = f"tcp/127.0.0.1:{free_port()}"
     never = Child("never", (), "soccer/alive/never/0", ("router",),
                   command=(sys.executable, "-c", "import time; time.sleep(60)"))
-    up = Up([router_child(ep), never], connect=ep, out=io.StringIO(), start_timeout_s=4)
+    up = Up([router_child(ep), never], connect=ep, out=io.StringIO(), start_timeout_s=5)
     with pytest.raises(StartError) as err:
         try:
             up.start()
