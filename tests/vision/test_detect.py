@@ -114,3 +114,24 @@ def test_overlapping_regions_do_not_duplicate_blobs() -> None:
         poses = [[1.0, 1.0, a], [1.0 + 0.08 * math.cos(a), 1.0 + 0.08 * math.sin(a), -a]]
         det = DET.detect(REND.render(poses, [21, 3], None, rng))
         assert sorted(det.ids.tolist()) == [3, 21]
+
+
+def test_lens_distortion_is_undone_before_the_field_mapping() -> None:
+    """Frames from a barrel-distorted camera: poses still right (centroids undistorted)."""
+    base = CameraModel.virtual(1280, 1024)
+    k = np.array([[1100.0, 0, 640], [0, 1100.0, 512], [0, 0, 1]])
+    model = CameraModel(1280, 1024, k, np.array([-0.12, 0.03, 0.0, 0.0, 0.0]), base.homography)
+    rend = Renderer(model, RenderParams(lighting_gradient=0.0))
+    det = ColorDetector(model, LUT)
+    naive_geom = ColorDetector(base, LUT)  # ignores the lens
+    rng = np.random.default_rng(9)
+    sc = make_scene(rng, edge_robots=0)
+    img = rend.render(sc.poses, sc.ids, None, rng)
+    got, wrong = det.detect(img), naive_geom.detect(img)
+    assert sorted(got.ids.tolist()) == sorted(sc.ids.tolist())
+    err = [np.hypot(*(got.poses[i, :2] - sc.poses[list(sc.ids).index(r), :2]))
+           for i, r in enumerate(got.ids)]
+    assert max(err) < 0.003
+    far = [np.hypot(*(wrong.poses[i, :2] - sc.poses[list(sc.ids).index(r), :2]))
+           for i, r in enumerate(wrong.ids)]
+    assert max(far) > 0.01  # without undistortion the corners are centimetres off
