@@ -62,17 +62,28 @@ def _start(procs, router_endpoint: str, link_radio: str, link_sim: str, *extra_r
     return sim, radio
 
 
-def _check_follows(truth: list[Truth], t_cmd: float) -> None:
-    """Commands ran from t_cmd for >= 3 s: check the window [t_cmd + 1, t_cmd + 3]."""
+def _check_follows(truth: list[Truth], t_cmd: float, wheels: tuple[float, float] = (20.0, 20.0),
+                   ) -> None:
+    """Commands ran from t_cmd for >= 3 s: in the window [t_cmd + 1, t_cmd + 3] the truth
+    must agree with the robot model: body speed and yaw rate as eq. (3) gives for the
+    commanded wheel speeds, and the pose where exact unicycle integration puts it."""
+    from host.control.kinematics import unicycle_step, wheels_to_body
+
+    v_arr, w_arr = wheels_to_body(np.array([wheels[0]]), np.array([wheels[1]]))
+    v_exp, w_exp = float(np.ravel(v_arr)[0]), float(np.ravel(w_arr)[0])
     r = _robot0(truth)
-    moving = r[(r[:, 0] > t_cmd + 1.0) & (r[:, 0] < t_cmd + 3.0)]
+    w = np.array([(m.t, m.robots[0].omega) for m in truth])
+    sel = (r[:, 0] > t_cmd + 1.0) & (r[:, 0] < t_cmd + 3.0)
+    moving = r[sel]
     assert len(moving) > 20, "no truth while moving"
-    # steady state: speed as commanded, straight along +x (the model, slip noise aside)
-    assert abs(np.median(moving[:, 4]) - V_CMD) < 0.03, np.median(moving[:, 4])
-    dt = moving[-1, 0] - moving[0, 0]
-    dx = moving[-1, 1] - moving[0, 1]
-    assert abs(dx / dt - V_CMD) < 0.06 * V_CMD + 0.02, (dx, dt)
-    assert abs(moving[-1, 2]) < 0.1 and abs(moving[-1, 3]) < 0.3
+    assert abs(np.median(moving[:, 4]) - v_exp) < 0.03, (np.median(moving[:, 4]), v_exp)
+    assert abs(np.median(w[sel, 1]) - w_exp) < 0.05 * abs(w_exp) + 0.05
+    # pose after 1 s predicted from the pose at the window start (slip noise is a few %)
+    k1 = int(np.searchsorted(moving[:, 0], moving[0, 0] + 1.0))
+    dt = moving[k1, 0] - moving[0, 0]
+    pred = unicycle_step(moving[0:1, 1:4], np.array([v_exp]), np.array([w_exp]), dt)[0]
+    err = np.hypot(*(pred[:2] - moving[k1, 1:3]))
+    assert err < 0.1 * v_exp * dt + 0.02, (pred, moving[k1], err)
 
 
 def test_udp_end_to_end_with_loss_corruption_duplication(procs, router_endpoint, session) -> None:  # noqa: ANN001
@@ -175,7 +186,7 @@ def test_serial_pty_cobs_end_to_end_with_faults(procs, router_endpoint, session)
     try:
         assert bus.wait_alive(session, keys.alive("simbot", "0"), 60), sim.output()
         assert bus.wait_alive(session, keys.alive("radio", "0"), 60), radio.output()
-        cmd = Commander(session)
+        cmd = Commander(session, wheels=(10.0, 20.0))  # an arc: 0.3 m/s, 3.08 rad/s
         t_cmd = time.time()
         assert wait_until(lambda: any(m.t > t_cmd + 3.0 for m in truth.snapshot()), 30)
         cmd.close()
@@ -185,7 +196,7 @@ def test_serial_pty_cobs_end_to_end_with_faults(procs, router_endpoint, session)
         bridge.close()
     rs = final_json(radio.log_path.read_text(), "radio final stats:")
     ss = final_json(sim.log_path.read_text(), "simbot final stats:")
-    _check_follows(truth.snapshot(), t_cmd)
+    _check_follows(truth.snapshot(), t_cmd, wheels=(10.0, 20.0))
     assert bridge.flipped > 10 and bridge.garbage > 5
     assert ss["rx_bad"] > 0 and rs["corrupt"] > 0  # damaged frames were seen and dropped
     fbs = [m for m in fb.snapshot() if m.robot_id == 0]
