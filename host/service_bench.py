@@ -284,7 +284,7 @@ def _run_bench(
                     f"{lat['p50']:.2f} ms  p99 {lat['p99']:.2f} ms  max {lat['max']:.2f} ms | "
                     f"wait p50 {r['wait_ms']['p50']:.2f} | tick->cmd p50 "
                     f"{r['tick_to_cmd_ms']['p50']:.2f} p99 {r['tick_to_cmd_ms']['p99']:.2f} | "
-                    f"used {r['poses_used']}/{r['poses_sent']}, one tick late "
+                    f"used {r['poses_used']}/{r['poses_sent']}, later than T/2 "
                     f"{100 * r['late_fraction']:.1f}%",
                     flush=True,
                 )
