@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import NoReturn
 
 import typer
 
 
-def _fail(msg: str) -> None:
+def _fail(msg: str) -> NoReturn:
     typer.echo(f"error: {msg}", err=True)
     raise typer.Exit(2)
 
@@ -58,6 +59,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
     ) -> None:
         """Camera matrix and distortion from photos of a chessboard or circle grid."""
         import cv2
+        import numpy as np
 
         from vision.calib import Pattern, calibrate_intrinsics
         from vision.geometry import CalibrationError
@@ -74,7 +76,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             im = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
             if im is None:
                 _fail(f"cannot read image {f}")
-            ims.append(im)
+            ims.append(np.asarray(im, np.uint8))
         try:
             res = calibrate_intrinsics(ims, Pattern.parse(pattern, spacing))
         except CalibrationError as exc:
