@@ -97,6 +97,7 @@ class UpOptions:
     log_level: str = "INFO"
     extra: Mapping[str, Sequence[str]] = field(default_factory=dict)  # per-child extra args
     env: Mapping[str, Mapping[str, str]] = field(default_factory=dict)  # per-child SOCCER_*
+    record: str | None = None  # also record every topic to this MCAP file
 
 
 def connect_endpoint(listen: str) -> str:
@@ -167,6 +168,10 @@ def plan(opts: UpOptions) -> list[Child]:
             ("router",),
         ),
     ]
+    if opts.record:
+        children.append(
+            Child("record", ("record", opts.record), "soccer/alive/record/0", ("router",), common)
+        )
     return children
 
 

@@ -59,6 +59,9 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             True, "--camera/--no-camera", help="virtual camera + vision (off: no poses)"
         ),
         data_dir: Path = typer.Option(Path(".soccer"), "--data-dir", help="goal database dir"),
+        record: Path | None = typer.Option(
+            None, "--record", help="also record every topic to this .mcap file"
+        ),
         log_dir: Path | None = typer.Option(None, "--log-dir", help="also write NAME.log here"),
         child_args: list[str] = typer.Option(
             [], "--args", help="extra arguments for one child: NAME='ARGS' (repeatable)"
@@ -75,7 +78,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         opts = up_mod.UpOptions(
             robots=robots, delay_ms=delay_ms, port=port, host=host, listen=listen,
             radio_port=radio_port, camera=camera, data_dir=str(data_dir),
-            extra=_parse_child_args(child_args),
+            extra=_parse_child_args(child_args), record=str(record) if record else None,
         )
         children = up_mod.plan(opts)
         if dry_run:

@@ -132,7 +132,7 @@ def test_up_three_robots_reach_rest_goals_and_record(tmp_path: Path) -> None:
     args = [
         sys.executable, "-m", "host.cli", "up", "--robots", "3", "--port", str(port),
         "--listen", ep, "--radio-port", str(rport), "--data-dir", str(tmp_path / "data"),
-        "--duration", "240",
+        "--duration", "240", "--record", str(tmp_path / "run.mcap"),
     ]
     proc = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, cwd=REPO,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
@@ -145,12 +145,6 @@ def test_up_three_robots_reach_rest_goals_and_record(tmp_path: Path) -> None:
         assert f"dashboard: http://127.0.0.1:{port}/" in text()
         session = bus.open_session([ep])
         watch = Watch(session)
-        rec_file = tmp_path / "run.mcap"
-        rec = subprocess.Popen(
-            [sys.executable, "-m", "host.cli", "record", str(rec_file), "--connect", ep,
-             "--duration", "6"],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=REPO, text=True,
-        )
         with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
             for rid, goal in GOALS.items():
                 put_goal(http, rid, goal)
@@ -158,15 +152,14 @@ def test_up_three_robots_reach_rest_goals_and_record(tmp_path: Path) -> None:
             assert arrived, f"not all arrived: {[watch.robot(r) for r in GOALS]}\n{text()[-3000:]}"
             assert set(watch.tel) >= {0, 1, 2}
             assert all(watch.tel_count[r] > 10 for r in GOALS)
-        rec_out, _ = rec.communicate(timeout=60)
-        assert rec.returncode == 0, rec_out
-        check_recording(rec_file, rec_out)
         # clean stop: SIGTERM to `up`, every child gone, exit code 0
         kids = _children_of(proc.pid)
-        assert len(kids) == 7, kids  # six services and the guardian
+        assert len(kids) == 8, kids  # six services, the recorder and the guardian
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(60) == 0, text()[-3000:]
         assert wait_until(lambda: not _pgids_alive(kids), 10), _pgids_alive(kids)
+        # the recording `up --record` made of the whole run
+        check_recording(tmp_path / "run.mcap", text())
     finally:
         if watch:
             watch.close()
