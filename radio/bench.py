@@ -112,7 +112,9 @@ def fuzz_decoder(n: int, seed: int = 0, key: bytes | None = None) -> dict[str, A
     }
 
 
-def codec_speed(iters: int = 20000) -> dict[str, float]:
+def codec_speed(iters: int = 5000, repeats: int = 7) -> dict[str, float]:
+    """Encode / decode microseconds per full packet: best and median of `repeats` runs
+    (best = the cost on an idle core; the machine is shared)."""
     rng = np.random.default_rng(1)
     res: dict[str, float] = {}
     for name, key in (("plain", None), ("auth", b"k" * 16)):
@@ -120,17 +122,23 @@ def codec_speed(iters: int = 20000) -> dict[str, float]:
         es = tuple(codec.WheelEntry(i, float(rng.normal(0, 30)), float(rng.normal(0, 30)))
                    for i in range(cap))
         pkt = codec.CommandPacket(1234, es)
-        t = time.perf_counter()
-        for _ in range(iters):
-            data = codec.encode_command(pkt, key)
-        t_enc = (time.perf_counter() - t) / iters
-        t = time.perf_counter()
-        for _ in range(iters):
-            codec.decode(data, key)
-        t_dec = (time.perf_counter() - t) / iters
-        res[f"encode_us_{name}"] = t_enc * 1e6
-        res[f"decode_us_{name}"] = t_dec * 1e6
+        data = codec.encode_command(pkt, key)
+        enc, dec = [], []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            for _ in range(iters):
+                codec.encode_command(pkt, key)
+            enc.append((time.perf_counter() - t) / iters * 1e6)
+            t = time.perf_counter()
+            for _ in range(iters):
+                codec.decode(data, key)
+            dec.append((time.perf_counter() - t) / iters * 1e6)
+        res[f"encode_us_{name}_best"] = min(enc)
+        res[f"encode_us_{name}_median"] = float(np.median(enc))
+        res[f"decode_us_{name}_best"] = min(dec)
+        res[f"decode_us_{name}_median"] = float(np.median(dec))
         res[f"entries_per_packet_{name}"] = cap
+        res[f"packet_bytes_{name}"] = len(data)
     return res
 
 
