@@ -41,6 +41,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         ref_accel: float = typer.Option(1.0, "--ref-accel", help="reference max accel m/s^2"),
         settle_s: float = typer.Option(3.0, "--settle-s", help="simulated time after t_end"),
         sweep: bool = typer.Option(False, help="sweep delays 0..1000 ms step 100 instead"),
+        ablation: bool = typer.Option(False, help="print the ablation table of docs/control.md"),
         json_path: Path | None = typer.Option(None, "--json", help="write results here"),
         plot: Path | None = typer.Option(None, help="write a Fig. 5 style PNG here"),
     ) -> None:
@@ -78,6 +79,12 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             settle_s=settle_s,
         )
         t0 = time.perf_counter()
+        if ablation:
+            from host.control.ablation import run_ablation
+
+            typer.echo(run_ablation(sc))
+            typer.echo(f"({time.perf_counter() - t0:.1f} s wall)")
+            return
         results = run_experiment(sc, keep_series=bool(json_path or plot))
         wall = time.perf_counter() - t0
         rows = summarise(results)

@@ -1,0 +1,63 @@
+"""The ablation table of docs/control.md: one controller option or scenario change per row.
+
+`soccer-host experiment --ablation` prints it (markdown). Pure (simulated time only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from host.control.controllers import ControlParams
+from host.control.experiment import Scenario, run_experiment, summarise
+
+# (controller, label, ControlParams overrides, Scenario overrides)
+ROWS: list[tuple[str, str, dict[str, Any], dict[str, Any]]] = [
+    ("pfc", "literal (default): tangent E_theta, absolute, MOM, eq. (10)", {}, {}),
+    ("pfc", "E_theta = bearing to Y_r(k+1)", {"heading_error": "point"}, {}),
+    ("pfc", "incremental outputs", {"fuzzy_output": "incremental"}, {}),
+    ("pfc", "no eq. (10) compensation", {"pfc_compensation": "none"}, {}),
+    ("pfc", "control period 1/30 s, camera 30 fps", {},
+     {"camera_fps": 30.0, "control_period_s": 1 / 30}),
+    ("pfc", "slower reference, 0.4 m/s", {}, {"ref_max_speed": 0.4}),
+    ("fuzzy", "default (measured pose)", {}, {}),
+    ("fuzzy", "E_theta = bearing to Y_r(k+1)", {"heading_error": "point"}, {}),
+    ("fuzzy", "incremental outputs", {"fuzzy_output": "incremental"}, {}),
+    ("pid", "target = final goal", {"pid_target": "goal"}, {}),
+    ("pfc-delay", "default", {}, {}),
+    ("pfc-delay", "unfiltered correction (gain 1)", {"correction_gain": 1.0}, {}),
+    ("pfc-delay", "literal eq. (9)/(10) predictor", {"pfc_delay_aware": False}, {}),
+    ("pfc-delay", "no reference feedforward", {"pfc_feedforward": False}, {}),
+    ("pfc-delay", "no lateral correction", {"pfc_lateral_gain": 0.0}, {}),
+    ("pfc-delay", "max criterion (mom) output", {"pfc_method": "mom"}, {}),
+    ("pfc-delay", "weighted set centres output", {"pfc_method": "weighted"}, {}),
+    ("pfc-delay", "unscaled inputs (gain_theta 1)", {"pfc_gain_theta": 1.0}, {}),
+    ("pfc-delay", "slip 0", {}, {"slip": 0.0}),
+    ("pfc-delay", "slip x sqrt(10) (3 % per 10 ms)", {}, {"slip": 0.0949}),
+    ("pfc-delay", "pose noise 0", {}, {"noise_xy_m": 0.0, "noise_theta_rad": 0.0}),
+    ("pfc-delay", "10 % command loss", {}, {"cmd_loss": 0.1}),
+    ("pfc-delay", "30 fps camera, 30 Hz control", {},
+     {"camera_fps": 30.0, "control_period_s": 1 / 30}),
+    ("kanayama", "default", {}, {}),
+    ("kanayama", "slip 0", {}, {"slip": 0.0}),
+    ("kanayama", "slip x sqrt(10)", {}, {"slip": 0.0949}),
+]
+
+
+def run_ablation(base: Scenario) -> str:
+    """Markdown table: max error (cm, mean of seeds) at 150 and 800 ms, worst and rms at 800 ms,
+    runs that reached the goal. `base` gives seeds, seed and the unchanged parameters."""
+    out = ["| controller | variant | max 150 | max 800 | worst 800 | rms 800 | at goal |",
+           "|---|---|---:|---:|---:|---:|---:|"]
+    for name, label, pk, sk in ROWS:
+        sc = replace(base, controllers=(name,), delays_s=(0.15, 0.8), **sk)
+        res = run_experiment(sc, ControlParams(**pk), keep_series=False)
+        s = {r["delay_ms"]: r for r in summarise(res)}
+        a, b = s[150.0], s[800.0]
+        out.append(
+            f"| {name} | {label} | {a['max_error_m_mean'] * 100:.2f} | "
+            f"{b['max_error_m_mean'] * 100:.2f} | {b['max_error_m_worst'] * 100:.2f} | "
+            f"{b['rms_error_m_mean'] * 100:.2f} | {a['reached'] + b['reached']}/"
+            f"{a['runs'] + b['runs']} |"
+        )
+    return "\n".join(out)
