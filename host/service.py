@@ -13,6 +13,7 @@ arrivals by default. An e-stop wakes the loop at once and zeroes every robot.
 from __future__ import annotations
 
 import collections
+import functools
 import gc
 import logging
 import math
@@ -268,13 +269,11 @@ class ControlService:
         for slot, rid in enumerate(self.robot_ids):
             self._decls.append(
                 s.declare_subscriber(
-                    keys.pose(rid), lambda smp, i=slot, r=rid: self.board.on_sample(i, r, smp)
+                    keys.pose(rid), functools.partial(self.board.on_sample, slot, rid)
                 )
             )
             self._decls.append(
-                s.declare_subscriber(
-                    keys.goal(rid), lambda smp, r=rid: self.goals.on_sample(r, smp)
-                )
+                s.declare_subscriber(keys.goal(rid), functools.partial(self.goals.on_sample, rid))
             )
         self._decls.append(s.declare_subscriber(keys.ESTOP, self.estop.on_sample))
         self.goals.offer_fetched(fetch_goals(s, self.robot_ids, timeout_s=st.goal_fetch_s))

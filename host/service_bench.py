@@ -200,7 +200,8 @@ def tick_cost(n: int, ticks: int = 200) -> dict[str, float]:
         def put(self, _b: bytes) -> None:
             pass
 
-    svc = ControlService(None, ControlSettings(robots=f"0-{n - 1}", align=False))
+    st = ControlSettings(robots=f"0-{n - 1}", align=False)
+    svc = ControlService(None, st)  # type: ignore[arg-type]  # no session: tick() only
     svc.cmd_pubs = svc.tel_pubs = [_Pub()] * n  # type: ignore[list-item]
     svc.board.pose[:] = np.c_[np.zeros(n), np.linspace(-0.5, 2.5, n), np.zeros(n)]
     for i in range(n):
