@@ -18,26 +18,29 @@ def run(robots: int, width: int, height: int, frames: int, publish: bool,
     from vision.geometry import CameraModel
 
     model = CameraModel.virtual(width, height)
-    params = RenderParams(pose_noise_m=0.002, pose_noise_rad=0.01)
-    renderer = Renderer(model, params)
-    rng = np.random.default_rng(0)
     poses = parse_poses("", robots)
     ids = np.arange(robots)
     buf = np.empty((height, width, 3), np.uint8)
-    times = []
-    for k in range(frames):
-        p = poses.copy()
-        p[:, 0] += 0.001 * k
-        p[:, 2] += 0.01 * k
-        t = time.perf_counter()
-        renderer.render(p, ids, (1.0, 1.0), rng, out=buf)
-        times.append(time.perf_counter() - t)
-    arr = np.array(times) * 1000
-    res: dict[str, Any] = {
-        "robots": robots, "width": width, "height": height, "frames": frames,
-        "render_ms_mean": float(arr.mean()), "render_ms_p99": float(np.percentile(arr, 99)),
-        "render_fps_max": float(1000 / arr.mean()),
-    }
+    res: dict[str, Any] = {"robots": robots, "width": width, "height": height, "frames": frames}
+    for mode in ("frame", "static"):
+        params = RenderParams(pose_noise_m=0.002, pose_noise_rad=0.01,
+                              pixel_noise_std=3.0 if mode == "frame" else 0.0)
+        renderer = Renderer(model, params)  # "static": simbot bakes the noise in once
+        rng = np.random.default_rng(0)
+        times = []
+        for k in range(frames):
+            p = poses.copy()
+            p[:, 0] += 0.001 * k
+            p[:, 2] += 0.01 * k
+            t = time.perf_counter()
+            renderer.render(p, ids, (1.0, 1.0), rng, out=buf)
+            times.append(time.perf_counter() - t)
+        arr = np.array(times) * 1000
+        res[f"noise_{mode}"] = {
+            "render_ms_median": float(np.median(arr)), "render_ms_mean": float(arr.mean()),
+            "render_ms_p99": float(np.percentile(arr, 99)),
+            "render_fps_max": float(1000 / arr.mean()),
+        }
     print("render:", json.dumps(res), flush=True)
     if publish:
         res["publish"] = _publish(renderer, poses, ids, frames, buf)
