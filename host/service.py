@@ -4,8 +4,9 @@ Thin shell around the pure `host.control.loop.ControlLoop`: this module owns the
 session, the clock and the schedule. Per robot it subscribes to
 `soccer/robot/{id}/pose` (latest value only) and `soccer/robot/{id}/goal` (a DELETE on
 the key clears the goal), plus `soccer/estop`; at start it asks for the current goals
-(`host.goals.fetch_goals`). It claims each robot with a liveliness token
-(`keys.claim(id)`) and refuses to start when a live instance already holds one.
+(`host.goals.fetch_goals`) and the e-stop state (a `get` on `soccer/estop`). It claims
+each robot with a liveliness token (`keys.claim(id)`) and refuses to start when a live
+instance already holds one.
 Ticks follow a drift-free grid (`host.control.schedule`), phase-aligned to the pose
 arrivals by default. An e-stop wakes the loop at once and zeroes every robot.
 """
@@ -188,6 +189,7 @@ class EstopFlag:
         self.reason = ""
         self._wake = wake
         self.changes = 0
+        self.live_seen = False
 
     def on_sample(self, sample: zenoh.Sample) -> None:
         if sample.kind != zenoh.SampleKind.PUT:
@@ -197,12 +199,24 @@ class EstopFlag:
         except MessageError as exc:
             log.warning("dropped estop: %s", exc)
             return
+        self.live_seen = True
+        self._apply(msg)
+
+    def _apply(self, msg: Estop) -> None:
         if msg.active != self.active:
             self.changes += 1
             log.warning("e-stop %s %s", "ACTIVE" if msg.active else "released", msg.reason)
         self.active, self.reason = msg.active, msg.reason
         if msg.active:
             self._wake.set()
+
+    def offer_fetched(self, msgs: list[Estop]) -> None:
+        """The e-stop state from the late-join query; a live message received meanwhile wins.
+        Any active answer wins over released ones (fail safe)."""
+        if self.live_seen or not msgs:
+            return
+        active = [m for m in msgs if m.active]
+        self._apply(active[0] if active else msgs[0])
 
 
 def _p2(row: list[float]) -> Pose2D | None:
@@ -277,6 +291,10 @@ class ControlService:
             )
         self._decls.append(s.declare_subscriber(keys.ESTOP, self.estop.on_sample))
         self.goals.offer_fetched(fetch_goals(s, self.robot_ids, timeout_s=st.goal_fetch_s))
+        # the e-stop state too (the web service answers `get` on soccer/estop)
+        self.estop.offer_fetched(
+            [m for _, m in bus.query(s, keys.ESTOP, Estop, timeout_s=st.goal_fetch_s)]
+        )
         self.cmd_pubs = [
             s.declare_publisher(
                 keys.cmd(r), encoding=bus.JSON, priority=zenoh.Priority.REAL_TIME,

@@ -228,3 +228,24 @@ def test_cli_rejects_bad_robot_ids(procs, router_endpoint):
     p = procs("control", "--robots", "30-40", "--connect", router_endpoint)
     assert wait_until(lambda: not p.alive(), 30)
     assert p.p.returncode == 2 and "robot ids must be 0..31" in p.output(), p.output()
+
+
+def test_late_joiner_takes_an_active_estop(router_endpoint, session, procs):
+    """An instance started while the e-stop is active (served by a queryable) stays stopped."""
+    from host.messages import encode
+
+    def on_query(q):
+        q.reply(keys.ESTOP, encode(Estop(active=True, reason="latched")), encoding=bus.JSON)
+
+    qbl = session.declare_queryable(keys.ESTOP, on_query)
+    tel = Telemetries(session)
+    try:
+        p = start_control(procs, router_endpoint, "9", "le")
+        wait_ready(session, p, "le")
+        assert wait_until(lambda: tel.state(9) is not None, 15), p.output()
+        assert {m.state for m in tel.of(9)} == {"estop"}, p.output()
+        bus.put(session, keys.ESTOP, Estop(active=False))
+        assert wait_until(lambda: tel.state(9) == "idle", 5)
+    finally:
+        tel.close()
+        qbl.undeclare()
