@@ -123,7 +123,7 @@ def test_frames_to_poses_end_to_end_with_bad_frames_in_between(
     assert all(per_frame[f] == set(truth[f].ids.tolist()) for f in truth)
     assert {b.frame for b in col.balls} == set(truth) and all(b.camera == cam for b in col.balls)
     print(f"vision added latency t_sent - t_capture: p50 {np.percentile(lat, 50) * 1e3:.1f} ms, "
-          f"p99 {np.percentile(lat, 99) * 1e3:.1f} ms")
+          f"p99 {np.percentile(lat, 99) * 1e3:.1f} ms; service: {stats.latency_ms}")
 
 
 def test_wrong_size_frames_are_logged_and_skipped(router_endpoint: str, session, tmp_path,
@@ -210,3 +210,29 @@ def test_dir_source_ends_by_itself(router_endpoint: str, tmp_path: Path) -> None
     stats = main(VisionSettings(connect=[router_endpoint], source=f"dir:{tmp_path}"),
                  duration_s=30)
     assert stats.frames == 1 and stats.poses == 0
+
+
+def test_two_cameras_side_by_side(router_endpoint: str, session) -> None:
+    runs = [_start(VisionSettings(connect=[router_endpoint], camera=c)) for c in (0, 1)]
+    col = Collector(session)
+    for c in (0, 1):
+        assert bus.wait_alive(session, keys.alive("vision", str(c)), 10)
+    rend = Renderer(CameraModel.virtual(640, 480), RenderParams())
+    rng = np.random.default_rng(0)
+    # the 640x480 whole-field view is too coarse for colour markers: expect no poses (and no
+    # wrong ones); a 1280x1024 frame per camera then gives each camera's poses
+    _put_frame(session, rend.render([[0, 0, 0]], [7], None, rng), 0, 0, time.time())
+    big = Renderer(CameraModel.virtual(W, H), RenderParams())
+    imgs = {c: big.render([[0.5 * c, 0, 0]], [10 + c], None, rng) for c in (0, 1)}
+
+    def seen() -> set[tuple[int, int]]:
+        with col.lock:
+            return {(p.camera, p.robot_id) for p, _ in col.poses}
+
+    for c in (0, 1):
+        assert _put_until(lambda c=c: (c, 10 + c) in seen(),
+                          lambda c=c: _put_frame(session, imgs[c], c, 1, time.time()))
+    assert seen() == {(0, 10), (1, 11)}
+    for stop, thread, _ in runs:
+        stop.set()
+        thread.join(20)
