@@ -80,6 +80,11 @@ class keys:  # noqa: N801 - a namespace of key-expression helpers
         return f"soccer/alive/control-robot/{int(robot_id)}"
 
     @staticmethod
+    def claim_holder(robot_id: int, instance: str) -> str:
+        """Second claim token naming the holder: resolves two instances started at once."""
+        return f"soccer/alive/control-robot/{int(robot_id)}/{instance}"
+
+    @staticmethod
     def robot_id_of(key: str) -> int:
         """`soccer/robot/7/pose` -> 7; ValueError on anything else."""
         parts = str(key).split("/")

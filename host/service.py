@@ -280,6 +280,10 @@ class ControlService:
         check_claims(s, self.robot_ids, st.claim_check_s)
         for rid in self.robot_ids:
             self._decls.append(s.liveliness().declare_token(keys.claim(rid)))
+            self._decls.append(
+                s.liveliness().declare_token(keys.claim_holder(rid, self.instance))
+            )
+        self._resolve_simultaneous_claims()
         for slot, rid in enumerate(self.robot_ids):
             self._decls.append(
                 s.declare_subscriber(
@@ -308,6 +312,29 @@ class ControlService:
         ]
         self._decls.extend(self.cmd_pubs + self.tel_pubs)
         self._decls.append(s.liveliness().declare_token(keys.alive("control", self.instance)))
+
+    def _resolve_simultaneous_claims(self) -> None:
+        """Two instances that passed `check_claims` at the same moment both hold tokens now;
+        the holder tokens name them, and the one with the greater name backs off."""
+        rivals: set[tuple[int, str]] = set()
+        for key in bus.alive_snapshot(
+            self.session, "soccer/alive/control-robot/*/*", settle_s=self.settings.claim_check_s
+        ):
+            parts = key.split("/")
+            try:
+                rid, inst = int(parts[3]), parts[4]
+            except (IndexError, ValueError):
+                continue
+            if rid in self.robot_ids and inst != self.instance:
+                rivals.add((rid, inst))
+        losing = sorted(r for r in rivals if r[1] < self.instance)
+        if losing:
+            self.undeclare()
+            raise ClaimError(
+                f"robots {sorted({r for r, _ in losing})} are already claimed by a live control "
+                f"instance ({', '.join(sorted({i for _, i in losing}))}, started at the same "
+                f"time); pick a disjoint --robots set"
+            )
 
     def undeclare(self) -> None:
         bus.close_quietly(reversed(self._decls))

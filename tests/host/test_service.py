@@ -249,3 +249,35 @@ def test_late_joiner_takes_an_active_estop(router_endpoint, session, procs):
     finally:
         tel.close()
         qbl.undeclare()
+
+
+def test_overlapping_instances_started_together_leave_exactly_one(router_endpoint, session, procs):
+    a = start_control(procs, router_endpoint, "5-6", "sim-a")
+    b = start_control(procs, router_endpoint, "6-7", "sim-b")
+    # whichever order they really started in, exactly one keeps running
+    assert wait_until(lambda: a.alive() != b.alive(), 40), (a.output(), b.output())
+    assert wait_until(lambda: bool(bus.alive_tokens(session, keys.alive("control", "*"))), 10)
+    loser = a if not a.alive() else b
+    assert loser.p.returncode == 3 and "already claimed" in loser.output(), loser.output()
+
+
+def test_simultaneous_claim_the_greater_name_backs_off(router_endpoint, session):
+    """The race check_claims cannot see: a rival's holder token appears while we declare."""
+    from host.service import ClaimError, ControlService, ControlSettings
+
+    rival = session.liveliness().declare_token(keys.claim_holder(6, "inst-b"))
+    try:
+        with bus.open_session([router_endpoint]) as s2:
+            loser = ControlService(
+                s2, ControlSettings(robots="6", instance="inst-c", connect=[router_endpoint])
+            )
+            with pytest.raises(ClaimError, match=r"robots \[6\].*inst-b"):
+                loser.declare()
+            assert not loser._decls  # everything it declared was withdrawn
+            winner = ControlService(
+                s2, ControlSettings(robots="6", instance="inst-a", connect=[router_endpoint])
+            )
+            winner.declare()  # the rival (inst-b) is the one to back off
+            winner.undeclare()
+    finally:
+        rival.undeclare()
