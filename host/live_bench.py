@@ -45,6 +45,16 @@ def tracking_errors(
     return t_ref, err
 
 
+def phase_summary(err: np.ndarray) -> dict[str, Any]:
+    """Max and RMS while the reference moves (the paper's Fig. 5 window)."""
+    if len(err) == 0:
+        return {"tracking_max_error_m": None, "tracking_rms_error_m": None}
+    return {
+        "tracking_max_error_m": float(err.max()),
+        "tracking_rms_error_m": float(np.sqrt(np.mean(err**2))),
+    }
+
+
 def summarise(times: np.ndarray, err: np.ndarray) -> dict[str, Any]:
     if len(err) == 0:
         return {"max_error_m": None, "rms_error_m": None, "final_error_m": None, "samples": 0}
@@ -82,7 +92,7 @@ def live(
     simbot_args: tuple[str, ...] = (),
     out: Any = None,
     settle_s: float = 3.0,
-    goal_tol_m: float = 0.004,
+    goal_tol_m: float = 0.01,
     radio_tick_ms: float | None = None,
 ) -> dict[str, Any]:
     """One live run through up's process set; the robot's tracking error summary."""
@@ -104,7 +114,7 @@ def live(
             "control": ["--controller", controller],
         },
         # the offline run keeps controlling while it settles; control would stop at its
-        # 3 cm holding tolerance, so tighten that to keep the comparison fair
+        # 3 cm holding tolerance, so tighten that (settle phase only; see tracking_*)
         env={
             "control": {"SOCCER_GOAL_TOL_M": f"{goal_tol_m:g}"},
             **({"radio": {"SOCCER_TICK_MS": f"{radio_tick_ms:g}"}} if radio_tick_ms else {}),
@@ -113,7 +123,7 @@ def live(
     runner = up.Up(up.plan(opts), connect=ep, out=out or io.StringIO(), log_dir=Path(data))
     lock = threading.Lock()
     tel: list[tuple[float, float, float]] = []
-    phase: list[bool] = []  # True while tracking (the reference moves), False holding
+    ref_end: list[float | None] = [None]  # wall time the reference reached the goal
     delays: list[float] = []
     poses: list[tuple[float, float, float]] = []  # (t_capture, x, y) from vision
     truth: list[tuple[float, float, float]] = []
@@ -131,7 +141,9 @@ def live(
                 delays.append(m.delay)
             if m.state in ("tracking", "holding") and m.reference is not None and states_ok():
                 tel.append((m.t, m.reference.x, m.reference.y))
-                phase.append(m.state == "tracking")
+                at_goal = math.hypot(m.reference.x - goal[0], m.reference.y - goal[1]) < 1e-6
+                if at_goal and ref_end[0] is None:
+                    ref_end[0] = m.t  # the reference has arrived; the robot settles now
 
     def on_pose(s: zenoh.Sample) -> None:
         m = decode(Pose, s.payload.to_bytes())
@@ -160,17 +172,17 @@ def live(
                 "controller": controller,
             })
             r.raise_for_status()
-        done = False
+        # like the offline experiment: measure until settle_s after the reference ended
         while time.monotonic() - t_set < timeout_s:
             with lock:
-                done = bool(tel) and states[-1] == "holding"
-            if done:
+                end = ref_end[0]
+            if end is not None and time.time() >= end + settle_s:
                 break
             time.sleep(0.05)
-        result["reached"] = done
-        result["time_to_holding_s"] = time.monotonic() - t_set if done else None
-        if done:  # the offline experiment also keeps measuring while the robot settles
-            time.sleep(settle_s)
+        with lock:
+            result["reached"] = "holding" in states
+            if ref_end[0] is not None and tel:
+                result["reference_s"] = ref_end[0] - tel[0][0]
         bus.close_quietly(subs)
         session.close()
     except up.StartError as exc:
@@ -183,14 +195,14 @@ def live(
         truth_a = np.array(sorted(truth), float).reshape(-1, 3)
     period = float(np.median(np.diff(tel_a[:, 0]))) if len(tel_a) > 2 else 1 / 60
     times, err = tracking_errors(tel_a, truth_a, period)
+    end = ref_end[0]
+    if end is not None:  # the same window as offline: until settle_s after the reference
+        keep = times <= end + settle_s
+        times, err = times[keep], err[keep]
     result.update(summarise(times, err))
-    trk = np.array(phase, bool)
-    if len(truth_a) >= 2 and len(tel_a):
-        inside = (tel_a[:, 0] + period >= truth_a[0, 0]) & (tel_a[:, 0] + period <= truth_a[-1, 0])
-        moving = trk[inside]
-        if moving.any():
-            result["tracking_phase_max_error_m"] = float(err[moving].max())
-            result["tracking_phase_rms_error_m"] = float(np.sqrt(np.mean(err[moving] ** 2)))
+    if end is not None and len(times):
+        moving = times <= end + period
+        result.update(phase_summary(err[moving]))
     result["period_s"] = period
     with lock:
         pose_a = np.array(poses, float).reshape(-1, 3)
@@ -207,7 +219,9 @@ def live(
     return result
 
 
-def offline(delays_ms: list[float], controller: str) -> dict[float, dict[str, Any]]:
+def offline(
+    delays_ms: list[float], controller: str, settle_s: float = 3.0
+) -> dict[float, dict[str, Any]]:
     """The offline experiment's numbers for the same scenario, mean over its seeds.
 
     Uses `soccer-host experiment --json` (the documented contract); falls back to
@@ -227,19 +241,35 @@ def offline(delays_ms: list[float], controller: str) -> dict[float, dict[str, An
             from host.control.experiment import Scenario, run_experiment
 
             sc = Scenario(controllers=(controller,), delays_s=tuple(x / 1e3 for x in delays_ms))
-            rows = run_experiment(sc, keep_series=False)
+            rows = run_experiment(sc, keep_series=True)
         else:
             raise RuntimeError(f"offline experiment failed: {r.stderr[-2000:]}")
     out: dict[float, dict[str, Any]] = {}
     for d_ms in delays_ms:
         mine = [x for x in rows if x["controller"] == controller
                 and abs(float(x["delay_ms"]) - d_ms) < 1e-6]
-        if mine:
-            out[float(d_ms)] = {
-                k: float(np.mean([x[k] for x in mine]))
-                for k in ("max_error_m", "rms_error_m", "final_error_m")
-            } | {"runs": len(mine)}
+        if not mine:
+            continue
+        row: dict[str, Any] = {
+            k: float(np.mean([x[k] for x in mine]))
+            for k in ("max_error_m", "rms_error_m", "final_error_m")
+        }
+        phases = []
+        for x in mine:  # the series ends settle_s after the reference does
+            ser = x.get("series")
+            if ser:
+                t, e = np.asarray(ser["t"], float), np.asarray(ser["error_m"], float)
+                phases.append(phase_summary(e[t <= t[-1] - settle_s]))
+        if phases:
+            for k in ("tracking_max_error_m", "tracking_rms_error_m"):
+                row[k] = float(np.mean([p[k] for p in phases]))
+        row["runs"] = len(mine)
+        out[float(d_ms)] = row
     return out
+
+
+METRICS = ("tracking_max_error_m", "tracking_rms_error_m", "max_error_m", "rms_error_m",
+           "final_error_m")
 
 
 def main(
@@ -252,6 +282,7 @@ def main(
     radio_tick_ms: float | None = None,
     repeats: int = 1,
 ) -> list[dict[str, Any]]:
+    """Live runs (mean over `repeats`) beside the offline experiment's mean over seeds."""
     rows: list[dict[str, Any]] = []
     ref: dict[float, dict[str, Any]] = {}
     if offline_too:
@@ -265,45 +296,54 @@ def main(
                  out=sys.stderr if verbose else None, radio_tick_ms=radio_tick_ms)
             for _ in range(max(1, repeats))
         ]
-        row = dict(runs[0])
-        ok = [r for r in runs if r.get("max_error_m") is not None]
-        if len(runs) > 1 and ok:  # mean over repeated live runs, like the offline seeds
-            for k in ("max_error_m", "rms_error_m", "final_error_m"):
-                row[k] = float(np.mean([r[k] for r in ok]))
-            row["runs"] = len(ok)
-            row["reached"] = all(r.get("reached") for r in runs)
-            row.pop("series", None)
+        row: dict[str, Any] = {"controller": controller, "delay_ms": d, "mode": "live"}
+        ok = [r for r in runs if r.get("tracking_max_error_m") is not None]
+        errors = [r["error"] for r in runs if r.get("error")]
+        if errors:
+            row["error"] = errors[0]
+        for k in METRICS:
+            vals = [r[k] for r in ok if r.get(k) is not None]
+            row[k] = float(np.mean(vals)) if vals else None
+        row["runs"] = len(ok)
+        row["per_run"] = [{k: v for k, v in r.items() if k != "series"} for r in runs]
+        if len(runs) == 1:
+            row["series"] = runs[0].get("series")
         off = ref.get(float(d))
         if off is not None:
-            row["offline_max_error_m"] = off.get("max_error_m")
-            row["offline_rms_error_m"] = off.get("rms_error_m")
-            if row.get("rms_error_m") is not None and off.get("rms_error_m"):
-                row["ratio_rms"] = row["rms_error_m"] / off["rms_error_m"]
-            if row.get("max_error_m") is not None and off.get("max_error_m"):
-                row["ratio_max"] = row["max_error_m"] / off["max_error_m"]
+            for k in METRICS:
+                row[f"offline_{k}"] = off.get(k)
+                if row.get(k) is not None and off.get(k):
+                    row[f"ratio_{k}"] = row[k] / off[k]
+            row["offline_runs"] = off.get("runs")
         rows.append(row)
     return rows
 
 
 def table(rows: list[dict[str, Any]]) -> str:
-    def cm(v: Any) -> str:
-        return "   -  " if v is None else f"{100 * v:6.2f}"
+    """While the reference moves (the paper's window), then the whole run incl. settling."""
 
-    def ratio(v: Any) -> str:
-        return "  -  " if v is None else f"{v:5.2f}"
+    def cm(v: Any) -> str:
+        return "    - " if v is None else f"{100 * v:6.2f}"
+
+    def x(v: Any) -> str:
+        return "    - " if v is None else f" {v:5.2f}"
 
     lines = [
-        "controller  delay  | live max  rms   final (cm) | offline max  rms (cm) | ratio max  rms",
+        "                  | while the reference moves (cm)  ratio | whole run + 3 s settle (cm)",
+        "controller  delay | live max  rms|offl max  rms| max  rms| live max  rms|offl max  rms",
     ]
     for r in rows:
-        if r.get("error"):
+        if r.get("error") and not r.get("runs"):
             lines.append(f"{r['controller']:<10} {r['delay_ms']:5.0f}  | ERROR: {r['error']}")
             continue
+        g = r.get
         lines.append(
-            f"{r['controller']:<10} {r['delay_ms']:5.0f}  | {cm(r.get('max_error_m'))} "
-            f"{cm(r.get('rms_error_m'))} {cm(r.get('final_error_m'))}    | "
-            f"{cm(r.get('offline_max_error_m'))}  {cm(r.get('offline_rms_error_m'))}    | "
-            f"{ratio(r.get('ratio_max'))}   {ratio(r.get('ratio_rms'))}"
-            + ("" if r.get("reached") else "   (did not reach holding)")
+            f"{r['controller']:<10} {r['delay_ms']:5.0f} |"
+            f"{cm(g('tracking_max_error_m'))}{cm(g('tracking_rms_error_m'))} |"
+            f"{cm(g('offline_tracking_max_error_m'))}{cm(g('offline_tracking_rms_error_m'))} |"
+            f"{x(g('ratio_tracking_max_error_m'))}{x(g('ratio_tracking_rms_error_m'))} |"
+            f"{cm(g('max_error_m'))}{cm(g('rms_error_m'))} |"
+            f"{cm(g('offline_max_error_m'))}{cm(g('offline_rms_error_m'))}"
+            f"   ({g('runs')} live, {g('offline_runs') or 0} offline runs)"
         )
     return "\n".join(lines)
