@@ -134,12 +134,14 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         from host import bus, record
 
         stop = _stop_on_signals()
+        ready = threading.Event()
+
+        def announce() -> None:
+            if ready.wait(10):
+                typer.echo(f"recording to {file}", err=True)
+
         with bus.open_session(connect or env_connect()) as session:
-            ready = threading.Event()
-            threading.Thread(
-                target=lambda: ready.wait(10) and typer.echo(f"recording to {file}", err=True),
-                daemon=True,
-            ).start()
+            threading.Thread(target=announce, daemon=True).start()
             result = record.record(
                 session, file, frames=frames, stop=stop, ready=ready, duration_s=duration
             )
