@@ -138,9 +138,11 @@ class PoseBoard:
             self.t_capture[slot] = msg.t_capture
             self.arrival[slot] = now
 
-    def snapshot(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def snapshot(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """(pose, t_capture, arrival, now): `now` (monotonic) is read under the lock, so
+        every arrival in the snapshot is at or before it."""
         with self._lock:
-            return self.pose.copy(), self.t_capture.copy(), self.arrival.copy()
+            return self.pose.copy(), self.t_capture.copy(), self.arrival.copy(), time.monotonic()
 
 
 class GoalInbox:
@@ -355,7 +357,7 @@ class ControlService:
     def tick(self, now_mono: float) -> TickResult:
         t = time.time()
         self.apply_goals()
-        pose, t_capture, arrival = self.board.snapshot()
+        pose, t_capture, arrival, t_snap = self.board.snapshot()
         res = self.loop.tick(t, pose, t_capture, self.estop.active)
         self.step_done_s.append(time.time() - t)
         zero = res.decision.zero.tolist()
@@ -382,7 +384,7 @@ class ControlService:
         self.cmd_done_s.append(time.time() - t)
         if self.aligner is not None:
             new = arrival > self._last_arrival
-            wait = float(np.min(now_mono - arrival[new])) if new.any() else None
+            wait = float(np.min(t_snap - arrival[new])) if new.any() else None
             shift = self.aligner.observe(wait)
             if shift:
                 self.schedule.shift(shift)

@@ -132,7 +132,7 @@ def measure(
         if not bus.wait_alive(session, keys.alive("control", instance), timeout_s=20):
             raise RuntimeError(f"control did not start; see {tmp / f'control-{n}.log'}")
         sent: list[tuple[int, float, float]] = []  # (robot, t_capture, t_sent)
-        warmup = 2.0
+        warmup = 3.0  # lets the phase aligner settle (it moves at most 3 ms per 0.25 s)
         start = time.monotonic()
         k = 0
         frames = int((warmup + seconds) * rate_hz)

@@ -65,9 +65,9 @@ class PhaseAligner:
     period: float
     margin_s: float = 0.0005
     """Target wait of the last pose of a frame before the tick, s."""
-    window: int = 60
+    window: int = 15
     gain: float = 0.5
-    max_step_s: float = 0.002
+    max_step_s: float = 0.003
     deadband_s: float = 0.0001
     _waits: list[float] = field(default_factory=list)
 
