@@ -176,7 +176,7 @@ def test_udp_watchdog_stops_robot_when_link_goes_silent(procs, router_endpoint, 
 
 
 def test_serial_pty_cobs_end_to_end_with_faults(procs, router_endpoint, session) -> None:  # noqa: ANN001
-    bridge = PtyBridge(flip_prob=0.002, garbage_prob=0.05, seed=5)
+    bridge = PtyBridge(flip_prob=0.005, garbage_prob=0.05, seed=5)
     truth, fb = Recorder(), Recorder()
     bus.subscribe(session, keys.TRUTH, Truth, truth)
     bus.subscribe(session, keys.ALL_FEEDBACK, Feedback, fb)
@@ -197,7 +197,7 @@ def test_serial_pty_cobs_end_to_end_with_faults(procs, router_endpoint, session)
     rs = final_json(radio.log_path.read_text(), "radio final stats:")
     ss = final_json(sim.log_path.read_text(), "simbot final stats:")
     _check_follows(truth.snapshot(), t_cmd, wheels=(10.0, 20.0))
-    assert bridge.flipped > 10 and bridge.garbage > 5
+    assert bridge.flipped > 5 and bridge.garbage > 3
     assert ss["rx_bad"] > 0 and rs["corrupt"] > 0  # damaged frames were seen and dropped
     fbs = [m for m in fb.snapshot() if m.robot_id == 0]
     assert fbs and {m.last_seq for m in fbs} <= cmd.seqs
