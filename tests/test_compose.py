@@ -99,6 +99,17 @@ def test_compose_runs_the_same_command_lines_as_up() -> None:
     assert set(plan) - {"router"} <= {n.split("-")[0] for n in svc}
 
 
+def test_compose_variables_are_real_settings() -> None:
+    from tests.test_up import settings_fields
+
+    for name, s in services().items():
+        if name == "router":
+            continue
+        fields = settings_fields(name.split("-")[0])
+        for var in s["environment"]:
+            assert var[len("SOCCER_"):].lower() in fields, f"{name}: no setting for {var}"
+
+
 @pytest.mark.skipif(shutil.which("docker-compose") is None, reason="docker-compose not installed")
 def test_docker_compose_config_validates() -> None:
     out = subprocess.run(

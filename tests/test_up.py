@@ -347,3 +347,31 @@ def test_children_do_not_outlive_a_killed_up(tmp_path: Path) -> None:
     finally:
         if p.poll() is None:
             p.kill()
+
+
+SETTINGS = {
+    "simbot": ("simbot.service", "SimbotSettings"),
+    "radio": ("radio.service", "RadioSettings"),
+    "vision": ("vision.service", "VisionSettings"),
+    "control": ("host.service", "ControlSettings"),
+    "web": ("web.service", "WebSettings"),
+}
+
+
+def settings_fields(service: str) -> set[str]:
+    import importlib
+
+    mod, cls = SETTINGS[service]
+    return set(getattr(importlib.import_module(mod), cls).model_fields)
+
+
+def test_every_soccer_variable_is_a_real_setting_of_its_service() -> None:
+    """The children are configured by env: a renamed setting must fail here, not silently."""
+    opts = UpOptions(env={"control": {"SOCCER_GOAL_TOL_M": "0.01"}})
+    for c in up_mod.plan(opts):
+        if c.name not in SETTINGS:
+            continue
+        fields = settings_fields(c.name)
+        for var in c.env:
+            assert var.startswith("SOCCER_")
+            assert var[len("SOCCER_"):].lower() in fields, f"{c.name} has no setting for {var}"
