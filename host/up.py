@@ -175,6 +175,35 @@ def plan(opts: UpOptions) -> list[Child]:
     return children
 
 
+def busy_ports(opts: UpOptions) -> list[str]:
+    """Ports `up` needs that something else already holds (a clear message beats a
+    child dying with 'address in use')."""
+    import socket
+
+    problems = []
+    proto, _, addr = opts.listen.partition("/")
+    host, _, port = addr.rpartition(":")
+    wanted = [
+        ("router", socket.SOCK_STREAM, host.strip("[]") or "127.0.0.1", port, "--listen"),
+        ("web", socket.SOCK_STREAM, opts.host, str(opts.port), "--port"),
+        ("simbot radio", socket.SOCK_DGRAM, "127.0.0.1", str(opts.radio_port), "--radio-port"),
+    ]
+    for what, kind, h, p, option in wanted:
+        if (what == "router" and proto != "tcp") or not p.isdigit():
+            continue
+        with socket.socket(socket.AF_INET6 if ":" in h else socket.AF_INET, kind) as s:
+            if kind == socket.SOCK_STREAM:
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind((h, int(p)))
+            except OSError as exc:
+                problems.append(
+                    f"{what} port {h}:{p} is not free ({exc.strerror}); is another "
+                    f"soccer-host up running? Choose another with {option}"
+                )
+    return problems
+
+
 def describe(c: Child) -> str:
     """`SOCCER_X=... soccer-host ARGS`, the way a shell would run the child."""
     import shlex

@@ -86,6 +86,11 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
                 deps = f"  (after {', '.join(c.depends_on)})" if c.depends_on else ""
                 typer.echo(f"{c.name}: {up_mod.describe(c)}{deps}")
             return
+        problems = up_mod.busy_ports(opts)
+        if problems:
+            for p in problems:
+                typer.echo(f"[up] cannot start: {p}", err=True)
+            raise typer.Exit(1)
         stop = _stop_on_signals()
         runner = up_mod.Up(
             children, connect=up_mod.connect_endpoint(listen), log_dir=log_dir,

@@ -279,19 +279,37 @@ def _kids(pid: int) -> list[int]:
     return out
 
 
-def test_up_cli_names_the_child_that_failed(tmp_path: Path) -> None:
+def test_up_cli_refuses_busy_ports_before_starting_anything(tmp_path: Path) -> None:
     import socket
 
-    with socket.socket() as busy:  # the router's port is taken: it cannot listen
+    with socket.socket() as busy:  # the router's port is taken
         busy.bind(("127.0.0.1", 0))
         busy.listen()
         port = busy.getsockname()[1]
         log = tmp_path / "up.log"
         p = _up_cli("--listen", f"tcp/127.0.0.1:{port}", "--port", str(free_port()),
                     "--data-dir", str(tmp_path), log=log)
-        assert p.wait(120) == 1
+        assert p.wait(60) == 1
     text = log.read_text()
-    assert "FAILED: router did not come up" in text, text[-2000:]
+    assert f"router port 127.0.0.1:{port} is not free" in text, text[-2000:]
+    assert "--listen" in text and "started" not in text
+
+
+def test_busy_ports_names_each_one() -> None:
+    import socket
+
+    with socket.socket() as web, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as udp:
+        web.bind(("127.0.0.1", 0))
+        web.listen()
+        udp.bind(("127.0.0.1", 0))
+        opts = UpOptions(listen=f"tcp/127.0.0.1:{free_port()}", port=web.getsockname()[1],
+                         radio_port=udp.getsockname()[1])
+        problems = up_mod.busy_ports(opts)
+    assert len(problems) == 2
+    assert "web port" in problems[0] and "--port" in problems[0]
+    assert "simbot radio port" in problems[1] and "--radio-port" in problems[1]
+    assert up_mod.busy_ports(UpOptions(listen=f"tcp/127.0.0.1:{free_port()}",
+                                       port=free_port(), radio_port=free_port())) == []
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
