@@ -79,9 +79,7 @@ class Decision:
 def pose_fresh(t: float, t_capture: FloatArray, max_age_s: float) -> BoolArray:
     """True where a pose exists (finite t_capture) and is at most `max_age_s` old at `t`."""
     tc = np.asarray(t_capture, dtype=float)
-    with np.errstate(invalid="ignore"):
-        age = t - tc
-        return np.isfinite(tc) & (age <= max_age_s)
+    return np.isfinite(tc) & (t - np.nan_to_num(tc, nan=np.inf) <= max_age_s)
 
 
 def goal_errors(pose: FloatArray, goal: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -89,7 +87,8 @@ def goal_errors(pose: FloatArray, goal: FloatArray) -> tuple[FloatArray, FloatAr
     p = np.asarray(pose, dtype=float).reshape(-1, 3)
     g = np.asarray(goal, dtype=float).reshape(-1, 3)
     dist = np.hypot(g[:, 0] - p[:, 0], g[:, 1] - p[:, 1])
-    dth = np.abs(np.angle(np.exp(1j * (g[:, 2] - p[:, 2]))))
+    d = g[:, 2] - p[:, 2]
+    dth = np.abs(np.arctan2(np.sin(d), np.cos(d)))
     return dist, dth
 
 
@@ -138,16 +137,15 @@ class Supervisor:
         else:
             state[has_goal & ~fresh] = STALE
             live = has_goal & fresh
-            with np.errstate(invalid="ignore"):
-                within = (np.asarray(goal_dist_m) <= p.goal_tol_m) & (
-                    np.asarray(goal_heading_rad) <= p.goal_tol_rad
-                )
-                pushed = (np.asarray(goal_dist_m) > p.release_factor * p.goal_tol_m) | (
-                    np.asarray(goal_heading_rad) > p.release_factor * p.goal_tol_rad
-                )
+            dist = np.asarray(goal_dist_m, dtype=float)
+            head = np.asarray(goal_heading_rad, dtype=float)
+            within = (dist <= p.goal_tol_m) & (head <= p.goal_tol_rad)  # NaN -> False
+            pushed = (dist > p.release_factor * p.goal_tol_m) | (
+                head > p.release_factor * p.goal_tol_rad
+            )
             ref_done = np.asarray(ref_done, dtype=bool)
             # (re)start tracking on a fresh reference: new goal, or back from a zero state
-            restart = live & (new_goal | np.isin(prev, (IDLE, STALE, ESTOP)))
+            restart = live & (new_goal | (prev == IDLE) | (prev == STALE) | (prev == ESTOP))
             was_tracking = live & ~restart & (prev == TRACKING)
             was_holding = live & ~restart & (prev == HOLDING)
             released = was_holding & pushed
