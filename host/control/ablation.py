@@ -11,6 +11,10 @@ from typing import Any
 from host.control.controllers import ControlParams
 from host.control.experiment import Scenario, run_experiment, summarise
 
+# pfc-delay before the ZE/ZE rule, the gain_theta 8 and the lateral fade at rest
+PREVIOUS: dict[str, Any] = {"pfc_ze_rule": False, "pfc_gain_theta": 4.0,
+                            "pfc_lateral_fade_mps": 0.0}
+
 # (controller, label, ControlParams overrides, Scenario overrides)
 ROWS: list[tuple[str, str, dict[str, Any], dict[str, Any]]] = [
     ("pfc", "literal (default): tangent E_theta, absolute, MOM, eq. (10)", {}, {}),
@@ -26,13 +30,33 @@ ROWS: list[tuple[str, str, dict[str, Any], dict[str, Any]]] = [
     ("pid", "target = final goal", {"pid_target": "goal"}, {}),
     ("pfc-delay", "default", {}, {}),
     ("pfc-delay", "unfiltered correction (gain 1)", {"correction_gain": 1.0}, {}),
+    ("pfc-delay", "heading correction gain 0.2 (position 0.5)", {"correction_gain_theta": 0.2},
+     {}),
+    ("pfc-delay", "Table I as printed (no ZE/ZE rule)", {"pfc_ze_rule": False}, {}),
+    ("pfc-delay", "model: 4 sub-steps per period", {"model_substeps": 4}, {}),
+    ("pfc-delay", "previous version", PREVIOUS, {}),
+    ("pfc-delay", "predict 30 ms further (motor lag)", {"pfc_lead_s": 0.03}, {}),
     ("pfc-delay", "literal eq. (9)/(10) predictor", {"pfc_delay_aware": False}, {}),
     ("pfc-delay", "no reference feedforward", {"pfc_feedforward": False}, {}),
     ("pfc-delay", "no lateral correction", {"pfc_lateral_gain": 0.0}, {}),
+    ("pfc-delay", "max criterion (mom) output, Table I as printed",
+     {"pfc_method": "mom", "pfc_ze_rule": False}, {}),
     ("pfc-delay", "max criterion (mom) output", {"pfc_method": "mom"}, {}),
     ("pfc-delay", "weighted set centres output", {"pfc_method": "weighted"}, {}),
     ("pfc-delay", "unscaled inputs (gain_theta 1)", {"pfc_gain_theta": 1.0}, {}),
+    ("pfc-delay", "gain_theta 4 (previous)", {"pfc_gain_theta": 4.0}, {}),
+    ("pfc-delay", "lateral term kept at rest (no fade)", {"pfc_lateral_fade_mps": 0.0}, {}),
     ("pfc-delay", "slip 0", {}, {"slip": 0.0}),
+    ("pfc-delay", "slip 0, previous version", PREVIOUS, {"slip": 0.0}),
+    ("pfc-delay", "slip 0, Table I as printed", {"pfc_ze_rule": False}, {"slip": 0.0}),
+    ("pfc-delay", "slip 0, model 4 sub-steps", {"model_substeps": 4}, {"slip": 0.0}),
+    ("pfc-delay", "slip 0, pose noise 0", {}, {"slip": 0.0, "noise_xy_m": 0.0,
+                                               "noise_theta_rad": 0.0}),
+    ("pfc-delay", "slip 0, pose noise 0, previous version", PREVIOUS,
+     {"slip": 0.0, "noise_xy_m": 0.0, "noise_theta_rad": 0.0}),
+    ("pfc-delay", "slip 0, pose noise 0, previous version, model 8 sub-steps",
+     {**PREVIOUS, "model_substeps": 8},
+     {"slip": 0.0, "noise_xy_m": 0.0, "noise_theta_rad": 0.0}),
     ("pfc-delay", "slip x sqrt(10) (3 % per 10 ms)", {}, {"slip": 0.0949}),
     ("pfc-delay", "pose noise 0", {}, {"noise_xy_m": 0.0, "noise_theta_rad": 0.0}),
     ("pfc-delay", "10 % command loss", {}, {"cmd_loss": 0.1}),

@@ -24,8 +24,14 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from host.control.fuzzy import FuzzyController, paper_fuzzy
-from host.control.kinematics import body_to_wheels, pose_error, wheels_to_body, wrap_angle
+from host.control.fuzzy import TABLE_I, FuzzyController, paper_fuzzy
+from host.control.kinematics import (
+    body_to_wheels,
+    pose_error,
+    unicycle_step,
+    wheels_to_body,
+    wrap_angle,
+)
 from host.control.predictor import CommandHistory, DelayAwarePredictor, compensate, predict
 from simbot.model import RobotParams
 
@@ -42,6 +48,7 @@ class ControlParams:
     period_s: float = 1.0 / 60.0  # control period T (s); the camera's frame period
     robot: RobotParams = field(default_factory=RobotParams)
     history_s: float = 1.5  # longest sensor delay the delay-aware predictor covers (s)
+    model_substeps: int = 1  # delay-aware model: integration sub-steps per control period
     max_speed: float = 2.0  # |V| limit of the commands (m/s); wheels are clipped as well
     # paper-faithful fuzzy / pfc
     fuzzy_output: str = "absolute"  # "absolute" | "incremental" (V(k) = V(k-1) + fuzzy)
@@ -50,11 +57,15 @@ class ControlParams:
     # pfc-delay
     pfc_method: str = "centroid"  # defuzzification: "mom" | "centroid" | "weighted"
     pfc_feedforward: bool = True
+    pfc_lead_s: float = 0.0  # predict (and take the reference) this much beyond t + T (s)
+    pfc_ze_rule: bool = True  # add the rule (E_theta ZE, E_d ZE) -> (omega ZE, V ZE)
     pfc_lateral_gain: float = 6.0  # rad/m: E_theta += atan(k * lateral error)
-    pfc_gain_theta: float = 4.0  # input scaling of E_theta before fuzzification
+    pfc_lateral_fade_mps: float = 0.1  # lateral term scaled by min(1, |v_r| / this); 0: off
+    pfc_gain_theta: float = 8.0  # input scaling of E_theta before fuzzification
     pfc_gain_d: float = 1.0  # input scaling of E_d before fuzzification
     pfc_delay_aware: bool = True  # False: literal eq. (9)-(10) prediction instead
     correction_gain: float = 0.5  # delay-aware: fraction of each new innovation taken (1 = all)
+    correction_gain_theta: float | None = None  # same for the heading (None: correction_gain)
     # kanayama: v = v_r cos e_th + kx e_x; omega = omega_r + v_r (ky e_y + kth sin e_th)
     kanayama_kx: float = 6.0  # 1/s
     kanayama_ky: float = 40.0  # 1/m^2
@@ -104,7 +115,7 @@ class _Base:
         self.n = n_robots
         self.p = params
         cap = int(math.ceil(params.history_s / params.period_s)) + 4
-        self.history = CommandHistory(n_robots, cap, params.robot)
+        self.history = CommandHistory(n_robots, cap, params.robot, params.model_substeps)
         self.last_v = np.zeros(n_robots)
         self.last_omega = np.zeros(n_robots)
 
@@ -123,6 +134,10 @@ class _Base:
 
     def _reset_extra(self, mask: BoolArray) -> None:
         pass
+
+    def _target(self, ref: FloatArray, ref_vel: FloatArray) -> FloatArray:
+        """The reference pose the error is taken against (default Y_r(k+1) itself)."""
+        return ref
 
     # -- interface ---------------------------------------------------------------------
     def reset(self, mask: BoolArray) -> None:
@@ -159,6 +174,7 @@ class _Base:
             rv = np.where(okc, rv, 0.0)
         gl = np.where(np.isfinite(gl), gl, ref)
         ym, yc = self._estimate(t, pose, tc, ok)
+        ref = self._target(ref, rv)
         err = pose_error(ref, yc)
         v, w = self._law(err, yc, ref, rv, gl, ok)
         ms = self.p.max_speed
@@ -240,14 +256,23 @@ class PfcCtl(_FuzzyBase):
 class _DelayAware(_Base):
     def __init__(self, n_robots: int, params: ControlParams) -> None:
         super().__init__(n_robots, params)
-        self.estimator = DelayAwarePredictor(self.history, gain=params.correction_gain)
+        self.estimator = DelayAwarePredictor(
+            self.history, gain=params.correction_gain, gain_theta=params.correction_gain_theta
+        )
 
     def _reset_extra(self, mask: BoolArray) -> None:
         self.estimator.reset(mask)
 
     def _estimate(self, t, pose, t_capture, ok):  # type: ignore[no-untyped-def]
-        y = self.estimator.predict(pose, t_capture, t + self.p.period_s, ok)
+        y = self.estimator.predict(pose, t_capture, t + self.p.period_s + self._lead, ok)
         return y, y
+
+    _lead = 0.0  # extra prediction horizon beyond t + T (s); the reference is advanced too
+
+    def _target(self, ref: FloatArray, ref_vel: FloatArray) -> FloatArray:
+        if self._lead <= 0.0:
+            return ref
+        return unicycle_step(ref, ref_vel[:, 0], ref_vel[:, 1], self._lead)
 
 
 class PfcDelayCtl(_DelayAware):
@@ -257,7 +282,9 @@ class PfcDelayCtl(_DelayAware):
 
     def __init__(self, n_robots: int, params: ControlParams) -> None:
         super().__init__(n_robots, params)
-        self.fz = paper_fuzzy(params.pfc_method)
+        rules = TABLE_I + ((("ZE", "ZE", "ZE", "ZE"),) if params.pfc_ze_rule else ())
+        self.fz = FuzzyController(rules=rules, method=params.pfc_method)
+        self._lead = params.pfc_lead_s
         self._literal = PfcCtl(n_robots, params) if not params.pfc_delay_aware else None
 
     def _estimate(self, t, pose, t_capture, ok):  # type: ignore[no-untyped-def]
@@ -271,6 +298,8 @@ class PfcDelayCtl(_DelayAware):
         c, s = np.cos(yc[:, 2]), np.sin(yc[:, 2])
         e_lat = -s * err[:, 0] + c * err[:, 1]
         direction = np.where(ref_vel[:, 0] < 0, -1.0, 1.0)
+        if p.pfc_lateral_fade_mps > 0.0:  # at rest a heading offset cannot move it sideways
+            direction = direction * np.minimum(np.abs(ref_vel[:, 0]) / p.pfc_lateral_fade_mps, 1.0)
         e_theta = wrap_angle(err[:, 2] + direction * np.arctan(p.pfc_lateral_gain * e_lat))
         dv, dw = self.fz.infer(p.pfc_gain_theta * e_theta, p.pfc_gain_d * err[:, 3])
         if p.pfc_feedforward:

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from host.control.kinematics import unicycle_step, wrap_angle
-from simbot.model import RobotParams, wheel_response
+from simbot.model import RobotParams
 
 FloatArray = NDArray[np.float64]
 
@@ -45,9 +45,14 @@ class CommandHistory:
     rollout over any number of recorded commands costs O(N), not O(N x history).
     """
 
-    def __init__(self, n_robots: int, capacity: int, robot: RobotParams) -> None:
+    def __init__(
+        self, n_robots: int, capacity: int, robot: RobotParams, substeps: int = 1
+    ) -> None:
         if capacity < 2:
             raise ValueError("capacity must be >= 2")
+        if substeps < 1:
+            raise ValueError("substeps must be >= 1")
+        self.substeps = int(substeps)  # integration sub-steps of the model per interval
         self.n = n_robots
         self.capacity = capacity
         self.robot = robot
@@ -77,9 +82,7 @@ class CommandHistory:
         if self.count:
             j = self._last()
             dt = t - self.t[j]
-            w0, c0, p0 = self.wheels[:, j], self.cmd[:, j], self.odom[:, j]
-            w1 = wheel_response(w0, c0, dt, self.robot)
-            p1 = _arc(p0, w0, w1, dt, self.robot)
+            w1, p1 = self._advance(self.wheels[:, j], self.cmd[:, j], self.odom[:, j], dt)
             w1[self.fresh] = 0.0
         else:
             w1 = np.zeros((self.n, 2))
@@ -112,9 +115,21 @@ class CommandHistory:
         k = np.searchsorted(ts, tq, side="right") - 1
         col = idx[np.minimum(np.maximum(k, 0), n_rec - 1)]
         dt = tq - self.t[col]
-        w0, c0 = self.wheels[rows, col], self.cmd[rows, col]
-        w1 = _response(w0, c0, dt, self.robot)
-        return _arc(self.odom[rows, col], w0, w1, dt, self.robot)
+        return self._advance(self.wheels[rows, col], self.cmd[rows, col], self.odom[rows, col],
+                             dt)[1]
+
+    def _advance(
+        self, w: FloatArray, cmd: FloatArray, pose: FloatArray, dt: float | FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Model (wheel speeds, odometry pose) after dt (scalar or per row) under `cmd`, in
+        `substeps` equal sub-steps (trapezoidal wheel speeds over each, exact arcs)."""
+        n_sub = self.substeps
+        h = np.broadcast_to(np.asarray(dt, dtype=float) / n_sub, (w.shape[0],))
+        for _ in range(n_sub):
+            w1 = _response(w, cmd, h, self.robot)
+            pose = _arc(pose, w, w1, h, self.robot)
+            w = w1
+        return w, pose
 
 
 def _response(w: FloatArray, cmd: FloatArray, dt: FloatArray, robot: RobotParams) -> FloatArray:
@@ -193,9 +208,10 @@ class DelayAwarePredictor:
     """
 
     def __init__(self, history: CommandHistory, gain: float = 1.0, snap_m: float = 0.15,
-                 snap_rad: float = 0.5) -> None:
+                 snap_rad: float = 0.5, gain_theta: float | None = None) -> None:
         self.h = history
         self.gain = gain
+        self.gain_theta = gain if gain_theta is None else gain_theta
         self.snap_m = snap_m
         self.snap_rad = snap_rad
         n = history.n
@@ -220,7 +236,7 @@ class DelayAwarePredictor:
     ) -> FloatArray:
         """Update with the measurements (rows `ok` with a new t_capture), predict at t_target."""
         h = self.h
-        if h.count == 0 or self.gain >= 1.0:
+        if h.count == 0 or (self.gain >= 1.0 and self.gain_theta >= 1.0):
             return rollout(h, pose, t_capture, t_target)
         n = h.n
         tc = np.minimum(np.asarray(t_capture, dtype=float), t_target)
@@ -233,8 +249,9 @@ class DelayAwarePredictor:
         dth = wrap_angle(pose[:, 2] - p_hat[:, 2])
         big = (np.hypot(dx, dy) > self.snap_m) | (np.abs(dth) > self.snap_rad) | fresh
         g = np.where(new, np.where(big, 1.0, self.gain), 0.0)
-        # rotate T by g*dth about p_hat, then translate by g*(dx, dy)
-        a = g * dth
+        g_th = np.where(new, np.where(big, 1.0, self.gain_theta), 0.0)
+        # rotate T by g_th*dth about p_hat, then translate by g*(dx, dy)
+        a = g_th * dth
         ca, sa = np.cos(a), np.sin(a)
         rx, ry = self.T[:, 0] - p_hat[:, 0], self.T[:, 1] - p_hat[:, 1]
         self.T[:, 0] = p_hat[:, 0] + ca * rx - sa * ry + g * dx
