@@ -24,7 +24,7 @@ import socket
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import zenoh
@@ -66,6 +66,10 @@ class ControlSettings(ServiceSettings):
     goal_tol_deg: float = 10.0
     align: bool = True
     """Phase-align ticks to pose arrivals (period unchanged)."""
+    trigger: Literal["grid", "frame"] = "grid"
+    """`grid`: ticks on the (aligned) grid. `frame`: tick as soon as every robot seen in the
+    last 0.25 s has a pose of the newest frame (same `t_capture`; one camera), at most one
+    tick per grid slot and at least half a period apart; the grid time is the deadline."""
     align_margin_ms: float = 0.5
     goal_fetch_s: float = 1.0
     claim_check_s: float = 0.5
@@ -115,6 +119,10 @@ class PoseBoard:
         self.pose = np.full((n, 3), np.nan)
         self.t_capture = np.full(n, np.nan)
         self.arrival = np.full(n, -np.inf)
+        self.expected = np.zeros(n, dtype=bool)
+        self.on_frame: Any = None
+        """Called (from the Zenoh thread) when every robot in view has this frame's pose."""
+        self._frame_tc = -np.inf
         self._lock = threading.Lock()
 
     def on_sample(self, slot: int, robot_id: int, sample: zenoh.Sample) -> None:
@@ -137,12 +145,23 @@ class PoseBoard:
             self.pose[slot] = (msg.x, msg.y, msg.theta)
             self.t_capture[slot] = msg.t_capture
             self.arrival[slot] = now
+            complete = False
+            if self.on_frame is not None and msg.t_capture > self._frame_tc:
+                exp = self.t_capture[self.expected]
+                # every robot in view has a pose from this very frame (same t_capture)
+                complete = exp.size > 0 and bool((exp == msg.t_capture).all())
+                if complete:
+                    self._frame_tc = msg.t_capture
+        if complete:
+            self.on_frame()
 
     def snapshot(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         """(pose, t_capture, arrival, now): `now` (monotonic) is read under the lock, so
         every arrival in the snapshot is at or before it."""
         with self._lock:
-            return self.pose.copy(), self.t_capture.copy(), self.arrival.copy(), time.monotonic()
+            now = time.monotonic()
+            self.expected = now - self.arrival < 0.25  # robots currently in view
+            return self.pose.copy(), self.t_capture.copy(), self.arrival.copy(), now
 
 
 class GoalInbox:
@@ -265,9 +284,14 @@ class ControlService:
         self.seq = np.zeros(len(self.robot_ids), dtype=np.int64)
         self.aligner = (
             PhaseAligner(self.period, margin_s=settings.align_margin_ms / 1000.0)
-            if settings.align
+            if settings.align and settings.trigger == "grid"
             else None
         )
+        self.frame_ready = False
+        self.frame_ticks = 0
+        self._last_tick = -np.inf
+        if settings.trigger == "frame":
+            self.board.on_frame = self._on_frame
         self.ticks = 0
         self.estop_ticks = 0
         self.max_tick_s = 0.0
@@ -337,6 +361,10 @@ class ControlService:
                 f"instance ({', '.join(sorted({i for _, i in losing}))}, started at the same "
                 f"time); pick a disjoint --robots set"
             )
+
+    def _on_frame(self) -> None:
+        self.frame_ready = True
+        self.wake.set()
 
     def undeclare(self) -> None:
         bus.close_quietly(reversed(self._decls))
@@ -446,8 +474,14 @@ class ControlService:
                     handled_estop = True
                     self.estop_ticks += 1
                     self.tick(time.monotonic())
-                continue
+                    continue
+                now = time.monotonic()
+                if not (self.frame_ready and now - self._last_tick >= self.period / 2):
+                    continue
+                self.frame_ticks += 1  # frame trigger: this slot's tick, early
+            self.frame_ready = False
             handled_estop = self.estop.active
+            self._last_tick = now
             self.tick(now)
             self.max_tick_s = max(self.max_tick_s, time.monotonic() - now)
             self.schedule.advance(time.monotonic())
@@ -486,9 +520,11 @@ def main(
             svc.undeclare()
             cd, sd = (np.asarray(x) * 1e3 for x in (svc.cmd_done_s, svc.step_done_s))
             log.info(
-                "control %s stopped: %d ticks, %d skipped, max tick %.2f ms, tick -> step done "
+                "control %s stopped: %d ticks (%d frame-triggered), %d skipped, max tick %.2f ms, "
+                "tick -> step done "
                 "p50 %.2f p99 %.2f ms, -> last cmd put p50 %.2f p99 %.2f ms, poses %d (%d bad)",
-                svc.instance, svc.ticks, svc.schedule.skipped, svc.max_tick_s * 1e3,
+                svc.instance, svc.ticks, svc.frame_ticks, svc.schedule.skipped,
+                svc.max_tick_s * 1e3,
                 *(np.percentile(sd, [50, 99]) if sd.size else (np.nan, np.nan)),
                 *(np.percentile(cd, [50, 99]) if cd.size else (np.nan, np.nan)),
                 svc.board.received, svc.board.rejected,

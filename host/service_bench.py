@@ -93,7 +93,7 @@ def _pct(a: np.ndarray, q: float) -> float:
 
 def measure(
     session: Any, endpoint: str, n: int, rate_hz: float, seconds: float, align: bool, tmp: Path,
-    cmd_express: bool = False,
+    cmd_express: bool = False, trigger: str = "grid",
 ) -> dict[str, Any]:
     """One run: a control process for robots 0..n-1; returns latency statistics (ms)."""
     from host.goals import GoalServer, GoalStore
@@ -106,6 +106,7 @@ def measure(
             "--period-ms", f"{period * 1e3:.6f}", "--instance", instance,
             "--align" if align else "--no-align",
             "--cmd-express" if cmd_express else "--no-cmd-express",
+            "--trigger", trigger,
         ],
         tmp / f"control-{n}.log",
     )
@@ -179,6 +180,7 @@ def measure(
         "rate_hz": rate_hz,
         "align": align,
         "cmd_express": cmd_express,
+        "trigger": trigger,
         "load_avg_1min": os.getloadavg()[0],
         "poses_sent": len(sent),
         "poses_used": int(la.size),
@@ -223,6 +225,7 @@ def tick_cost(n: int, ticks: int = 200) -> dict[str, float]:
 def run_bench(
     robots: int, rate_hz: float, seconds: float, sweep: list[int], align: bool,
     json_path: Path | None, cmd_express: bool = False, nice: int = 0, rt: int = 0,
+    trigger: str = "grid",
 ) -> dict[str, Any]:
     """Run the latency runs and the tick-cost sweep; print and (optionally) write JSON.
 
@@ -247,7 +250,7 @@ def run_bench(
             print(f"cannot renice by {nice}: not permitted; running at normal priority")
             NICE = 0
     try:
-        return _run_bench(robots, rate_hz, seconds, sweep, align, json_path, cmd_express)
+        return _run_bench(robots, rate_hz, seconds, sweep, align, json_path, cmd_express, trigger)
     finally:
         if NICE:
             _set_autogroup_nice(0)
@@ -258,7 +261,7 @@ def run_bench(
 
 def _run_bench(
     robots: int, rate_hz: float, seconds: float, sweep: list[int], align: bool,
-    json_path: Path | None, cmd_express: bool,
+    json_path: Path | None, cmd_express: bool, trigger: str = "grid",
 ) -> dict[str, Any]:
     import tempfile
 
@@ -276,11 +279,14 @@ def _run_bench(
                 raise RuntimeError("router did not start")
             counts = [robots] + [s for s in sweep if s != robots]
             for n in counts:
-                r = measure(session, endpoint, n, rate_hz, seconds, align, tmp, cmd_express)
+                r = measure(
+                    session, endpoint, n, rate_hz, seconds, align, tmp, cmd_express, trigger
+                )
                 results["runs"].append(r)
                 lat = r["latency_ms"]
                 print(
-                    f"{n:3d} robots @ {rate_hz:g} Hz (align={align}, express={cmd_express}, "
+                    f"{n:3d} robots @ {rate_hz:g} Hz (trigger={trigger}, align={align}, "
+                    f"express={cmd_express}, "
                     f"load {r['load_avg_1min']:.1f}): pose->cmd p50 "
                     f"{lat['p50']:.2f} ms  p99 {lat['p99']:.2f} ms  max {lat['max']:.2f} ms | "
                     f"wait p50 {r['wait_ms']['p50']:.2f} | tick->cmd p50 "

@@ -28,6 +28,9 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             None, "--align/--no-align", help="phase-align ticks to pose arrivals"
         ),
         telemetry: bool | None = typer.Option(None, "--telemetry/--no-telemetry"),
+        trigger: str | None = typer.Option(
+            None, "--trigger", help="grid (default) or frame: tick when a frame's poses are in"
+        ),
         cmd_express: bool | None = typer.Option(
             None, "--cmd-express/--no-cmd-express", help="send each cmd at once (no batching)"
         ),
@@ -51,6 +54,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             instance=instance,
             align=align,
             telemetry=telemetry,
+            trigger=trigger,
             cmd_express=cmd_express,
         )
         try:
@@ -74,6 +78,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         ),
         align: bool = typer.Option(True, "--align/--no-align"),
         cmd_express: bool = typer.Option(False, "--cmd-express/--no-cmd-express"),
+        trigger: str = typer.Option("grid", "--trigger", help="control's --trigger"),
         nice: int = typer.Option(
             0, "--nice", help="niceness increment for router/control/bench (e.g. -10)"
         ),
@@ -92,6 +97,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             sweep=[int(s) for s in sweep.split(",") if s.strip()],
             align=align,
             cmd_express=cmd_express,
+            trigger=trigger,
             nice=nice,
             rt=rt,
             json_path=json_path,

@@ -4,6 +4,7 @@ the pure plant + delay line as the robots and camera (tests/host/harness.py)."""
 from __future__ import annotations
 
 import math
+import re
 import threading
 import time
 
@@ -178,7 +179,9 @@ def test_two_instances_estop_and_overlap_refused(router_endpoint, session, procs
     h = PlantHarness(session, ids, start, delay_s=0.05).start()
     try:
         a = start_control(procs, router_endpoint, "0-1", "a", "--delay-ms", "50")
-        b = start_control(procs, router_endpoint, "2,3", "b", "--delay-ms", "50")
+        b = start_control(  # the other trigger mode, side by side
+            procs, router_endpoint, "2,3", "b", "--delay-ms", "50", "--trigger", "frame"
+        )
         wait_ready(session, a, "a")
         wait_ready(session, b, "b")
         dup = start_control(procs, router_endpoint, "1-2", "dup")
@@ -204,6 +207,9 @@ def test_two_instances_estop_and_overlap_refused(router_endpoint, session, procs
         assert wait_until(lambda: all(tel.state(i) == "estop" for i in ids), 5)
         bus.put(session, keys.ESTOP, Estop(active=False, reason="", t=time.time()))
         assert wait_until(lambda: all(tel.state(i) == "tracking" for i in ids), 10)
+        b.stop()
+        m = re.search(r"\((\d+) frame-triggered\)", b.log_path.read_text())
+        assert m and int(m.group(1)) > 10, b.log_path.read_text()
     finally:
         h.close()
         tel.close()
