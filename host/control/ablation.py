@@ -68,6 +68,35 @@ ROWS: list[tuple[str, str, dict[str, Any], dict[str, Any]]] = [
 ]
 
 
+def run_floor(base: Scenario, delays_s: tuple[float, ...] = (0.0, 0.15, 0.8, 1.0)) -> str:
+    """Markdown table: the part of the tracking error no controller can remove.
+
+    With a noise-free camera and the unfiltered delay-aware predictor (gain 1), the
+    prediction Y_c(k+1) starts from the exact pose at t_capture and follows the commands
+    actually sent with the exact model, so its error against the true pose at t + T is the
+    wheel slip since t_capture alone, which nothing measured yet reveals. Its max over the run
+    (mean / worst over seeds) is set against the max tracking error with the default noise."""
+    out = ["| delay ms | unobservable slip drift, max cm (mean / worst) | pfc-delay max cm | "
+           "kanayama max cm | pfc-delay / drift |", "|---:|---:|---:|---:|---:|"]
+    clean = replace(base, controllers=("pfc-delay",), delays_s=delays_s, noise_xy_m=0.0,
+                    noise_theta_rad=0.0)
+    fl = {r["delay_ms"]: r for r in summarise(run_experiment(
+        clean, ControlParams(correction_gain=1.0), keep_series=False))}
+    real = replace(base, controllers=("pfc-delay", "kanayama"), delays_s=delays_s)
+    tr = {(r["controller"], r["delay_ms"]): r for r in summarise(
+        run_experiment(real, keep_series=False))}
+    for d in delays_s:
+        dm = round(d * 1000.0, 3)
+        f, a, b = fl[dm], tr[("pfc-delay", dm)], tr[("kanayama", dm)]
+        fm = f["prediction_max_error_m_mean"]
+        out.append(
+            f"| {dm:.0f} | {fm * 100:.2f} / {f['prediction_max_error_m_worst'] * 100:.2f} | "
+            f"{a['max_error_m_mean'] * 100:.2f} | {b['max_error_m_mean'] * 100:.2f} | "
+            f"{a['max_error_m_mean'] / fm:.2f} |"
+        )
+    return "\n".join(out)
+
+
 def run_ablation(base: Scenario) -> str:
     """Markdown table: max error (cm, mean of seeds) at 150 and 800 ms, worst and rms at 800 ms,
     runs that reached the goal. `base` gives seeds, seed and the unchanged parameters."""
@@ -84,4 +113,4 @@ def run_ablation(base: Scenario) -> str:
             f"{b['rms_error_m_mean'] * 100:.2f} | {a['reached'] + b['reached']}/"
             f"{a['runs'] + b['runs']} |"
         )
-    return "\n".join(out)
+    return "\n".join(out) + "\n\n" + run_floor(base)

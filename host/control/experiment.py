@@ -95,6 +95,8 @@ def run_experiment(
     meas_err = np.empty((K, N))
     head_err = np.empty((K, N))
     goal_pos_err = np.empty((K, N))
+    pred_err = np.empty((K, N))  # |true position at t + T - Y_c(k+1)|: the estimate's error
+    yc = np.empty((N, 3))
     goal_rows = np.tile(goal, (n_c, 1))
     for k, t in enumerate(times):
         sensor.record(t, plant.pose)
@@ -112,6 +114,7 @@ def run_experiment(
             out = ctl.step(float(t), meas[rows], tcap[rows], rn, rv, goal_rows)
             cmd[rows, 0] = out.omega_left
             cmd[rows, 1] = out.omega_right
+            yc[rows] = out.compensated
         if sc.cmd_loss > 0:
             lost = rng.random(N) < sc.cmd_loss
             applied = np.where(lost[:, None], applied, cmd)  # robot keeps the last command
@@ -121,6 +124,7 @@ def run_experiment(
             plant = plant_step(plant, applied, dt, robot, rng)
             if j < sub - 1:
                 sensor.record(t + (j + 1) * dt, plant.pose)
+        pred_err[k] = np.hypot(*(plant.pose[:, :2] - yc[:, :2]).T)
     results = []
     at_goal = (goal_pos_err <= sc.goal_tol_m) & (np.abs(head_err) <= sc.goal_tol_rad)
     for ci, nm in enumerate(names):
@@ -144,6 +148,7 @@ def run_experiment(
                     "time_to_goal_s": ttg,
                     "measured_max_error_m": float(meas_err[:, r].max()),
                     "measured_rms_error_m": float(np.sqrt(np.mean(meas_err[:, r] ** 2))),
+                    "prediction_max_error_m": float(np.nanmax(pred_err[:, r])),
                 }
                 if keep_series:
                     res["series"] = {
@@ -167,6 +172,7 @@ def summarise(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
         fin = np.array([r["final_error_m"] for r in rs])
         fh = np.array([abs(r["final_heading_error_rad"]) for r in rs])
         mmx = np.array([r["measured_max_error_m"] for r in rs])
+        pmx = np.array([r.get("prediction_max_error_m", np.nan) for r in rs])
         ttg = [r["time_to_goal_s"] for r in rs]
         reached = [x for x in ttg if x is not None]
         rows.append({
@@ -175,6 +181,8 @@ def summarise(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "rms_error_m_mean": float(rms.mean()), "final_error_m_mean": float(fin.mean()),
             "final_heading_error_rad_mean": float(fh.mean()),
             "measured_max_error_m_mean": float(mmx.mean()),
+            "prediction_max_error_m_mean": float(pmx.mean()),
+            "prediction_max_error_m_worst": float(pmx.max()),
             "reached": len(reached),
             "time_to_goal_s_mean": float(np.mean(reached)) if reached else None,
         })

@@ -53,3 +53,38 @@ def test_delay_aware_uses_commands_since_capture():
         out_l = lit.step(k * p.period_s, np.zeros((1, 3)), np.array([0.0]),
                          np.array([[0.6, 0, 0]]), np.array([[0.0, 0.0]]), goal)
     assert out_l.compensated[0, 0] < out.compensated[0, 0]  # literal: one period only
+
+
+def _pfc_delay_response(dy: float, dx: float = 0.0, **kw):
+    p = ControlParams(**kw)
+    c = make_controller("pfc-delay", 1, p)
+    out = c.step(0.0, np.array([[0.0, dy, 0.0]]), np.array([0.0]),
+                 np.array([[dx, 0.0, 0.0]]), np.array([[0.5, 0.0]]), np.array([[2.0, 0, 0]]))
+    return float(out.v[0]), float(out.omega[0])
+
+
+def test_pfc_delay_correction_is_proportional_near_zero_with_the_ze_rule():
+    """With the added (ZE, ZE) rule the fuzzy correction is a smooth, odd function of a small
+    lateral error; Table I as printed (no ZE/ZE rule) answers a 0.1 mm error with a surge."""
+    v1, w1 = _pfc_delay_response(1e-4)
+    v2, w2 = _pfc_delay_response(1e-3)
+    _, w3 = _pfc_delay_response(-1e-3)
+    assert w1 < 0 and w2 < 0 and w3 == pytest.approx(-w2)  # steer back towards the path
+    assert 5 * abs(w1) < abs(w2) < 15 * abs(w1)  # about proportional (10x error, ~10x output)
+    assert abs(v1 - 0.5) < 0.02  # on the path: the feedforward speed, no surge
+    _, w_lit = _pfc_delay_response(1e-4, pfc_ze_rule=False)
+    assert abs(w_lit) > 3 * abs(w1)
+    # 0.1 mm behind the reference: a 0.67 m/s surge without the rule, ~0 with it
+    v_ze, _ = _pfc_delay_response(0.0, dx=1e-4)
+    v_lit, _ = _pfc_delay_response(0.0, dx=1e-4, pfc_ze_rule=False)
+    assert abs(v_ze - 0.5) < 0.01 and v_lit > 1.0
+
+
+def test_pfc_delay_lateral_term_fades_at_rest():
+    """At rest (v_r = 0) a lateral offset cannot be removed by steering: no heading bias."""
+    p = ControlParams()
+    for fade, expect_turn in ((p.pfc_lateral_fade_mps, False), (0.0, True)):
+        c = make_controller("pfc-delay", 1, ControlParams(pfc_lateral_fade_mps=fade))
+        out = c.step(0.0, np.array([[0.0, 0.005, 0.0]]), np.array([0.0]),
+                     np.zeros((1, 3)), np.zeros((1, 2)), np.zeros((1, 3)))
+        assert (abs(float(out.omega[0])) > 0.1) == expect_turn

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from host.control.kinematics import unicycle_step
 from host.control.predictor import CommandHistory, compensate, predict, rollout
@@ -90,3 +91,24 @@ def test_filtered_predictor_gain_one_is_rollout_and_gain_half_averages_noise():
                 state = plant_step(state, cmd, T / 8, p, rng)
         errs[gain] = np.mean(e[40:])
     assert errs[0.5] < 0.8 * errs[1.0]
+
+
+def test_model_substeps_follow_a_chattering_command():
+    """Commands that flip every period: one trapezoid per period misjudges the lagged wheel
+    response and the rollout drifts; sub-steps at the plant's step follow it."""
+    p = RobotParams(slip=0.0)
+    T = 1 / 60
+    errs = {}
+    for sub in (1, 8):
+        hist = CommandHistory(1, 80, p, substeps=sub)
+        state = initial_state(np.zeros((1, 3)))
+        for k in range(60):
+            cmd = np.array([[30.0, 50.0]]) if k % 2 else np.array([[50.0, 20.0]])
+            hist.record(k * T, cmd)
+            for _ in range(8):
+                state = plant_step(state, cmd, T / 8, p, np.random.default_rng(0))
+        est = rollout(hist, np.zeros((1, 3)), np.zeros(1), 60 * T)
+        errs[sub] = float(np.hypot(*(est[0, :2] - state.pose[0, :2])))
+    assert errs[8] < 1e-6 < errs[1]
+    with pytest.raises(ValueError):
+        CommandHistory(1, 10, p, substeps=0)
