@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import Any
 
@@ -98,10 +99,11 @@ def run_floor(base: Scenario, delays_s: tuple[float, ...] = (0.0, 0.15, 0.8, 1.0
 
 
 def run_ablation(base: Scenario) -> str:
-    """Markdown table: max error (cm, mean of seeds) at 150 and 800 ms, worst and rms at 800 ms,
-    runs that reached the goal. `base` gives seeds, seed and the unchanged parameters."""
-    out = ["| controller | variant | max 150 | max 800 | worst 800 | rms 800 | at goal |",
-           "|---|---|---:|---:|---:|---:|---:|"]
+    """Markdown table: max error (cm, mean of seeds) at 150 and 800 ms, worst, rms and final
+    heading error (degrees, mean of |.|) at 800 ms, runs that reached the goal. `base` gives
+    seeds, seed and the unchanged parameters."""
+    out = ["| controller | variant | max 150 | max 800 | worst 800 | rms 800 | final deg 800 | "
+           "at goal |", "|---|---|---:|---:|---:|---:|---:|---:|"]
     for name, label, pk, sk in ROWS:
         sc = replace(base, controllers=(name,), delays_s=(0.15, 0.8), **sk)
         res = run_experiment(sc, ControlParams(**pk), keep_series=False)
@@ -110,7 +112,9 @@ def run_ablation(base: Scenario) -> str:
         out.append(
             f"| {name} | {label} | {a['max_error_m_mean'] * 100:.2f} | "
             f"{b['max_error_m_mean'] * 100:.2f} | {b['max_error_m_worst'] * 100:.2f} | "
-            f"{b['rms_error_m_mean'] * 100:.2f} | {a['reached'] + b['reached']}/"
+            f"{b['rms_error_m_mean'] * 100:.2f} | "
+            f"{math.degrees(b['final_heading_error_rad_mean']):.2f} | "
+            f"{a['reached'] + b['reached']}/"
             f"{a['runs'] + b['runs']} |"
         )
     return "\n".join(out) + "\n\n" + run_floor(base)
