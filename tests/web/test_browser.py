@@ -12,7 +12,7 @@ Three ways to get the system under test (SOCCER_E2E=up|fake|url):
       SOCCER_E2E_URL=http://127.0.0.1:8000 SOCCER_E2E_CONNECT=tcp/127.0.0.1:7447 \\
           [SOCCER_E2E_ROBOTS=0,1,2] [SOCCER_API_TOKEN=...] pytest tests/web/test_browser.py
 
-It saves a screenshot to docs/dashboard.png.
+It saves a screenshot (to docs/dashboard.png with SOCCER_UPDATE_SCREENSHOT=1).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import os
 import socket
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -37,7 +38,10 @@ from tests.conftest import REPO, free_port, wait_until
 CHROMIUM = Path("/usr/bin/chromium")
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--no-first-run"]
-SCREENSHOT = REPO / "docs" / "dashboard.png"
+# the README picture is refreshed only on request (SOCCER_UPDATE_SCREENSHOT=1); otherwise the
+# screenshot goes to the temp dir so a test run leaves the work tree clean
+SCREENSHOT = (REPO / "docs" / "dashboard.png" if os.environ.get("SOCCER_UPDATE_SCREENSHOT")
+              else Path(tempfile.gettempdir()) / "soccer-dashboard.png")
 
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(),
                                 reason="/usr/bin/chromium is absent (apt-get install chromium)")
@@ -189,6 +193,7 @@ def test_dashboard_end_to_end(system: System) -> None:
         page.wait_for_timeout(1500)  # let the trails grow a little for the picture
         SCREENSHOT.parent.mkdir(exist_ok=True)
         page.screenshot(path=str(SCREENSHOT))
+        assert SCREENSHOT.stat().st_size > 10_000  # a real picture, not an empty page
 
         # the e-stop button stops them
         page.click("#estop")
