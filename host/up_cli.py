@@ -180,7 +180,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         offline: bool = typer.Option(True, "--offline/--no-offline", help="also run offline"),
         verbose: bool = typer.Option(False, "--verbose", help="show the services' logs"),
         radio_tick_ms: float | None = typer.Option(
-            None, "--radio-tick-ms", min=1, max=100, help="radio tick (default radio's)"
+            None, "--radio-tick-ms", min=1, max=100, help="radio tick (default up's: 8.333 ms)"
         ),
         repeats: int = typer.Option(1, "--repeats", min=1, max=20, help="live runs per delay"),
     ) -> None:
