@@ -94,6 +94,7 @@ def live(
     settle_s: float = 3.0,
     goal_tol_m: float = 0.01,
     radio_tick_ms: float | None = None,
+    control_args: tuple[str, ...] = (),
 ) -> dict[str, Any]:
     """One live run through up's process set; the robot's tracking error summary."""
     import httpx
@@ -111,7 +112,7 @@ def live(
         extra={
             "simbot": ["--start", f"{start[0]},{start[1]},{start[2]}", "--ball", "",
                        *simbot_args],
-            "control": ["--controller", controller],
+            "control": ["--controller", controller, *control_args],
         },
         # the offline run keeps controlling while it settles; control would stop at its
         # 3 cm holding tolerance, so tighten that (settle phase only; see tracking_*)
@@ -281,6 +282,7 @@ def main(
     verbose: bool = False,
     radio_tick_ms: float | None = None,
     repeats: int = 1,
+    control_args: tuple[str, ...] = (),
 ) -> list[dict[str, Any]]:
     """Live runs (mean over `repeats`) beside the offline experiment's mean over seeds."""
     rows: list[dict[str, Any]] = []
@@ -293,7 +295,8 @@ def main(
     for d in delays_ms:
         runs = [
             live(d, controller, timeout_s, simbot_args=simbot_args,
-                 out=sys.stderr if verbose else None, radio_tick_ms=radio_tick_ms)
+                 out=sys.stderr if verbose else None, radio_tick_ms=radio_tick_ms,
+                 control_args=control_args)
             for _ in range(max(1, repeats))
         ]
         row: dict[str, Any] = {"controller": controller, "delay_ms": d, "mode": "live"}

@@ -183,6 +183,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             None, "--radio-tick-ms", min=1, max=100, help="radio tick (default up's: 8.333 ms)"
         ),
         repeats: int = typer.Option(1, "--repeats", min=1, max=20, help="live runs per delay"),
+        control_args: str = typer.Option("", "--control-args", help="extra control options"),
     ) -> None:
         """The paper's scenario live through every process; tracking error vs offline."""
         from host import live_bench
@@ -196,7 +197,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             delays_ms=[float(d) for d in delays_ms.split(",") if d.strip()],
             controller=controller, timeout_s=timeout, offline_too=offline,
             simbot_args=tuple(cam), verbose=verbose, radio_tick_ms=radio_tick_ms,
-            repeats=repeats,
+            repeats=repeats, control_args=tuple(shlex.split(control_args)),
         )
         typer.echo(live_bench.table(rows))
         if json_path:
