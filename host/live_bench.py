@@ -221,9 +221,10 @@ def live(
 
 
 def offline(
-    delays_ms: list[float], controller: str, settle_s: float = 3.0
+    delays_ms: list[float], controller: str, settle_s: float = 3.0, seeds: int = 30
 ) -> dict[float, dict[str, Any]]:
-    """The offline experiment's numbers for the same scenario, mean over its seeds.
+    """The offline experiment's numbers for the same scenario, mean over its seeds
+    (30 by default: with 10 the mean max error moves by about 20% with the noise draw).
 
     Uses `soccer-host experiment --json` (the documented contract); falls back to
     `host.control.experiment` in-process where that command is not there.
@@ -233,7 +234,8 @@ def offline(
         path = Path(d) / "offline.json"
         cmd = [
             sys.executable, "-m", "host.cli", "experiment", "--controllers", controller,
-            "--delays-ms", ",".join(f"{x:g}" for x in delays_ms), "--json", str(path),
+            "--delays-ms", ",".join(f"{x:g}" for x in delays_ms), "--seeds", str(seeds),
+            "--json", str(path),
         ]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
         if r.returncode == 0 and path.exists():
@@ -241,7 +243,8 @@ def offline(
         elif "No such command" in r.stderr:
             from host.control.experiment import Scenario, run_experiment
 
-            sc = Scenario(controllers=(controller,), delays_s=tuple(x / 1e3 for x in delays_ms))
+            sc = Scenario(controllers=(controller,), delays_s=tuple(x / 1e3 for x in delays_ms),
+                          seeds=seeds)
             rows = run_experiment(sc, keep_series=True)
         else:
             raise RuntimeError(f"offline experiment failed: {r.stderr[-2000:]}")
