@@ -37,7 +37,6 @@ from host.control.schedule import PhaseAligner, Schedule
 from host.control.supervisor import STATE_NAMES, SupervisorParams
 from host.goals import fetch_goals
 from host.messages import (
-    Cmd,
     Command,
     Estop,
     Goal,
@@ -66,10 +65,12 @@ class ControlSettings(ServiceSettings):
     goal_tol_deg: float = 10.0
     align: bool = True
     """Phase-align ticks to pose arrivals (period unchanged)."""
-    trigger: Literal["grid", "frame"] = "grid"
-    """`grid`: ticks on the (aligned) grid. `frame`: tick as soon as every robot seen in the
-    last 0.25 s has a pose of the newest frame (same `t_capture`; one camera), at most one
-    tick per grid slot and at least half a period apart; the grid time is the deadline."""
+    trigger: Literal["grid", "frame"] = "frame"
+    """`frame` (default): tick as soon as every robot seen in the last 0.25 s has a pose of
+    the newest frame (same `t_capture`; one camera), at most one tick per grid slot and at
+    least half a period apart; the (aligned) grid time is the deadline, so without complete
+    frames (several cameras, lost poses) it runs as `grid`. `grid`: ticks on the (aligned)
+    grid only."""
     align_margin_ms: float = 0.5
     goal_fetch_s: float = 1.0
     claim_check_s: float = 0.5
@@ -251,6 +252,23 @@ def _f(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def cmd_json(
+    robot_id: int, seq: int, omega_left: float, omega_right: float, v: float, omega: float,
+    t_issue: float, t_capture: float, stop: bool,
+) -> bytes:
+    """The JSON of `Cmd(...)` (same fields, same order) without building the model: the
+    tick's hot path (about 3 us per command against 4-10 us through pydantic). The inputs
+    come from the control loop (finite speeds, ids of this instance); a non-finite
+    `t_capture` becomes null. `tests/host/test_service_encode.py` checks it decodes to
+    the same `Cmd` as `encode`."""
+    tc = repr(float(t_capture)) if math.isfinite(t_capture) else "null"
+    return (
+        f'{{"robot_id":{int(robot_id)},"seq":{int(seq)},"omega_left":{float(omega_left)!r},'
+        f'"omega_right":{float(omega_right)!r},"v":{float(v)!r},"omega":{float(omega)!r},'
+        f'"t_issue":{float(t_issue)!r},"t_capture":{tc},"stop":{"true" if stop else "false"}}}'
+    ).encode()
+
+
 def check_claims(session: zenoh.Session, robot_ids: list[int], timeout_s: float) -> None:
     """Raise ClaimError if a live control instance already claims one of `robot_ids`."""
     taken: set[int] = set()
@@ -284,7 +302,7 @@ class ControlService:
         self.seq = np.zeros(len(self.robot_ids), dtype=np.int64)
         self.aligner = (
             PhaseAligner(self.period, margin_s=settings.align_margin_ms / 1000.0)
-            if settings.align and settings.trigger == "grid"
+            if settings.align
             else None
         )
         self.frame_ready = False
@@ -299,6 +317,7 @@ class ControlService:
         self.step_done_s: collections.deque[float] = collections.deque(maxlen=10000)
         self._decls: list[Any] = []
         self._last_arrival = np.full(len(self.robot_ids), -np.inf)
+        self._due = -np.inf  # monotonic grid time of the slot being ticked
 
     # -- set-up ---------------------------------------------------------------------------
     def declare(self) -> None:
@@ -392,27 +411,17 @@ class ControlService:
         wl, wr = res.omega_left.tolist(), res.omega_right.tolist()
         v, w, tcs, seq = res.v.tolist(), res.omega.tolist(), t_capture.tolist(), self.seq.tolist()
         for i, rid in enumerate(self.robot_ids):
-            tc = tcs[i]
             self.cmd_pubs[i].put(
-                encode(
-                    Cmd(
-                        robot_id=rid,
-                        seq=seq[i],
-                        omega_left=wl[i],
-                        omega_right=wr[i],
-                        v=v[i],
-                        omega=w[i],
-                        t_issue=t,
-                        t_capture=tc if math.isfinite(tc) else None,
-                        stop=zero[i],
-                    )
-                )
+                cmd_json(rid, seq[i], wl[i], wr[i], v[i], w[i], t, tcs[i], zero[i])
             )
         self.seq += 1
         self.cmd_done_s.append(time.time() - t)
         if self.aligner is not None:
+            # wait measured against the slot's grid time: a frame-triggered tick comes
+            # before it, and the grid (the deadline) must still follow the camera
+            ref = max(t_snap, self._due)
             new = arrival > self._last_arrival
-            wait = float(np.min(t_snap - arrival[new])) if new.any() else None
+            wait = float(np.min(ref - arrival[new])) if new.any() else None
             shift = self.aligner.observe(wait)
             if shift:
                 self.schedule.shift(shift)
@@ -482,6 +491,7 @@ class ControlService:
             self.frame_ready = False
             handled_estop = self.estop.active
             self._last_tick = now
+            self._due = due
             self.tick(now)
             self.max_tick_s = max(self.max_tick_s, time.monotonic() - now)
             self.schedule.advance(time.monotonic())

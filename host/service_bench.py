@@ -93,7 +93,7 @@ def _pct(a: np.ndarray, q: float) -> float:
 
 def measure(
     session: Any, endpoint: str, n: int, rate_hz: float, seconds: float, align: bool, tmp: Path,
-    cmd_express: bool = False, trigger: str = "grid",
+    cmd_express: bool = False, trigger: str = "frame",
 ) -> dict[str, Any]:
     """One run: a control process for robots 0..n-1; returns latency statistics (ms)."""
     from host.goals import GoalServer, GoalStore
@@ -133,6 +133,8 @@ def measure(
         if not bus.wait_alive(session, keys.alive("control", instance), timeout_s=20):
             raise RuntimeError(f"control did not start; see {tmp / f'control-{n}.log'}")
         sent: list[tuple[int, float, float]] = []  # (robot, t_capture, t_sent)
+        bursts: list[float] = []  # last t_sent - first t_sent of a frame, s
+        spans: list[tuple[float, float]] = []  # (start, end) of each frame's pose burst
         warmup = 3.0  # lets the phase aligner settle (it moves at most 3 ms per 0.25 s)
         start = time.monotonic()
         k = 0
@@ -155,6 +157,9 @@ def measure(
                 )
                 if k >= warmup * rate_hz:
                     sent.append((i, t_cap, t_sent))
+            if k >= warmup * rate_hz:
+                bursts.append(t_sent - t_cap)
+                spans.append((t_cap, t_sent))
             k += 1
         time.sleep(0.2)  # let the last commands arrive (bounded, measurement only)
         with lock:
@@ -174,7 +179,15 @@ def measure(
         lat.append(t_rx - ts)
         wait.append(t_issue - ts)
         proc.append(t_rx - t_issue)
-    la, wa, pa = (np.asarray(x) * 1e3 for x in (lat, wait, proc))
+    la, wa, pa, ba = (np.asarray(x) * 1e3 for x in (lat, wait, proc, bursts))
+    # this process both sends poses and receives cmds: a cmd arriving while the sender
+    # holds the GIL for a burst could be stamped late; count how often that can happen
+    rx = np.sort([r[0] for r in got.values()])
+    if spans and rx.size:
+        s0, s1 = np.asarray(spans).T
+        rx_in_burst = int((np.searchsorted(rx, s1) - np.searchsorted(rx, s0)).sum())
+    else:
+        rx_in_burst = 0
     return {
         "robots": n,
         "rate_hz": rate_hz,
@@ -188,6 +201,9 @@ def measure(
         "late_fraction": float(np.mean(la > period * 1e3 / 2)) if la.size else float("nan"),
         "latency_ms": {"p50": _pct(la, 50), "p99": _pct(la, 99), "max": float(la.max(initial=0))},
         "wait_ms": {"p50": _pct(wa, 50), "p99": _pct(wa, 99)},
+        "pose_burst_ms": {"p50": _pct(ba, 50), "p99": _pct(ba, 99)},
+        "cmds_received_during_a_pose_burst": rx_in_burst,
+        "cmds_received": int(rx.size),
         "tick_to_cmd_ms": {
             "p50": _pct(pa, 50), "p99": _pct(pa, 99), "max": float(pa.max(initial=0))
         },
@@ -225,7 +241,7 @@ def tick_cost(n: int, ticks: int = 200) -> dict[str, float]:
 def run_bench(
     robots: int, rate_hz: float, seconds: float, sweep: list[int], align: bool,
     json_path: Path | None, cmd_express: bool = False, nice: int = 0, rt: int = 0,
-    trigger: str = "grid",
+    trigger: str = "frame",
 ) -> dict[str, Any]:
     """Run the latency runs and the tick-cost sweep; print and (optionally) write JSON.
 
@@ -261,7 +277,7 @@ def run_bench(
 
 def _run_bench(
     robots: int, rate_hz: float, seconds: float, sweep: list[int], align: bool,
-    json_path: Path | None, cmd_express: bool, trigger: str = "grid",
+    json_path: Path | None, cmd_express: bool, trigger: str = "frame",
 ) -> dict[str, Any]:
     import tempfile
 
@@ -289,8 +305,11 @@ def _run_bench(
                     f"express={cmd_express}, "
                     f"load {r['load_avg_1min']:.1f}): pose->cmd p50 "
                     f"{lat['p50']:.2f} ms  p99 {lat['p99']:.2f} ms  max {lat['max']:.2f} ms | "
-                    f"wait p50 {r['wait_ms']['p50']:.2f} | tick->cmd p50 "
+                    f"wait p50 {r['wait_ms']['p50']:.2f} (pose burst "
+                    f"{r['pose_burst_ms']['p50']:.2f}) | tick->cmd p50 "
                     f"{r['tick_to_cmd_ms']['p50']:.2f} p99 {r['tick_to_cmd_ms']['p99']:.2f} | "
+                    f"rx during a burst {r['cmds_received_during_a_pose_burst']}/"
+                    f"{r['cmds_received']} | "
                     f"used {r['poses_used']}/{r['poses_sent']}, later than T/2 "
                     f"{100 * r['late_fraction']:.1f}%",
                     flush=True,

@@ -29,7 +29,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         ),
         telemetry: bool | None = typer.Option(None, "--telemetry/--no-telemetry"),
         trigger: str | None = typer.Option(
-            None, "--trigger", help="grid (default) or frame: tick when a frame's poses are in"
+            None, "--trigger", help="frame (default): tick when a frame's poses are in; or grid"
         ),
         cmd_express: bool | None = typer.Option(
             None, "--cmd-express/--no-cmd-express", help="send each cmd at once (no batching)"
@@ -78,7 +78,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         ),
         align: bool = typer.Option(True, "--align/--no-align"),
         cmd_express: bool = typer.Option(False, "--cmd-express/--no-cmd-express"),
-        trigger: str = typer.Option("grid", "--trigger", help="control's --trigger"),
+        trigger: str = typer.Option("frame", "--trigger", help="control's --trigger"),
         nice: int = typer.Option(
             0, "--nice", help="niceness increment for router/control/bench (e.g. -10)"
         ),
