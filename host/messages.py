@@ -13,6 +13,7 @@ Raw camera frames are the one exception (binary, see `FrameHeader`).
 from __future__ import annotations
 
 import json
+import math
 from typing import Annotated, Any, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -40,6 +41,7 @@ __all__ = [
     "FrameHeader",
     "MessageError",
     "encode",
+    "cmd_json",
     "decode",
     "MESSAGE_TYPES",
     "json_schemas",
@@ -274,6 +276,23 @@ def decode(cls: type[M], payload: bytes | bytearray | memoryview | str) -> M:
             f"{'.'.join(str(p) for p in e['loc']) or '<root>'}: {e['msg']}" for e in exc.errors()
         )
         raise MessageError(f"invalid {cls.__name__}: {errs}") from None
+
+
+def cmd_json(
+    robot_id: int, seq: int, omega_left: float, omega_right: float, v: float, omega: float,
+    t_issue: float, t_capture: float, stop: bool,
+) -> bytes:
+    """The JSON of `Cmd(...)` (same fields, same order) without building the model: the
+    tick's hot path (about 3 us per command against 4-10 us through pydantic). The inputs
+    come from the control loop (finite speeds, ids of this instance); a non-finite
+    `t_capture` becomes null. `tests/host/test_service_encode.py` checks it decodes to
+    the same `Cmd` as `encode`. Kept here so every wire form lives in this module."""
+    tc = repr(float(t_capture)) if math.isfinite(t_capture) else "null"
+    return (
+        f'{{"robot_id":{int(robot_id)},"seq":{int(seq)},"omega_left":{float(omega_left)!r},'
+        f'"omega_right":{float(omega_right)!r},"v":{float(v)!r},"omega":{float(omega)!r},'
+        f'"t_issue":{float(t_issue)!r},"t_capture":{tc},"stop":{"true" if stop else "false"}}}'
+    ).encode()
 
 
 def json_schemas() -> dict[str, Any]:

@@ -45,6 +45,7 @@ from host.messages import (
     Pose2D,
     PoseError,
     Telemetry,
+    cmd_json,
     decode,
     encode,
 )
@@ -250,23 +251,6 @@ def _p2(row: list[float]) -> Pose2D | None:
 
 def _f(x: float) -> float | None:
     return x if math.isfinite(x) else None
-
-
-def cmd_json(
-    robot_id: int, seq: int, omega_left: float, omega_right: float, v: float, omega: float,
-    t_issue: float, t_capture: float, stop: bool,
-) -> bytes:
-    """The JSON of `Cmd(...)` (same fields, same order) without building the model: the
-    tick's hot path (about 3 us per command against 4-10 us through pydantic). The inputs
-    come from the control loop (finite speeds, ids of this instance); a non-finite
-    `t_capture` becomes null. `tests/host/test_service_encode.py` checks it decodes to
-    the same `Cmd` as `encode`."""
-    tc = repr(float(t_capture)) if math.isfinite(t_capture) else "null"
-    return (
-        f'{{"robot_id":{int(robot_id)},"seq":{int(seq)},"omega_left":{float(omega_left)!r},'
-        f'"omega_right":{float(omega_right)!r},"v":{float(v)!r},"omega":{float(omega)!r},'
-        f'"t_issue":{float(t_issue)!r},"t_capture":{tc},"stop":{"true" if stop else "false"}}}'
-    ).encode()
 
 
 def check_claims(session: zenoh.Session, robot_ids: list[int], timeout_s: float) -> None:

@@ -6,8 +6,7 @@ import math
 from hypothesis import given
 from hypothesis import strategies as st
 
-from host.messages import Cmd, decode, encode
-from host.service import cmd_json
+from host.messages import Cmd, cmd_json, decode, encode
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 stamp = st.floats(min_value=0.0, max_value=4e9, allow_nan=False)
