@@ -90,6 +90,9 @@ def system(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[System]:
             return sum(1 for r in rs if r["pose"] is not None) >= 3
 
         assert wait_until(robots_seen, 120, poll_s=0.5), up.output()[-3000:]
+        # poses alone only mean vision is up: wait for every service (control last)
+        for svc in ("simbot", "radio", "vision", "control", "web"):
+            assert bus.wait_alive(s, f"soccer/alive/{svc}/*", timeout_s=60), up.output()[-3000:]
         yield System(url, s, (0, 1, 2), headers, True)
         s.close()
         return
