@@ -51,6 +51,17 @@ class WebSettings(ServiceSettings):
     cors_origins: list[str] = []
     api_token: SecretStr | None = None  # env SOCCER_API_TOKEN; empty means unset
 
+    @field_validator("robots", mode="before")
+    @classmethod
+    def _id_spec_means_its_count(cls, v: object) -> object:
+        """`SOCCER_ROBOTS` is shared with control, which takes an id spec ("0-10"):
+        accept that form too and know ids 0..max."""
+        if isinstance(v, str) and ("-" in v or "," in v):
+            from host.bus import parse_ids
+
+            return max(parse_ids(v)) + 1
+        return v
+
     @field_validator("api_token", mode="after")
     @classmethod
     def _empty_is_unset(cls, v: SecretStr | None) -> SecretStr | None:

@@ -66,3 +66,12 @@ def test_changed_since_only_returns_updated_robots():
 def test_loopback_hosts():
     assert all(is_loopback(h) for h in ["127.0.0.1", "127.3.2.1", "localhost", "::1", "[::1]"])
     assert not any(is_loopback(h) for h in ["0.0.0.0", "192.168.1.5", "::", "example.com", ""])
+
+
+def test_web_settings_accept_controls_id_spec_for_robots(monkeypatch):
+    from web.service import WebSettings
+
+    monkeypatch.setenv("SOCCER_ROBOTS", "0-10")
+    assert WebSettings().robots == 11
+    monkeypatch.setenv("SOCCER_ROBOTS", "5")
+    assert WebSettings().robots == 5
