@@ -7,6 +7,7 @@ Invalid values fail fast with a message naming the field.
 
 from __future__ import annotations
 
+import os
 import sys
 import tomllib
 from pathlib import Path
@@ -44,40 +45,36 @@ class ServiceSettings(BaseSettings):
 def load_settings(
     cls: type[S], config_file: Path | None = None, section: str | None = None, **overrides: Any
 ) -> S:
-    """Build settings from file < env < overrides (None overrides are ignored)."""
+    """Build settings: CLI overrides > env (`SOCCER_...`) > TOML file > defaults.
+
+    `None` overrides (options not given) are ignored. The file's top-level keys apply, and
+    those of the `[section]` table on top of them.
+    """
     data: dict[str, Any] = {}
     if config_file is not None:
         try:
             raw = tomllib.loads(Path(config_file).read_text())
         except (OSError, tomllib.TOMLDecodeError) as exc:
             raise ConfigError(f"cannot read config file {config_file}: {exc}") from None
+        data.update({k: v for k, v in raw.items() if not isinstance(v, dict)})
         if section and isinstance(raw.get(section), dict):
             data.update(raw[section])
-        data.update({k: v for k, v in raw.items() if not isinstance(v, dict)})
     given = {k: v for k, v in overrides.items() if v is not None and v != [] and v != ()}
+    # pydantic-settings ranks init kwargs above the environment, so a file value is passed
+    # only where the environment does not set that field
+    from_env = _env_keys(cls)
+    merged = {k: v for k, v in data.items() if k not in from_env} | given
     try:
-        # env beats file: read env-only settings first, then merge
-        env_only = cls.model_validate({}) if not data else None
-        del env_only
-        merged = {**data, **given}
-        settings = cls(**merged)
-        # pydantic-settings gives init kwargs priority over env; re-apply env over file
-        if data:
-            env_settings = cls(**given)
-            env_set = {k for k in cls.model_fields if k in _env_keys(cls) and k not in given}
-            if env_set:
-                settings = settings.model_copy(
-                    update={k: getattr(env_settings, k) for k in env_set}
-                )
+        return cls(**merged)
     except ValidationError as exc:
-        errs = "; ".join(f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors())
+        errs = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()
+        )
         raise ConfigError(f"{cls.__name__}: {errs}") from None
-    return settings
 
 
 def _env_keys(cls: type[ServiceSettings]) -> set[str]:
-    import os
-
+    """Fields of `cls` that the environment sets."""
     prefix = str(cls.model_config.get("env_prefix", "SOCCER_")).upper()
     present = {k.upper() for k in os.environ}
     return {name for name in cls.model_fields if f"{prefix}{name.upper()}" in present}

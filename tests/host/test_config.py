@@ -1,0 +1,31 @@
+import pytest
+
+from host.config import ConfigError, ServiceSettings, load_settings
+
+
+class DemoSettings(ServiceSettings):
+    period_ms: float = 16.7
+    name: str = "x"
+
+
+def test_precedence_cli_over_env_over_file(tmp_path, monkeypatch):
+    f = tmp_path / "c.toml"
+    f.write_text('period_ms = 10.0\nname = "file"\n[demo]\nname = "section"\n')
+    assert load_settings(DemoSettings, f).name == "file"
+    assert load_settings(DemoSettings, f, section="demo").name == "section"
+    monkeypatch.setenv("SOCCER_NAME", "env")
+    s = load_settings(DemoSettings, f, section="demo")
+    assert (s.name, s.period_ms) == ("env", 10.0)
+    assert load_settings(DemoSettings, f, name="cli").name == "cli"
+    assert load_settings(DemoSettings, f, name=None).name == "env"
+
+
+def test_bad_value_and_bad_file_fail_fast_with_the_field(tmp_path):
+    with pytest.raises(ConfigError) as e:
+        load_settings(DemoSettings, period_ms="fast")
+    assert "period_ms" in e.value.message
+    bad = tmp_path / "bad.toml"
+    bad.write_text("this is = = not toml")
+    with pytest.raises(ConfigError) as e:
+        load_settings(DemoSettings, bad)
+    assert "bad.toml" in e.value.message
