@@ -177,6 +177,8 @@ class Localiser:
             out[k] = v
         if name == "web":
             out["SOCCER_API_TOKEN"] = "compose-test-token"  # what .env provides
+        if name == "vision-hw":  # the video file stands in for /dev/video0: play it like a camera
+            out.update(SOCCER_FPS="10", SOCCER_LOOP="true")
         if name == "simbot":  # a lighter virtual camera on this shared machine
             out.update(SOCCER_WIDTH="320", SOCCER_HEIGHT="256", SOCCER_CAMERA_FPS="15")
         return out

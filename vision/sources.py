@@ -160,7 +160,12 @@ class ZenohSource:
 class CaptureSource:
     """`cv2.VideoCapture` on a device index or a video file."""
 
-    def __init__(self, target: int | str, clock: Callable[[], float] = time.time) -> None:
+    def __init__(
+        self, target: int | str, clock: Callable[[], float] = time.time,
+        fps: float = 0.0, loop: bool = False,
+    ) -> None:
+        """`fps` > 0 paces a video file to that rate and `loop` rewinds it at its end (a
+        recorded video standing in for a camera); both are ignored for a device."""
         self.stats = SourceStats()
         self.ended = False
         self._clock = clock
@@ -170,9 +175,33 @@ class CaptureSource:
             raise SourceError(f"cannot open video source {target!r}")
         self._is_file = isinstance(target, str)
         self._fails = 0
+        self.fps = fps if self._is_file else 0.0
+        self.loop = loop and self._is_file
+        self._next_t = 0.0
+
+    def _pace(self, timeout_s: float) -> bool:
+        """Wait for the next frame slot; False if that is more than `timeout_s` away."""
+        if self.fps <= 0:
+            return True
+        if self._next_t == 0.0:  # first frame now, not a second's worth of catch-up
+            self._next_t = time.monotonic()
+        wait = self._next_t - time.monotonic()
+        if wait > timeout_s:
+            time.sleep(timeout_s)
+            return False
+        if wait > 0:
+            time.sleep(wait)
+        self._next_t = max(self._next_t, time.monotonic() - 1.0) + 1.0 / self.fps
+        return True
 
     def read(self, timeout_s: float) -> Frame | None:
-        if not self._cap.grab():
+        if not self._pace(timeout_s):
+            return None
+        grabbed = self._cap.grab()
+        if not grabbed and self.loop and self.stats.received > 0:
+            self._cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
+            grabbed = self._cap.grab()
+        if not grabbed:
             self._fails += 1
             if self._is_file or self._fails > 50:
                 self.ended = True
@@ -221,6 +250,8 @@ class DirSource:
                 return None
             self._i = 0
         if self.fps > 0:
+            if self._next_t == 0.0:  # first frame now, not a second's worth of catch-up
+                self._next_t = time.monotonic()
             wait = self._next_t - time.monotonic()
             if wait > timeout_s:
                 time.sleep(timeout_s)
@@ -260,7 +291,7 @@ def open_source(spec: str, session: object | None, camera: int, fps: float = 0.0
     if kind == "file":
         if not Path(arg).is_file():
             raise SourceError(f"no such file: {arg}")
-        return CaptureSource(arg)
+        return CaptureSource(arg, fps=fps, loop=loop)
     if kind == "dir":
         return DirSource(arg, fps=fps, loop=loop)
     raise SourceError(f"unknown source {spec!r}: use zenoh, device:N, file:PATH or dir:PATH")
