@@ -148,8 +148,15 @@ def test_stale_pose_zeroes_within_two_periods_and_resumes(router_endpoint, sessi
         h.publishing.clear()
         assert wait_until(lambda: tel.state(3) == "stale", 10), p.output()
         threshold = float(h.last_t_capture[0]) + (delay_ms + stale_ms) / 1e3
-        after = [c for _, c in h.cmds_of(3) if c.t_issue > threshold]
-        assert after and after[0].stop and after[0].v == 0.0
+
+        def cmds_after() -> list:
+            return [c for _, c in h.cmds_of(3) if c.t_issue > threshold]
+
+        # cmd and telemetry travel on different keys: the stale tick's cmd may land just after
+        # its telemetry, so wait for it (bounded) instead of reading the list at once
+        assert wait_until(lambda: bool(cmds_after()), 5), p.output()
+        after = cmds_after()
+        assert after[0].stop and after[0].v == 0.0
         # the first tick past the threshold already stops (allow one skipped tick on load)
         assert after[0].t_issue - threshold <= 2 * PERIOD, after[0].t_issue - threshold
         assert all(c.omega_left == 0 and c.omega_right == 0 for c in after)
