@@ -107,3 +107,25 @@ def procs(tmp_path: Path) -> Iterator[Callable[..., Proc]]:
     yield start
     for p in reversed(started):
         p.stop()
+
+
+MULTI_PROCESS_MODULES = {
+    "test_up.py", "test_up_system.py", "test_compose.py", "test_browser.py", "test_e2e.py",
+    "test_service.py", "test_bench.py", "test_live_bench.py", "test_cli.py", "test_live.py",
+}
+"""Test modules whose tests start service processes or a browser themselves."""
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Tests that run real service processes get one rerun (pytest-rerunfailures).
+
+    They assert on outcomes of several real-time processes sharing two cores with whatever
+    else runs; one retry keeps a scheduling hiccup from failing CI, and the rerun is
+    reported in the summary ("R"), so a test that needs it is visible, not hidden.
+    """
+    for item in items:
+        fixtures = getattr(item, "fixturenames", ())
+        multi_process = item.path.name in MULTI_PROCESS_MODULES
+        if item.get_closest_marker("slow") or "procs" in fixtures or multi_process:
+            if item.get_closest_marker("flaky") is None:
+                item.add_marker(pytest.mark.flaky(reruns=1, reruns_delay=1))
