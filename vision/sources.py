@@ -157,6 +157,30 @@ class ZenohSource:
             pass
 
 
+class Pacer:
+    """Paces a replayed source to `fps` frames a second (0 = as fast as read)."""
+
+    def __init__(self, fps: float) -> None:
+        self.fps = fps
+        self._next_t = 0.0
+
+    def wait(self, timeout_s: float) -> bool:
+        """Sleep until the next frame slot; False if that is more than `timeout_s` away."""
+        if self.fps <= 0:
+            return True
+        now = time.monotonic()
+        if self._next_t == 0.0:  # first frame now, not a second's worth of catch-up
+            self._next_t = now
+        wait = self._next_t - now
+        if wait > timeout_s:
+            time.sleep(timeout_s)
+            return False
+        if wait > 0:
+            time.sleep(wait)
+        self._next_t = max(self._next_t, time.monotonic() - 1.0) + 1.0 / self.fps
+        return True
+
+
 class CaptureSource:
     """`cv2.VideoCapture` on a device index or a video file."""
 
@@ -175,27 +199,11 @@ class CaptureSource:
             raise SourceError(f"cannot open video source {target!r}")
         self._is_file = isinstance(target, str)
         self._fails = 0
-        self.fps = fps if self._is_file else 0.0
+        self.pacer = Pacer(fps if self._is_file else 0.0)
         self.loop = loop and self._is_file
-        self._next_t = 0.0
-
-    def _pace(self, timeout_s: float) -> bool:
-        """Wait for the next frame slot; False if that is more than `timeout_s` away."""
-        if self.fps <= 0:
-            return True
-        if self._next_t == 0.0:  # first frame now, not a second's worth of catch-up
-            self._next_t = time.monotonic()
-        wait = self._next_t - time.monotonic()
-        if wait > timeout_s:
-            time.sleep(timeout_s)
-            return False
-        if wait > 0:
-            time.sleep(wait)
-        self._next_t = max(self._next_t, time.monotonic() - 1.0) + 1.0 / self.fps
-        return True
 
     def read(self, timeout_s: float) -> Frame | None:
-        if not self._pace(timeout_s):
+        if not self.pacer.wait(timeout_s):
             return None
         grabbed = self._cap.grab()
         if not grabbed and self.loop and self.stats.received > 0:
@@ -238,10 +246,9 @@ class DirSource:
         self.files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
         if not self.files:
             raise SourceError(f"no images ({', '.join(IMAGE_SUFFIXES)}) in {folder}")
-        self.fps, self.loop, self._clock = fps, loop, clock
+        self.pacer, self.loop, self._clock = Pacer(fps), loop, clock
         self._i = 0
         self._n = 0
-        self._next_t = 0.0
 
     def read(self, timeout_s: float) -> Frame | None:
         if self._i >= len(self.files):
@@ -249,16 +256,8 @@ class DirSource:
                 self.ended = True
                 return None
             self._i = 0
-        if self.fps > 0:
-            if self._next_t == 0.0:  # first frame now, not a second's worth of catch-up
-                self._next_t = time.monotonic()
-            wait = self._next_t - time.monotonic()
-            if wait > timeout_s:
-                time.sleep(timeout_s)
-                return None
-            if wait > 0:
-                time.sleep(wait)
-            self._next_t = max(self._next_t, time.monotonic() - 1.0) + 1.0 / self.fps
+        if not self.pacer.wait(timeout_s):
+            return None
         path = self.files[self._i]
         self._i += 1
         t = self._clock()
