@@ -23,6 +23,19 @@ def free_port(kind: int = socket.SOCK_STREAM) -> int:
         return int(s.getsockname()[1])
 
 
+def child_pids(pid: int) -> list[int]:
+    """Pids whose parent is `pid`, read from /proc (to check that nothing is orphaned)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                    out.append(int(d.name))
+            except (OSError, IndexError, ValueError):
+                pass
+    return out
+
+
 def wait_until(pred: Callable[[], bool], timeout_s: float, poll_s: float = 0.02) -> bool:
     """Poll `pred` until true or `timeout_s` passes (bounded wait, no bare sleeps)."""
     deadline = time.monotonic() + timeout_s

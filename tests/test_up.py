@@ -19,7 +19,7 @@ import pytest
 
 from host import up as up_mod
 from host.up import Child, StartError, Up, UpOptions
-from tests.conftest import REPO, free_port, wait_until
+from tests.conftest import REPO, child_pids, free_port, wait_until
 
 # A stand-in service: checks its dependencies' tokens are live when it starts, waits a
 # little, declares its own token. Modes: "die" exits 3 before ready; "stubborn"
@@ -267,18 +267,6 @@ def _up_cli(*args: str, log: Path) -> subprocess.Popen[bytes]:
     )
 
 
-def _kids(pid: int) -> list[int]:
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                    out.append(int(d.name))
-            except (OSError, IndexError, ValueError):
-                pass
-    return out
-
-
 def test_up_cli_refuses_busy_ports_before_starting_anything(tmp_path: Path) -> None:
     import socket
 
@@ -319,7 +307,7 @@ def test_up_cli_stops_cleanly_on_a_signal_during_start_up(tmp_path: Path, sig: i
                 "--radio-port", str(free_port()), "--data-dir", str(tmp_path), log=log)
     try:
         assert wait_until(lambda: "simbot ready" in log.read_text() or p.poll() is not None, 90)
-        kids = _kids(p.pid)
+        kids = child_pids(p.pid)
         assert kids, log.read_text()[-2000:]
         p.send_signal(sig)
         assert p.wait(60) == 0, log.read_text()[-2000:]

@@ -24,7 +24,7 @@ from host import bus, record
 from host import up as up_mod
 from host.bus import keys
 from host.messages import Cmd, Telemetry, Truth, decode
-from tests.conftest import REPO, free_port, wait_until
+from tests.conftest import REPO, child_pids, free_port, wait_until
 
 pytestmark = pytest.mark.slow
 
@@ -112,18 +112,6 @@ def _pgids_alive(pids: list[int]) -> list[int]:
     return alive
 
 
-def _children_of(pid: int) -> list[int]:
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                    out.append(int(d.name))
-            except (OSError, IndexError, ValueError):
-                pass
-    return out
-
-
 def test_up_three_robots_reach_rest_goals_and_record(tmp_path: Path) -> None:
     """Must show 1 (and 4): `soccer-host up --robots 3`, goals over REST, arrival."""
     port, zport, rport = free_port(), free_port(), free_port()
@@ -153,7 +141,7 @@ def test_up_three_robots_reach_rest_goals_and_record(tmp_path: Path) -> None:
             assert set(watch.tel) >= {0, 1, 2}
             assert all(watch.tel_count[r] > 10 for r in GOALS)
         # clean stop: SIGTERM to `up`, every child gone, exit code 0
-        kids = _children_of(proc.pid)
+        kids = child_pids(proc.pid)
         assert len(kids) == 8, kids  # six services, the recorder and the guardian
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(60) == 0, text()[-3000:]
