@@ -12,6 +12,7 @@ counted as superseded. The split `wait` (pose published -> tick) / `tick -> cmd`
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
@@ -40,6 +41,7 @@ def _free_port() -> int:
 
 NICE = 0  # niceness increment for the bench's own processes (set by run_bench)
 RT = 0  # SCHED_FIFO priority for the bench's own processes, 0 = normal scheduling
+PIN = False  # control (or the echo) on the last CPU, router and this process on the others
 
 
 def _set_autogroup_nice(value: int) -> None:
@@ -58,7 +60,15 @@ def _set_rt(prio: int) -> None:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
-def _renice() -> None:
+def _cpus() -> tuple[set[int], set[int]]:
+    """(CPUs for router + bench, CPUs for the control process)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    return (set(cpus[:-1]) or set(cpus)), {cpus[-1]}
+
+
+def _renice(control: bool = False) -> None:
+    if PIN:
+        os.sched_setaffinity(0, _cpus()[1] if control else _cpus()[0])
     if RT:
         _set_rt(RT)
     if NICE:
@@ -68,12 +78,15 @@ def _renice() -> None:
 
 
 def _spawn(args: list[str], log_path: Path) -> subprocess.Popen[bytes]:
+    """`soccer-host ARGS` (or `python ARGS` when ARGS start with -m) as a child."""
+    control = args[0] in ("control", "-m")
+    cmd = [sys.executable, *args] if args[0] == "-m" else [sys.executable, "-m", "host.cli", *args]
     return subprocess.Popen(
-        [sys.executable, "-m", "host.cli", *args],
+        cmd,
         stdout=open(log_path, "wb"),  # noqa: SIM115 - child owns it
         stderr=subprocess.STDOUT,
         cwd=REPO,
-        preexec_fn=_renice,
+        preexec_fn=functools.partial(_renice, control),
     )
 
 
@@ -241,7 +254,7 @@ def tick_cost(n: int, ticks: int = 200) -> dict[str, float]:
 def run_bench(
     robots: int, rate_hz: float, seconds: float, sweep: list[int], align: bool,
     json_path: Path | None, cmd_express: bool = False, nice: int = 0, rt: int = 0,
-    trigger: str = "frame",
+    trigger: str = "frame", pin: bool = False, floor: bool = True,
 ) -> dict[str, Any]:
     """Run the latency runs and the tick-cost sweep; print and (optionally) write JSON.
 
@@ -250,8 +263,12 @@ def run_bench(
     deployment) — what one does for a control loop on a busy host.
     """
 
-    global NICE, RT
+    global NICE, RT, PIN
     NICE = nice
+    PIN = pin and len(os.sched_getaffinity(0)) > 1
+    own_cpus = os.sched_getaffinity(0)
+    if PIN:
+        os.sched_setaffinity(0, _cpus()[0])
     if rt:
         try:
             _set_rt(rt)
@@ -266,8 +283,13 @@ def run_bench(
             print(f"cannot renice by {nice}: not permitted; running at normal priority")
             NICE = 0
     try:
-        return _run_bench(robots, rate_hz, seconds, sweep, align, json_path, cmd_express, trigger)
+        return _run_bench(
+            robots, rate_hz, seconds, sweep, align, json_path, cmd_express, trigger, floor
+        )
     finally:
+        if PIN:
+            os.sched_setaffinity(0, own_cpus)
+            PIN = False
         if NICE:
             _set_autogroup_nice(0)
         if RT:
@@ -277,22 +299,34 @@ def run_bench(
 
 def _run_bench(
     robots: int, rate_hz: float, seconds: float, sweep: list[int], align: bool,
-    json_path: Path | None, cmd_express: bool, trigger: str = "frame",
+    json_path: Path | None, cmd_express: bool, trigger: str = "frame", floor: bool = True,
 ) -> dict[str, Any]:
     import tempfile
+
+    from host.bench_floor import measure_floor
 
     period_ms = 1e3 / rate_hz
     tmp = Path(tempfile.mkdtemp(prefix="bench-loop-"))
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     router = _spawn(["router", "--listen", endpoint], tmp / "router.log")
     results: dict[str, Any] = {
-        "period_ms": period_ms, "nice": NICE, "sched_fifo": RT, "runs": [], "tick_cost": [],
-        "cpus": os.cpu_count(),
+        "period_ms": period_ms, "nice": NICE, "sched_fifo": RT, "pinned": PIN, "runs": [],
+        "tick_cost": [], "cpus": os.cpu_count(), "floor": None,
     }
     try:
         with bus.open_session([endpoint]) as session:
             if not bus.wait_alive(session, keys.alive("router", "0"), timeout_s=20):
                 raise RuntimeError("router did not start")
+            if floor:
+                f = measure_floor(session, endpoint, robots, rate_hz, seconds, tmp, _spawn, _stop)
+                results["floor"] = f
+                fl = f["latency_ms"]
+                print(
+                    f"{robots:3d} robots @ {rate_hz:g} Hz, transport floor (echo process, same "
+                    f"messages, no control): p50 {fl['p50']:.2f} ms  p99 {fl['p99']:.2f} ms  "
+                    f"max {fl['max']:.2f} ms (answered {f['answered']}/{f['sent']})",
+                    flush=True,
+                )
             counts = [robots] + [s for s in sweep if s != robots]
             for n in counts:
                 r = measure(

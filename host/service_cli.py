@@ -85,6 +85,13 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         rt: int = typer.Option(
             0, "--rt", help="SCHED_FIFO priority for router/control/bench (0: normal)"
         ),
+        pin: bool = typer.Option(
+            False, "--pin/--no-pin",
+            help="control on the last CPU, router and bench on the others (sched_setaffinity)",
+        ),
+        floor: bool = typer.Option(
+            True, "--floor/--no-floor", help="first measure the transport floor (echo process)"
+        ),
         json_path: Path | None = typer.Option(None, "--json", help="also write results here"),
     ) -> None:
         """Pose published -> cmd received latency across processes over a real router."""
@@ -100,5 +107,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             trigger=trigger,
             nice=nice,
             rt=rt,
+            pin=pin,
+            floor=floor,
             json_path=json_path,
         )
