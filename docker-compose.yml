@@ -96,7 +96,7 @@ services:
     environment:
       <<: *env
       SOCCER_LINK: udp://simbot:47300
-      SOCCER_TICK_MS: ${SOCCER_RADIO_TICK_MS:-8.333}  # 120 Hz: twice the control rate
+      SOCCER_TICK_MS: ${SOCCER_RADIO_TICK_MS:-16.667}  # keep-alive; commands go out on arrival
     healthcheck:
       test: ["CMD", "python", "-m", "host.cli", "health", "--service", "radio", "--instance", "0"]
       <<: *health
@@ -121,7 +121,7 @@ services:
     environment:
       <<: *env
       SOCCER_LINK: serial:///dev/ttyUSB0?baud=${SOCCER_BAUD:-1000000}
-      SOCCER_TICK_MS: ${SOCCER_RADIO_TICK_MS:-8.333}  # 120 Hz: twice the control rate
+      SOCCER_TICK_MS: ${SOCCER_RADIO_TICK_MS:-16.667}  # keep-alive; commands go out on arrival
     devices:
       - "${SOCCER_RADIO_DEVICE:-/dev/ttyUSB0}:/dev/ttyUSB0"
     healthcheck:

@@ -45,6 +45,77 @@ def tracking_errors(
     return t_ref, err
 
 
+def vision_noise(poses: np.ndarray, truth: np.ndarray) -> dict[str, float]:
+    """Vision's own error against the truth at each pose's `t_capture` (pure).
+
+    poses: (K, 4) rows (t_capture, x, y, theta); truth: (M, 4) rows (t, x, y, theta),
+    sorted by t. Returns the radial position error's p50/p95 (m), the per-axis position
+    std (m) and the heading error's mean and std (rad): the noise figures to give the
+    offline experiment for "the same settings".
+    """
+    if len(poses) == 0 or len(truth) < 2:
+        return {}
+    inside = (poses[:, 0] >= truth[0, 0]) & (poses[:, 0] <= truth[-1, 0])
+    p = poses[inside]
+    if len(p) == 0:
+        return {}
+    dx = p[:, 1] - np.interp(p[:, 0], truth[:, 0], truth[:, 1])
+    dy = p[:, 2] - np.interp(p[:, 0], truth[:, 0], truth[:, 2])
+    th = np.interp(p[:, 0], truth[:, 0], np.unwrap(truth[:, 3]))
+    dth = np.angle(np.exp(1j * (p[:, 3] - th)))
+    r = np.hypot(dx, dy)
+
+    def autocorr(e: np.ndarray, lag: int) -> float:
+        e = e - e.mean()
+        den = float(np.dot(e, e))
+        return float(np.dot(e[:-lag], e[lag:]) / den) if len(e) > lag and den > 0 else 0.0
+
+    return {
+        # frame-to-frame correlation: white noise is averaged by the predictor's filter,
+        # correlated noise is not (and a heading error grows with the delay's distance)
+        "vision_theta_autocorr_lag1": autocorr(dth, 1),
+        "vision_theta_autocorr_lag10": autocorr(dth, 10),
+        "vision_xy_autocorr_lag1": (autocorr(dx, 1) + autocorr(dy, 1)) / 2,
+        "vision_xy_autocorr_lag10": (autocorr(dx, 10) + autocorr(dy, 10)) / 2,
+        "vision_error_p50_m": float(np.percentile(r, 50)),
+        "vision_error_p95_m": float(np.percentile(r, 95)),
+        "vision_xy_std_m": float(np.sqrt(np.mean(dx**2 + dy**2) / 2)),
+        "vision_theta_mean_rad": float(np.mean(dth)),
+        "vision_theta_std_rad": float(np.std(dth)),
+    }
+
+
+def prediction_error(comp: np.ndarray, truth: np.ndarray, period_s: float) -> dict[str, float]:
+    """How far control's predicted pose Y_c(k+1) (for t + T) is from the truth then (pure).
+
+    comp: (K, 3) rows (t, x, y); truth: (M, 4) rows (t, x, y, theta). Besides the size
+    (p50, max), the mean error split along / across the robot's true heading: a bias
+    along it means the model's timing or speed is off, across it its turning.
+    """
+    if len(comp) == 0 or len(truth) < 2:
+        return {}
+    t = comp[:, 0] + period_s
+    inside = (t >= truth[0, 0]) & (t <= truth[-1, 0])
+    if not inside.any():
+        return {}
+    t, c = t[inside], comp[inside]
+    x = np.interp(t, truth[:, 0], truth[:, 1])
+    y = np.interp(t, truth[:, 0], truth[:, 2])
+    th = np.interp(t, truth[:, 0], np.unwrap(truth[:, 3]))
+    ex, ey = c[:, 1] - x, c[:, 2] - y
+    along = ex * np.cos(th) + ey * np.sin(th)
+    across = -ex * np.sin(th) + ey * np.cos(th)
+    r = np.hypot(ex, ey)
+    return {
+        "prediction_error_p50_m": float(np.percentile(r, 50)),
+        "prediction_error_max_m": float(r.max()),
+        "prediction_bias_along_m": float(along.mean()),
+        "prediction_bias_across_m": float(across.mean()),
+        "prediction_along_std_m": float(along.std()),
+        "prediction_across_std_m": float(across.std()),
+    }
+
+
 def phase_summary(err: np.ndarray) -> dict[str, Any]:
     """Max and RMS while the reference moves (the paper's Fig. 5 window)."""
     if len(err) == 0:
@@ -126,6 +197,7 @@ def live(
     tel: list[tuple[float, float, float]] = []
     ref_end: list[float | None] = [None]  # wall time the reference reached the goal
     delays: list[float] = []
+    comp: list[tuple[float, float, float]] = []  # (t, Y_c(k+1) x, y): the prediction for t+T
     poses: list[tuple[float, float, float]] = []  # (t_capture, x, y) from vision
     truth: list[tuple[float, float, float]] = []
     states: list[str] = []
@@ -142,6 +214,8 @@ def live(
                 delays.append(m.delay)
             if m.state in ("tracking", "holding") and m.reference is not None and states_ok():
                 tel.append((m.t, m.reference.x, m.reference.y))
+                if m.compensated is not None and m.state == "tracking":
+                    comp.append((m.t, m.compensated.x, m.compensated.y))
                 at_goal = math.hypot(m.reference.x - goal[0], m.reference.y - goal[1]) < 1e-6
                 if at_goal and ref_end[0] is None:
                     ref_end[0] = m.t  # the reference has arrived; the robot settles now
@@ -149,14 +223,14 @@ def live(
     def on_pose(s: zenoh.Sample) -> None:
         m = decode(Pose, s.payload.to_bytes())
         with lock:
-            poses.append((m.t_capture, m.x, m.y))
+            poses.append((m.t_capture, m.x, m.y, m.theta))
 
     def on_truth(s: zenoh.Sample) -> None:
         m = decode(Truth, s.payload.to_bytes())
         for r in m.robots:
             if r.robot_id == 0:
                 with lock:
-                    truth.append((m.t, r.x, r.y))
+                    truth.append((m.t, r.x, r.y, r.theta))
 
     try:
         runner.start()
@@ -193,9 +267,9 @@ def live(
         runner.shutdown()
     with lock:
         tel_a = np.array(tel, float).reshape(-1, 3)
-        truth_a = np.array(sorted(truth), float).reshape(-1, 3)
+        truth_a = np.array(sorted(truth), float).reshape(-1, 4)
     period = float(np.median(np.diff(tel_a[:, 0]))) if len(tel_a) > 2 else 1 / 60
-    times, err = tracking_errors(tel_a, truth_a, period)
+    times, err = tracking_errors(tel_a, truth_a[:, :3], period)
     end = ref_end[0]
     if end is not None:  # the same window as offline: until settle_s after the reference
         keep = times <= end + settle_s
@@ -206,14 +280,14 @@ def live(
         result.update(phase_summary(err[moving]))
     result["period_s"] = period
     with lock:
-        pose_a = np.array(poses, float).reshape(-1, 3)
+        pose_a = np.array(poses, float).reshape(-1, 4)
         result["states"] = {k: states.count(k) for k in sorted(set(states))}
         result["delay_mean_s"] = float(np.mean(delays)) if delays else None
     # vision's own error: its pose against the truth at the frame's t_capture
-    _, verr = tracking_errors(pose_a, truth_a, 0.0)
-    if len(verr):
-        result["vision_error_p50_m"] = float(np.percentile(verr, 50))
-        result["vision_error_p95_m"] = float(np.percentile(verr, 95))
+    result.update(vision_noise(pose_a, truth_a))
+    with lock:
+        comp_a = np.array(comp, float).reshape(-1, 3)
+    result.update(prediction_error(comp_a, truth_a, period))
     t0 = float(times[0]) if len(times) else 0.0
     result["series"] = {"t": [round(float(t) - t0, 4) for t in times],
                         "error_m": [round(float(e), 5) for e in err]}

@@ -32,6 +32,7 @@ import zenoh
 from host import bus
 from host.bus import keys
 from host.config import ServiceSettings
+from host.control.controllers import ControlParams
 from host.control.loop import ControlLoop, LoopParams, TickResult
 from host.control.schedule import PhaseAligner, Schedule
 from host.control.supervisor import STATE_NAMES, SupervisorParams
@@ -62,6 +63,9 @@ class ControlSettings(ServiceSettings):
     delay_ms: float = 150.0
     """Expected sensor delay; a pose older than delay_ms + stale_ms is stale."""
     controller: str = "pfc-delay"
+    actuation_delay_ms: float = 0.0
+    """Command issue -> the robot's wheels get it (radio hop, firmware step); the
+    delay-aware predictors model it. Measure it on your link (docs/control.md)."""
     goal_tol_m: float = 0.03
     goal_tol_deg: float = 10.0
     align: bool = True
@@ -85,6 +89,10 @@ class ControlSettings(ServiceSettings):
         return bus.parse_ids(self.robots)
 
     def loop_params(self) -> LoopParams:
+        if not 0.0 <= self.actuation_delay_ms < self.period_ms:
+            raise ValueError(
+                f"actuation_delay_ms must be in [0, period_ms), got {self.actuation_delay_ms}"
+            )
         return LoopParams(
             period_s=self.period_ms / 1000.0,
             supervisor=SupervisorParams(
@@ -94,6 +102,10 @@ class ControlSettings(ServiceSettings):
                 goal_tol_rad=float(np.radians(self.goal_tol_deg)),
             ),
             default_controller=self.controller,
+            control=ControlParams(
+                period_s=self.period_ms / 1000.0,
+                actuation_delay_s=self.actuation_delay_ms / 1000.0,
+            ),
         )
 
     def instance_name(self) -> str:

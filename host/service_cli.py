@@ -24,6 +24,9 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             None, "--controller", help="default controller (pid, fuzzy, pfc, pfc-delay, kanayama)"
         ),
         instance: str | None = typer.Option(None, "--instance", help="instance name"),
+        actuation_delay_ms: float | None = typer.Option(
+            None, "--actuation-delay-ms", help="cmd issue -> wheels, modelled by the predictor"
+        ),
         align: bool | None = typer.Option(
             None, "--align/--no-align", help="phase-align ticks to pose arrivals"
         ),
@@ -52,6 +55,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             delay_ms=delay_ms,
             controller=controller,
             instance=instance,
+            actuation_delay_ms=actuation_delay_ms,
             align=align,
             telemetry=telemetry,
             trigger=trigger,

@@ -92,9 +92,9 @@ class UpOptions:
     host: str = "127.0.0.1"  # web bind address
     listen: str = DEFAULT_ENDPOINT  # the router's endpoint
     radio_port: int = 47300  # UDP port simbot listens on for radio packets
-    # radio ticks at twice the control rate, so a new command leaves within ~4 ms instead
-    # of up to one control period later (measured: halves the live tracking error at 150 ms)
-    radio_tick_ms: float = 1000.0 / 120.0
+    # the radio sends each control tick's commands as soon as they are in (`send=cmd`);
+    # its tick is only the keep-alive when no commands come (the robots' watchdog is 100 ms)
+    radio_tick_ms: float = 1000.0 / 60.0
     camera: bool = True  # virtual camera + vision; off: no poses, control goes stale
     data_dir: str = ".soccer"  # web's goal database lives here
     log_level: str = "INFO"

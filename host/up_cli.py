@@ -180,7 +180,8 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         offline: bool = typer.Option(True, "--offline/--no-offline", help="also run offline"),
         verbose: bool = typer.Option(False, "--verbose", help="show the services' logs"),
         radio_tick_ms: float | None = typer.Option(
-            None, "--radio-tick-ms", min=1, max=100, help="radio tick (default up's: 8.333 ms)"
+            None, "--radio-tick-ms", min=1, max=100,
+            help="radio keep-alive tick (default up's: 16.667 ms)",
         ),
         repeats: int = typer.Option(1, "--repeats", min=1, max=20, help="live runs per delay"),
         control_args: str = typer.Option("", "--control-args", help="extra control options"),

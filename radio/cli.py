@@ -17,6 +17,12 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         config: Path | None = typer.Option(None, "--config", help="TOML file ([radio] table)"),
         robots: str | None = typer.Option(None, "--robots", help="ids: '0-10', '0,3,5-7'"),
         tick_ms: float | None = typer.Option(None, "--tick-ms", help="radio tick period, ms"),
+        send: str | None = typer.Option(
+            None, "--send", help="cmd (default): as soon as a tick's commands are in; tick"
+        ),
+        coalesce_ms: float | None = typer.Option(
+            None, "--coalesce-ms", help="send at most this long after the first new command"
+        ),
         stale_ms: float | None = typer.Option(
             None, "--stale-ms", help="cmd older than this -> send STOP"
         ),
@@ -35,7 +41,8 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
 
         settings = load_settings(
             service.RadioSettings, config, section="radio", link=link, connect=connect,
-            robots=robots, tick_ms=tick_ms, stale_ms=stale_ms, key_hex=key_hex, faults=faults,
+            robots=robots, tick_ms=tick_ms, send=send, coalesce_ms=coalesce_ms,
+            stale_ms=stale_ms, key_hex=key_hex, faults=faults,
             fault_seed=fault_seed, instance=instance,
         )
         try:

@@ -10,6 +10,7 @@ import logging
 import signal
 import threading
 import time
+from typing import Literal
 
 from pydantic import field_validator
 
@@ -20,6 +21,7 @@ from host.messages import Cmd, Estop, Feedback, RadioStats
 from radio.faults import FaultConfig, FaultyTransport
 from radio.link import RadioCore
 from radio.transport import Transport, open_link
+from radio.trigger import BurstTrigger
 
 log = logging.getLogger(__name__)
 
@@ -28,6 +30,11 @@ class RadioSettings(ServiceSettings):
     link: str = "udp://127.0.0.1:9750"
     robots: str = "0-31"
     tick_ms: float = 1000.0 / 60.0
+    """Fixed send period (with `send=cmd`: the keep-alive when no commands come)."""
+    send: Literal["cmd", "tick"] = "cmd"
+    """`cmd`: send as soon as a control tick's commands are in (or `coalesce_ms` after the
+    first of them), and on the tick when none came; `tick`: on the fixed tick only."""
+    coalesce_ms: float = 2.0
     stale_ms: float = 200.0
     ack_timeout_ms: float = 250.0
     key_hex: str | None = None
@@ -78,13 +85,25 @@ def main(
     latest: dict[int, tuple[Cmd, float]] = {}
     estop = {"active": False}
     idset = set(ids)
+    on_burst = settings.send == "cmd"
+    trigger = BurstTrigger(coalesce_s=settings.coalesce_ms / 1000.0)
+    wake = threading.Event()
 
     def on_cmd(key: str, cmd: Cmd) -> None:
         if cmd.robot_id in idset:
+            now = time.monotonic()
             with lock:
-                latest[cmd.robot_id] = (cmd, time.monotonic())
+                latest[cmd.robot_id] = (cmd, now)
+                trigger.on_cmd(cmd.robot_id, cmd.t_issue, now)
+                due = on_burst and trigger.due(now)
+            if due:
+                wake.set()
 
     def on_estop(key: str, msg: Estop) -> None:
+        if msg.active != estop["active"]:
+            with lock:
+                trigger.urgent()
+            wake.set()
         estop["active"] = msg.active
 
     with bus.open_session(settings.connect) as session:
@@ -126,7 +145,12 @@ def main(
             if t_end is not None and now >= t_end:
                 break
             with lock:
-                pkts = core.tick(now, dict(latest), estop["active"])
+                burst = on_burst and trigger.due(now)
+                if burst or now >= next_t:
+                    pkts = core.tick(now, dict(latest), estop["active"])
+                    trigger.sent()
+                else:
+                    pkts = []
             for p in pkts:
                 try:
                     link.send(p)
@@ -137,10 +161,18 @@ def main(
                     st = core.stats(time.time(), extra_corrupt=link.bad_frames)
                 stats_pub.put(st)
                 next_stats = now + settings.stats_period_s
-            next_t += tick
-            if next_t < now - tick:
-                next_t = now  # fell behind (loaded machine): skip, do not burst
-            stop.wait(max(0.0, next_t - time.monotonic()))
+            if burst:
+                # commands are flowing: the keep-alive tick waits until they stop
+                next_t = now + 1.5 * tick
+            elif now >= next_t:
+                next_t += tick
+                if next_t < now - tick:
+                    next_t = now  # fell behind (loaded machine): skip, do not burst
+            with lock:
+                until = min(next_t, trigger.deadline() if on_burst else next_t)
+            if until > time.monotonic():
+                wake.wait(until - time.monotonic())
+            wake.clear()
         with lock:
             final = core.stats(time.time(), extra_corrupt=link.bad_frames)
         stats_pub.put(final)

@@ -36,6 +36,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         ),
         watchdog_ms: float | None = typer.Option(None, "--watchdog-ms"),
         physics_hz: float | None = typer.Option(None, "--physics-hz"),
+        slip: float | None = typer.Option(None, "--slip", help="wheel slip noise (per 1 ms)"),
         key_hex: str | None = typer.Option(None, "--key-hex", help="HMAC key (hex)"),
         faults: str | None = typer.Option(None, "--faults", help="robot-side link faults"),
         instance: str | None = typer.Option(None, "--instance"),
@@ -51,7 +52,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             width=width, height=height, delay_ms=delay_ms, noise_mm=noise_mm,
             noise_deg=noise_deg, blur=blur, seed=seed, pixel_noise=pixel_noise,
             noise_mode=noise_mode, shm=shm, watchdog_ms=watchdog_ms,
-            physics_hz=physics_hz, key_hex=key_hex, faults=faults, instance=instance,
+            physics_hz=physics_hz, slip=slip, key_hex=key_hex, faults=faults, instance=instance,
         )
         if ball == "":
             settings = settings.model_copy(update={"ball": ""})

@@ -26,7 +26,8 @@ from host.messages import FrameHeader, Truth, TruthBall, TruthRobot
 from radio.faults import FaultConfig, FaultyTransport
 from radio.transport import Transport, UdpTransport, open_link
 from simbot.firmware import FirmwareBank, FirmwareParams
-from simbot.world import World
+from simbot.model import RobotParams
+from simbot.world import World, WorldParams
 
 log = logging.getLogger(__name__)
 
@@ -37,6 +38,8 @@ class SimbotSettings(ServiceSettings):
     start: str = ""  # "x,y,deg;x,y,deg" (m, m, degrees); default: a grid
     ball: str = "1.0,1.0"  # "x,y" m, or "" for no ball
     physics_hz: float = 200.0
+    slip: float = 0.03
+    """Wheel slip noise (relative std per 1 ms, `simbot.model`); the offline default."""
     truth_hz: float = 100.0
     watchdog_ms: float = 100.0
     key_hex: str | None = None
@@ -122,7 +125,8 @@ def main(
     fb_start = int(time.time() * 1000) & 0xFFFFFFFF if key else 0
     bank = FirmwareBank(ids, fw_params, fb_seq_start=fb_start)
     ball = [float(v) for v in settings.ball.split(",")] if settings.ball.strip() else None
-    world = World(ids, parse_poses(settings.start, settings.robots), ball)
+    world = World(ids, parse_poses(settings.start, settings.robots), ball,
+                  WorldParams(robot=RobotParams(slip=settings.slip)))
     rng = np.random.default_rng(settings.seed)
     link = transport or open_link(settings.radio, role="robot")
     if settings.faults and transport is None:

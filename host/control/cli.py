@@ -34,6 +34,13 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         noise_deg: float = typer.Option(math.degrees(0.01), "--noise-deg", help="heading std"),
         slip: float = typer.Option(0.03, help="wheel slip noise std (per 1 ms)"),
         cmd_loss: float = typer.Option(0.0, "--cmd-loss", help="probability a command is lost"),
+        actuation_delay_ms: float = typer.Option(
+            0.0, "--actuation-delay-ms", help="command issue -> wheels (radio hop), < period"
+        ),
+        actuation_known: bool = typer.Option(
+            True, "--actuation-known/--actuation-unknown",
+            help="controllers are configured with the actuation delay (or not)",
+        ),
         control_period_ms: float = typer.Option(1000 / 60, "--control-period-ms"),
         camera_fps: float = typer.Option(60.0, "--camera-fps"),
         plant_hz: float = typer.Option(500.0, "--plant-hz", help="plant integration rate (Hz)"),
@@ -68,13 +75,17 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             raise typer.BadParameter("--delays-ms: need non-negative delays")
         if seeds < 1 or not 0 <= cmd_loss < 1 or slip < 0 or control_period_ms <= 0:
             raise typer.BadParameter("need seeds >= 1, 0 <= cmd-loss < 1, slip >= 0, period > 0")
+        if not 0 <= actuation_delay_ms < control_period_ms:
+            raise typer.BadParameter("need 0 <= actuation-delay-ms < control-period-ms")
         sx, sy, sd = _floats(start, 3, "--start")
         gx, gy, gd = _floats(goal, 3, "--goal")
         sc = Scenario(
             start=(sx, sy, math.radians(sd)), goal=(gx, gy, math.radians(gd)),
             controllers=names, delays_s=tuple(d / 1000 for d in delays), seed=seed, seeds=seeds,
             noise_xy_m=noise_mm / 1000, noise_theta_rad=math.radians(noise_deg), slip=slip,
-            cmd_loss=cmd_loss, control_period_s=control_period_ms / 1000, camera_fps=camera_fps,
+            cmd_loss=cmd_loss, actuation_delay_s=actuation_delay_ms / 1000,
+            actuation_known=actuation_known,
+            control_period_s=control_period_ms / 1000, camera_fps=camera_fps,
             plant_hz=plant_hz, ref_max_speed=ref_speed, ref_max_accel=ref_accel,
             settle_s=settle_s,
         )

@@ -49,6 +49,7 @@ class ControlParams:
     robot: RobotParams = field(default_factory=RobotParams)
     history_s: float = 1.5  # longest sensor delay the delay-aware predictor covers (s)
     model_substeps: int = 1  # delay-aware model: integration sub-steps per control period
+    actuation_delay_s: float = 0.0  # issue -> the wheels get it (radio hop, firmware step), s
     max_speed: float = 2.0  # |V| limit of the commands (m/s); wheels are clipped as well
     # paper-faithful fuzzy / pfc
     fuzzy_output: str = "absolute"  # "absolute" | "incremental" (V(k) = V(k-1) + fuzzy)
@@ -185,7 +186,7 @@ class _Base:
         wl, wr, v, w = self._limit(v, w)
         cmd = np.empty((self.n, 2))
         cmd[:, 0], cmd[:, 1] = wl, wr
-        self.history.record(t, cmd)
+        self.history.record(t + self.p.actuation_delay_s, cmd)  # when it reaches the wheels
         self.last_v, self.last_omega = v, w
         if not all_ok:
             nan = np.where(okc, 0.0, np.nan)
@@ -264,15 +265,21 @@ class _DelayAware(_Base):
         self.estimator.reset(mask)
 
     def _estimate(self, t, pose, t_capture, ok):  # type: ignore[no-untyped-def]
-        y = self.estimator.predict(pose, t_capture, t + self.p.period_s + self._lead, ok)
+        y = self.estimator.predict(pose, t_capture, t + self.p.period_s + self._ahead(), ok)
         return y, y
 
     _lead = 0.0  # extra prediction horizon beyond t + T (s); the reference is advanced too
 
+    def _ahead(self) -> float:
+        """Horizon beyond t + T: the lead, plus the actuation delay (this command acts over
+        [t + d, t + T + d), so that is where its effect is to be judged)."""
+        return self._lead + self.p.actuation_delay_s
+
     def _target(self, ref: FloatArray, ref_vel: FloatArray) -> FloatArray:
-        if self._lead <= 0.0:
+        ahead = self._ahead()
+        if ahead <= 0.0:
             return ref
-        return unicycle_step(ref, ref_vel[:, 0], ref_vel[:, 1], self._lead)
+        return unicycle_step(ref, ref_vel[:, 0], ref_vel[:, 1], ahead)
 
 
 class PfcDelayCtl(_DelayAware):

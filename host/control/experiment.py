@@ -40,6 +40,8 @@ class Scenario:
     noise_theta_rad: float = 0.01
     slip: float = 0.03
     cmd_loss: float = 0.0
+    actuation_delay_s: float = 0.0  # a command reaches the wheels this long after issue (< T)
+    actuation_known: bool = True  # the controllers are configured with that delay
     control_period_s: float = 1.0 / 60.0
     camera_fps: float = 60.0
     plant_hz: float = 500.0
@@ -65,6 +67,8 @@ def run_experiment(
     base = params or ControlParams()
     hist = max(base.history_s, max(sc.delays_s) + 0.25)
     cp = replace(base, period_s=sc.control_period_s, robot=robot, history_s=hist)
+    if params is None and sc.actuation_known:
+        cp = replace(cp, actuation_delay_s=sc.actuation_delay_s)
     names, D, S = list(sc.controllers), len(sc.delays_s), int(sc.seeds)
     n_c = D * S
     N = len(names) * n_c
@@ -91,6 +95,9 @@ def run_experiment(
     sub = max(1, int(round(T * sc.plant_hz)))
     dt = T / sub
     applied = np.zeros((N, 2))
+    held = applied  # what the wheels run on until the newest command arrives
+    if not 0.0 <= sc.actuation_delay_s < T:
+        raise ValueError(f"actuation delay must be in [0, T), got {sc.actuation_delay_s}")
     err = np.empty((K, N))
     meas_err = np.empty((K, N))
     head_err = np.empty((K, N))
@@ -121,10 +128,13 @@ def run_experiment(
         else:
             applied = cmd
         for j in range(sub):
-            plant = plant_step(plant, applied, dt, robot, rng)
+            # the radio hop: the previous command drives the wheels until this one arrives
+            wheels = held if j * dt < sc.actuation_delay_s - 1e-12 else applied
+            plant = plant_step(plant, wheels, dt, robot, rng)
             if j < sub - 1:
                 sensor.record(t + (j + 1) * dt, plant.pose)
         pred_err[k] = np.hypot(*(plant.pose[:, :2] - yc[:, :2]).T)
+        held = applied
     results = []
     at_goal = (goal_pos_err <= sc.goal_tol_m) & (np.abs(head_err) <= sc.goal_tol_rad)
     for ci, nm in enumerate(names):

@@ -29,3 +29,12 @@ def test_bad_value_and_bad_file_fail_fast_with_the_field(tmp_path):
     with pytest.raises(ConfigError) as e:
         load_settings(DemoSettings, bad)
     assert "bad.toml" in e.value.message
+
+
+def test_control_actuation_delay_setting() -> None:
+    from host.service import ControlSettings
+
+    lp = ControlSettings(actuation_delay_ms=5.0).loop_params()
+    assert lp.control is not None and abs(lp.control.actuation_delay_s - 0.005) < 1e-12
+    with pytest.raises(ValueError, match="actuation_delay_ms"):
+        ControlSettings(actuation_delay_ms=20.0).loop_params()  # >= one 16.7 ms period

@@ -32,3 +32,26 @@ def test_samples_outside_the_truth_span_are_dropped_and_summary() -> None:
     assert s["samples"] == 1 and abs(s["max_error_m"] - 0.4) < 1e-12
     assert summarise(np.zeros(0), np.zeros(0))["max_error_m"] is None
     assert tracking_errors(np.zeros((0, 3)), truth, 0.0)[1].size == 0
+
+
+def test_vision_noise_and_prediction_error_split() -> None:
+    from host.live_bench import prediction_error, vision_noise
+
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 10.0, 0.01)
+    truth = np.column_stack([t, 0.5 * t, np.zeros_like(t), np.zeros_like(t)])  # +x at 0.5 m/s
+    tc = np.arange(0.1, 9.9, 1 / 60)
+    noise = rng.normal(0.0, [0.002, 0.002, 0.01], (len(tc), 3))
+    poses = np.column_stack([tc, 0.5 * tc + noise[:, 0], noise[:, 1], 0.3 + noise[:, 2]])
+    v = vision_noise(poses, truth)
+    assert abs(v["vision_xy_std_m"] - 0.002) < 2e-4
+    assert abs(v["vision_theta_mean_rad"] - 0.3) < 2e-3  # a heading bias shows as the mean
+    assert abs(v["vision_theta_std_rad"] - 0.01) < 1e-3
+    assert abs(v["vision_theta_autocorr_lag1"]) < 0.1  # white
+    # predictions 1 cm ahead along the heading and 2 mm to its left, for t + T
+    period = 1 / 60
+    comp = np.column_stack([tc, 0.5 * (tc + period) + 0.01, np.full_like(tc, 0.002)])
+    p = prediction_error(comp, truth, period)
+    assert abs(p["prediction_bias_along_m"] - 0.01) < 1e-6
+    assert abs(p["prediction_bias_across_m"] - 0.002) < 1e-6
+    assert vision_noise(poses[:0], truth) == {} and prediction_error(comp[:0], truth, period) == {}

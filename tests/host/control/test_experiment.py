@@ -71,3 +71,21 @@ def test_cli_experiment_writes_json_and_plot(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "host.cli", "experiment", "--controllers", "lqr"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "lqr" in bad.stderr + bad.stdout
+
+
+def test_actuation_delay_modelled_by_the_predictor():
+    """A radio hop of 5 ms: told about it, pfc-delay tracks about as if it were not there;
+    not told, the error grows with the sensor delay (clean sensor, no slip: nothing else)."""
+    base = Scenario(controllers=("pfc-delay",), delays_s=(0.8,), seeds=1, settle_s=0.5,
+                    slip=0.0, noise_xy_m=0.0, noise_theta_rad=0.0)
+
+    def worst(**kw):
+        return max(r["max_error_m"] for r in run_experiment(replace(base, **kw), keep_series=False))
+
+    none = worst()
+    known = worst(actuation_delay_s=0.005)
+    unknown = worst(actuation_delay_s=0.005, actuation_known=False)
+    assert known < unknown / 2
+    assert known < none + 0.002
+    with pytest.raises(ValueError, match="actuation delay"):
+        run_experiment(replace(base, actuation_delay_s=base.control_period_s), keep_series=False)
