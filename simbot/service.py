@@ -134,10 +134,26 @@ def main(
         link = FaultyTransport(link, tx=cfg, rx=cfg, seed=settings.fault_seed)
     udp = link if isinstance(link, UdpTransport) else getattr(link, "inner", None)
     lock = threading.Lock()
-    # (wall time, poses, ball) at every physics step, for the camera's exposure times
+    # (wall time, poses, ball) at every physics step and command arrival, for the camera's
+    # exposure times: 2.5 s of it at the step rate plus one entry per command packet
     history: collections.deque[tuple[float, np.ndarray, np.ndarray | None]] = collections.deque(
-        maxlen=int(settings.physics_hz * 2)
+        maxlen=int((settings.physics_hz + 120.0) * 2.5)
     )
+    max_dt = 1.0 / settings.physics_hz
+    world.t = time.monotonic()  # the world's clock is the monotonic clock
+    steps = [0]
+
+    def advance(to: float) -> None:
+        """Integrate the world up to monotonic `to` (caller holds `lock`) and stamp the state
+        with the wall time it belongs to: commands act from their arrival, and a late loop
+        integrates the real elapsed time instead of running behind the wall clock."""
+        n = world.advance_to(to, bank.setpoints, max_dt, rng,
+                             lambda dt: bank.step_battery(world.wheels, dt))
+        if n:
+            steps[0] += n
+            wall = to + (time.time() - time.monotonic())
+            ball = None if world.ball is None else world.ball.copy()
+            history.append((wall, world.poses.copy(), ball))
 
     def receiver() -> None:
         while not stop.is_set():
@@ -150,7 +166,9 @@ def main(
             if data is None:
                 continue
             with lock:
-                applied = bank.on_packet(data, time.monotonic())
+                now = time.monotonic()
+                advance(now)  # the old setpoints drove the wheels until this packet came
+                applied = bank.on_packet(data, now)
                 replies = [bank.robots[k].feedback(world.wheels[k]) for k in applied]
             if replies and isinstance(udp, UdpTransport):
                 udp.reply_to_last_peer()
@@ -176,26 +194,22 @@ def main(
             ready.set()
         dt = 1.0 / settings.physics_hz
         truth_every = max(1, round(settings.physics_hz / settings.truth_hz))
+        with lock:
+            world.t = max(world.t, time.monotonic())  # the world starts now (not at set-up)
         t0 = t_start = time.monotonic()
         k = 0
         while not stop.is_set():
             if duration_s is not None and time.monotonic() - t0 >= duration_s:
                 break
             with lock:
-                cmd = bank.setpoints(time.monotonic())
-                world.step(cmd, dt, rng)
-                bank.step_battery(world.wheels, dt)
-                wall = time.time()
-                history.append((wall, world.poses.copy(),
-                                None if world.ball is None else world.ball.copy()))
-                truth = _truth(world, wall) if k % truth_every == 0 else None
+                advance(time.monotonic())
+                truth = _truth(world, history[-1][0]) if k % truth_every == 0 and history else None
             if truth is not None:
                 truth_pub.put(truth)
             k += 1
             next_t = t0 + k * dt
-            lag = time.monotonic() - next_t
-            if lag > 0.5:  # hopelessly behind (machine overloaded): re-anchor, keep fixed dt
-                t0 += lag
+            if time.monotonic() - next_t > 0.5:  # far behind (overloaded): re-anchor the grid
+                t0 = time.monotonic() - k * dt
                 next_t = t0 + k * dt
             stop.wait(max(0.0, next_t - time.monotonic()))
         stop.set()
@@ -206,8 +220,8 @@ def main(
         summary = {
             "packets": bank.packets, "applied": bank.applied, "rx_bad": bank.rx_bad,
             "applied_per_robot": {r.robot_id: r.applied for r in bank.robots},
-            "malformed": dict(sorted(bank.malformed.items())), "steps": k,
-            "physics_hz_achieved": k / max(1e-9, time.monotonic() - t_start),
+            "malformed": dict(sorted(bank.malformed.items())), "steps": steps[0],
+            "physics_hz_achieved": steps[0] / max(1e-9, time.monotonic() - t_start),
             "frames": camera_stats["frames"], "late_frames": camera_stats["late"],
             "shm_frames": camera_stats["shm"],
             "render_ms_mean": 1000 * camera_stats["render_s"] / max(1, camera_stats["frames"]),

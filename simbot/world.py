@@ -9,6 +9,8 @@ contact is not modelled. SI units; time is passed in; no clocks, no I/O.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,6 +76,33 @@ class World:
         if self.ball is not None:
             self._step_ball(prev, dt)
         self.t += dt
+
+    def advance_to(
+        self,
+        t: float,
+        setpoints: Callable[[float], ArrayLike],
+        max_dt: float,
+        rng: np.random.Generator,
+        on_step: Callable[[float], None] | None = None,
+    ) -> int:
+        """Integrate from `self.t` up to time `t` (s, the caller's clock) in equal steps of
+        at most `max_dt`, each under `setpoints(step start)` (N, 2) rad/s; `on_step(dt)`
+        after each. Returns the number of steps (0 when less than 0.1 ms is left).
+
+        Calling it at a command's arrival before applying the command makes the input
+        piecewise constant with its switch exactly there, whatever the step rate."""
+        span = t - self.t
+        if span < 1e-4:
+            return 0
+        n = max(1, math.ceil(span / max_dt - 1e-9))
+        dt = span / n
+        t0 = self.t
+        for j in range(n):
+            self.step(setpoints(t0 + j * dt), dt, rng)
+            if on_step is not None:
+                on_step(dt)
+        self.t = t
+        return n
 
     def _step_ball(self, prev_xy: NDArray[np.float64], dt: float) -> None:
         p = self.params
