@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
+import socket
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -91,6 +92,14 @@ class keys:  # noqa: N801 - a namespace of key-expression helpers
         if len(parts) < 4 or parts[0] != "soccer" or parts[1] != "robot":
             raise ValueError(f"not a robot key: {key!r}")
         return int(parts[2])
+
+
+def free_port(kind: int = socket.SOCK_STREAM) -> int:
+    """A currently free localhost port (TCP by default; socket.SOCK_DGRAM for UDP), for
+    benches and tests that start their own router and services."""
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
 
 
 def make_config(

@@ -14,6 +14,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import socket
 import subprocess
 import sys
 import tempfile
@@ -138,20 +139,6 @@ def summarise(times: np.ndarray, err: np.ndarray) -> dict[str, Any]:
     }
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _free_udp_port() -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def live(
@@ -175,7 +162,7 @@ def live(
     from host.bus import keys
     from host.messages import Pose, Telemetry, Truth, decode
 
-    port, zport, rport = _free_port(), _free_port(), _free_udp_port()
+    port, zport, rport = bus.free_port(), bus.free_port(), bus.free_port(socket.SOCK_DGRAM)
     ep = f"tcp/127.0.0.1:{zport}"
     data = tempfile.mkdtemp(prefix="soccer-live-")
     opts = up.UpOptions(
@@ -198,8 +185,8 @@ def live(
     ref_end: list[float | None] = [None]  # wall time the reference reached the goal
     delays: list[float] = []
     comp: list[tuple[float, float, float]] = []  # (t, Y_c(k+1) x, y): the prediction for t+T
-    poses: list[tuple[float, float, float]] = []  # (t_capture, x, y) from vision
-    truth: list[tuple[float, float, float]] = []
+    poses: list[tuple[float, float, float, float]] = []  # (t_capture, x, y, theta), vision
+    truth: list[tuple[float, float, float, float]] = []  # (t, x, y, theta)
     states: list[str] = []
     result: dict[str, Any] = {"controller": controller, "delay_ms": delay_ms, "mode": "live"}
 

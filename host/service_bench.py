@@ -31,13 +31,6 @@ from host.messages import Goal, Pose, encode
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
 
 NICE = 0  # niceness increment for the bench's own processes (set by run_bench)
 RT = 0  # SCHED_FIFO priority for the bench's own processes, 0 = normal scheduling
@@ -307,7 +300,7 @@ def _run_bench(
 
     period_ms = 1e3 / rate_hz
     tmp = Path(tempfile.mkdtemp(prefix="bench-loop-"))
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{bus.free_port()}"
     router = _spawn(["router", "--listen", endpoint], tmp / "router.log")
     results: dict[str, Any] = {
         "period_ms": period_ms, "nice": NICE, "sched_fifo": RT, "pinned": PIN, "runs": [],

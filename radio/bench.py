@@ -149,10 +149,9 @@ def latency(robots: int, rate_hz: float, seconds: float,
     from host import bus, router
     from host.bus import keys
     from host.messages import Cmd
-    from tests.conftest import free_port
 
     tick = tick_ms if tick_ms is not None else 1000.0 / rate_hz
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = f"tcp/127.0.0.1:{bus.free_port()}"
     stop, ready = threading.Event(), threading.Event()
     rt = threading.Thread(target=router.main, kwargs={"listen": [endpoint], "stop": stop,
                                                       "ready": ready}, daemon=True)
@@ -231,9 +230,10 @@ def latency(robots: int, rate_hz: float, seconds: float,
         "latency_ms_p50": float(np.percentile(arr, 50)) if len(arr) else None,
         "latency_ms_p99": float(np.percentile(arr, 99)) if len(arr) else None,
         "latency_ms_max": float(arr.max()) if len(arr) else None,
-        "note": "includes waiting for the next radio tick (up to one tick period); a cmd "
-                "replaced by a newer one of the same robot before the tick is never sent "
-                "(superseded)",
+        "note": "with send=cmd (default) a command leaves when its tick's commands are in or "
+                "2 ms after the first unsent one; with send=tick it waits for the radio tick "
+                "(up to one period); a cmd replaced by a newer one of the same robot before it "
+                "was sent is never sent (superseded)",
     }
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import signal
 import threading
 import time
@@ -94,9 +95,10 @@ def main(
             now = time.monotonic()
             with lock:
                 latest[cmd.robot_id] = (cmd, now)
+                opened = trigger.deadline() == math.inf  # the first command not yet sent
                 trigger.on_cmd(cmd.robot_id, cmd.t_issue, now)
-                due = on_burst and trigger.due(now)
-            if due:
+                wake_loop = on_burst and (opened or trigger.due(now))
+            if wake_loop:  # send now, or re-arm the wait for the coalescing deadline
                 wake.set()
 
     def on_estop(key: str, msg: Estop) -> None:

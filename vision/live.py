@@ -29,12 +29,6 @@ from host.bus import keys
 from host.messages import Pose, Truth
 
 
-def _free_port(kind: int = socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def spread_poses(n: int) -> str:
     """simbot --start spec: n robots on a jittered grid over the field, varied headings."""
     rng = np.random.default_rng(n)
@@ -53,7 +47,7 @@ def run_live(
 ) -> dict[str, Any]:
     from host import router
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{bus.free_port()}"
     stop_r, ready_r = threading.Event(), threading.Event()
     rt = threading.Thread(target=router.main, kwargs={"listen": [endpoint], "stop": stop_r,
                                                         "ready": ready_r}, daemon=True)
@@ -93,7 +87,7 @@ def run_live(
         if not bus.wait_alive(session, keys.alive("vision", "0"), 60):
             raise RuntimeError(f"vision did not become ready (log in {log_dir})")
         spawn("simbot", "simbot", "--robots", str(robots), "--connect", endpoint,
-              "--radio", f"udp://127.0.0.1:{_free_port(socket.SOCK_DGRAM)}",
+              "--radio", f"udp://127.0.0.1:{bus.free_port(socket.SOCK_DGRAM)}",
               "--start", spread_poses(robots), "--delay-ms", str(delay_ms),
               "--noise-mm", str(noise_mm), "--noise-deg", str(noise_deg),
               "--camera-fps", str(fps))

@@ -30,14 +30,6 @@ from host import bus
 from host.bus import keys
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _cpu_seconds(pid: int) -> float:
     """utime + stime of a process, s (Linux /proc)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
@@ -121,14 +113,14 @@ def run(*, json_path: Path | None = None, clients: int = 10, robots: int = 22,
     from host import router
     from host.messages import Goal
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{bus.free_port()}"
     rstop, rready = threading.Event(), threading.Event()
     kw = {"listen": [endpoint], "stop": rstop, "ready": rready}
     rt = threading.Thread(target=router.main, daemon=True, kwargs=kw)
     rt.start()
     if not rready.wait(10):
         raise RuntimeError("router did not start")
-    port = _free_port()
+    port = bus.free_port()
     tmp = tempfile.TemporaryDirectory()
     log = open(Path(tmp.name) / "web.log", "wb")  # noqa: SIM115 - closed below
     env = {**os.environ, "SOCCER_API_TOKEN": ""}

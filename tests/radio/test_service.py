@@ -81,6 +81,13 @@ def test_a_tick_of_commands_goes_out_at_once(session: object, radio: MemoryTrans
     assert set(got) == {0, 1}
     assert (got[0].omega_left, got[0].omega_right) == (1.0, 2.0)
     assert (got[1].omega_left, got[1].omega_right) == (-3.0, 4.0)
+    # commands with their own t_issue (two control instances): out after the 2 ms window
+    for rid in (0, 1):
+        bus.put(session, keys.cmd(rid), Cmd(robot_id=rid, seq=2, omega_left=5.0 + rid,
+                                            omega_right=0.0, v=0.0, omega=0.0,
+                                            t_issue=time.time(), t_capture=None))
+    got = _entries(radio, 2.0)
+    assert got and all(e.omega_left in (5.0, 6.0) for e in got.values())
     # an e-stop goes out at once too, flagged for every robot
     bus.put(session, keys.ESTOP, Estop(active=True, reason="test"))
     end = time.monotonic() + 2.0
