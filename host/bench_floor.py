@@ -15,7 +15,7 @@ import json
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +26,29 @@ from host.messages import Pose, cmd_json, encode
 
 PING = "soccer/bench/floor/{}/pose"
 PONG = "soccer/bench/floor/{}/cmd"
+
+
+def pose_bursts(
+    pubs: list[Any], rate_hz: float, frames: int, y0: float = 0.0
+) -> Iterator[tuple[int, float, list[float]]]:
+    """Play vision: frame k's poses of every robot in one burst at start + k / rate_hz
+    (robot i at (0, y0 + 0.1 i)), stamped `t_capture` and `t_sent`; yields
+    (k, t_capture, [t_sent per robot]) after each burst."""
+    period = 1.0 / rate_hz
+    start = time.monotonic()
+    for k in range(frames):
+        due = start + k * period
+        now = time.monotonic()
+        if now < due:
+            time.sleep(due - now)
+        t_cap = time.time()
+        stamps = []
+        for i, pub in enumerate(pubs):
+            t_sent = time.time()
+            pub.put(encode(Pose(robot_id=i, x=0.0, y=y0 + 0.1 * i, theta=0.0, t_capture=t_cap,
+                                t_sent=t_sent, camera=0, frame=k, confidence=1.0)))
+            stamps.append(t_sent)
+        yield k, t_cap, stamps
 
 
 def echo_main(endpoint: str, n: int) -> None:
@@ -80,22 +103,10 @@ def measure_floor(
     try:
         if not bus.wait_alive(session, bus.keys.alive("bench-echo", str(n)), timeout_s=20):
             raise RuntimeError(f"echo did not start; see {tmp / f'echo-{n}.log'}")
-        period, warmup = 1.0 / rate_hz, 1.0
-        start, k = time.monotonic(), 0
-        while k < int((warmup + seconds) * rate_hz):
-            due = start + k * period
-            now = time.monotonic()
-            if now < due:
-                time.sleep(due - now)
-            t_cap = time.time()
-            for i in range(n):
-                t_sent = time.time()
-                pubs[i].put(encode(Pose(robot_id=i, x=0.0, y=0.1 * i, theta=0.0,
-                                        t_capture=t_cap, t_sent=t_sent, camera=0, frame=k,
-                                        confidence=1.0)))
-                if k >= warmup * rate_hz:
-                    sent.append((i, k, t_sent))
-            k += 1
+        warmup = 1.0
+        for k, _t_cap, stamps in pose_bursts(pubs, rate_hz, int((warmup + seconds) * rate_hz)):
+            if k >= warmup * rate_hz:
+                sent.extend((i, k, ts) for i, ts in enumerate(stamps))
         time.sleep(0.2)  # let the last replies arrive (bounded, measurement only)
     finally:
         sub.undeclare()

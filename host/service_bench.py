@@ -26,7 +26,7 @@ import numpy as np
 
 from host import bus
 from host.bus import keys
-from host.messages import Goal, Pose, encode
+from host.messages import Goal
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -102,6 +102,7 @@ def measure(
     cmd_express: bool = False, trigger: str = "frame",
 ) -> dict[str, Any]:
     """One run: a control process for robots 0..n-1; returns latency statistics (ms)."""
+    from host.bench_floor import pose_bursts
     from host.goals import GoalServer, GoalStore
 
     period = 1.0 / rate_hz
@@ -142,31 +143,12 @@ def measure(
         bursts: list[float] = []  # last t_sent - first t_sent of a frame, s
         spans: list[tuple[float, float]] = []  # (start, end) of each frame's pose burst
         warmup = 3.0  # lets the phase aligner settle (it moves at most 3 ms per 0.25 s)
-        start = time.monotonic()
-        k = 0
         frames = int((warmup + seconds) * rate_hz)
-        while k < frames:
-            due = start + k * period
-            now = time.monotonic()
-            if now < due:
-                time.sleep(due - now)
-            t_cap = time.time()
-            for i in range(n):
-                t_sent = time.time()
-                pubs[i].put(
-                    encode(
-                        Pose(
-                            robot_id=i, x=0.0, y=-0.5 + 0.1 * i, theta=0.0, t_capture=t_cap,
-                            t_sent=t_sent, camera=0, frame=k, confidence=1.0,
-                        )
-                    )
-                )
-                if k >= warmup * rate_hz:
-                    sent.append((i, t_cap, t_sent))
+        for k, t_cap, stamps in pose_bursts(pubs, rate_hz, frames, y0=-0.5):
             if k >= warmup * rate_hz:
-                bursts.append(t_sent - t_cap)
-                spans.append((t_cap, t_sent))
-            k += 1
+                sent.extend((i, t_cap, ts) for i, ts in enumerate(stamps))
+                bursts.append(stamps[-1] - t_cap)
+                spans.append((t_cap, stamps[-1]))
         time.sleep(0.2)  # let the last commands arrive (bounded, measurement only)
         with lock:
             got = dict(received)
