@@ -112,6 +112,10 @@ class ServiceOut(BaseModel):
 class HealthOut(BaseModel):
     status: Literal["ok"]
     services: list[ServiceOut]
+    robot_claims: dict[str, str] = Field(
+        default_factory=dict,
+        description="robot id -> the control instance that claims it (liveliness)",
+    )
     lag_s: dict[str, float | None]
     pose_delay_s: float | None
     estop: bool

@@ -297,9 +297,14 @@ class WebState:
                 "simbot": max(0.0, now - self.truth_t) if self.truth_t else None,
             }  # fmt: skip
             services: list[dict[str, Any]] = []
+            claims: dict[str, str] = {}
             for key, seen in sorted(self.services.items()):
                 parts = key.split("/")
                 name = parts[2] if len(parts) > 2 else key
+                if name == "control-robot":  # a robot claim, not a service: robot -> holder
+                    if seen.alive and len(parts) > 4:
+                        claims[parts[3]] = "/".join(parts[4:])
+                    continue
                 services.append({
                     "key": key,
                     "service": name,
@@ -310,6 +315,8 @@ class WebState:
                 })  # fmt: skip
             return {
                 "services": services,
+                "robot_claims": dict(sorted(claims.items(), key=lambda kv: int(kv[0])))
+                if all(k.isdigit() for k in claims) else claims,
                 "lag_s": lag,
                 "pose_delay_s": max(delays) if delays else None,
                 "estop": self.estop.active if self.estop else False,

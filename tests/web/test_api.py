@@ -250,6 +250,21 @@ def test_health_reports_liveliness_and_lag(web):
     assert wait_until(lambda: not control()[0]["alive"], 10)
 
 
+def test_health_lists_robot_claims_apart_from_services(web):
+    tokens = [web.peer.liveliness().declare_token(k)
+              for k in (keys.claim(3), keys.claim_holder(3, "field-b"))]
+
+    def claims():
+        return web.client.get("/api/health").json()["robot_claims"]
+
+    assert wait_until(lambda: claims() == {"3": "field-b"}, 10)
+    services = web.client.get("/api/health").json()["services"]
+    assert not [s for s in services if s["service"] == "control-robot"]
+    for t in tokens:
+        t.undeclare()
+    assert wait_until(lambda: claims() == {}, 10)
+
+
 def test_metrics_are_prometheus_text(web):
     web.client.put("/api/robots/0/goal", json=GOAL)
     web.client.get("/api/robots/99")
