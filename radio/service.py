@@ -95,18 +95,22 @@ def main(
             now = time.monotonic()
             with lock:
                 latest[cmd.robot_id] = (cmd, now)
+                if not on_burst:
+                    return
                 opened = trigger.deadline() == math.inf  # the first command not yet sent
                 trigger.on_cmd(cmd.robot_id, cmd.t_issue, now)
-                wake_loop = on_burst and (opened or trigger.due(now))
+                wake_loop = opened or trigger.due(now)
             if wake_loop:  # send now, or re-arm the wait for the coalescing deadline
                 wake.set()
 
     def on_estop(key: str, msg: Estop) -> None:
-        if msg.active != estop["active"]:
-            with lock:
+        with lock:
+            changed = msg.active != estop["active"]
+            estop["active"] = msg.active
+            if changed:  # in either send mode: an e-stop change goes out at once
                 trigger.urgent()
+        if changed:
             wake.set()
-        estop["active"] = msg.active
 
     with bus.open_session(settings.connect) as session:
         subs = [bus.subscribe(session, keys.ALL_CMDS, Cmd, on_cmd),
@@ -147,7 +151,7 @@ def main(
             if t_end is not None and now >= t_end:
                 break
             with lock:
-                burst = on_burst and trigger.due(now)
+                burst = trigger.due(now)  # send=tick: only an e-stop change makes it due
                 if burst or now >= next_t:
                     pkts = core.tick(now, dict(latest), estop["active"])
                     trigger.sent()
@@ -171,7 +175,7 @@ def main(
                 if next_t < now - tick:
                     next_t = now  # fell behind (loaded machine): skip, do not burst
             with lock:
-                until = min(next_t, trigger.deadline() if on_burst else next_t)
+                until = min(next_t, trigger.deadline())
             if until > time.monotonic():
                 wake.wait(until - time.monotonic())
             wake.clear()

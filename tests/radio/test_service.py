@@ -113,3 +113,12 @@ def test_tick_mode_waits_for_the_tick(session: object, radio: MemoryTransport) -
             got = {e.robot_id: e for e in pkt.entries}
     assert first is not None and set(got) == {0, 1}
     assert first - t_ready > 2.0  # it waited for the 3 s tick
+    # but an e-stop change goes out at once in this mode too, not on the next tick
+    t_stop = time.monotonic()
+    bus.put(session, keys.ESTOP, Estop(active=True, reason="test"))
+    estopped = False
+    while not estopped and time.monotonic() - t_stop < 2.5:
+        data = radio.recv(0.1)
+        pkt = codec.decode(data) if data else None
+        estopped = isinstance(pkt, codec.CommandPacket) and pkt.estop_all
+    assert estopped and time.monotonic() - t_stop < 2.5
