@@ -3,13 +3,35 @@
 from __future__ import annotations
 
 import logging
-import signal
 import threading
 from collections.abc import Sequence
 
 from host.bus import DEFAULT_ENDPOINT, keys, make_config
+from host.config import stop_event
 
 log = logging.getLogger(__name__)
+
+
+class BackgroundRouter:
+    """A router running in a thread of this process (benches, tests); `stop()` ends it."""
+
+    def __init__(self, listen: str | None = None, timeout_s: float = 10.0) -> None:
+        from host.bus import free_port
+
+        self.endpoint = listen or f"tcp/127.0.0.1:{free_port()}"
+        self._stop, ready = threading.Event(), threading.Event()
+        self._thread = threading.Thread(
+            target=main, kwargs={"listen": [self.endpoint], "stop": self._stop, "ready": ready},
+            daemon=True,
+        )
+        self._thread.start()
+        if not ready.wait(timeout_s):
+            self.stop()
+            raise RuntimeError(f"router on {self.endpoint} did not start")
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        self._stop.set()
+        self._thread.join(timeout_s)
 
 
 def main(
@@ -21,10 +43,7 @@ def main(
     """Run a router until `stop` is set, SIGINT/SIGTERM, or `duration_s` passes."""
     import zenoh
 
-    stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+    stop = stop_event(stop)
     with zenoh.open(make_config(connect=(), listen=listen, mode="router")) as session:
         token = session.liveliness().declare_token(keys.alive("router", "0"))
         log.info("router listening on %s", ", ".join(listen))

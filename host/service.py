@@ -19,7 +19,6 @@ import gc
 import logging
 import math
 import os
-import signal
 import socket
 import threading
 import time
@@ -30,7 +29,7 @@ import zenoh
 
 from host import bus
 from host.bus import keys
-from host.config import ServiceSettings
+from host.config import ServiceSettings, stop_event
 from host.control.controllers import ControlParams
 from host.control.loop import ControlLoop, LoopParams, TickResult
 from host.control.schedule import PhaseAligner, Schedule
@@ -362,10 +361,7 @@ def main(
 
     Raises ClaimError (before declaring anything) if one of the robots is already claimed.
     """
-    stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+    stop = stop_event(stop)
     with zenoh.open(bus.make_config(settings.connect)) as session:
         svc = ControlService(session, settings)
         svc.loop.warm_up(time.time())

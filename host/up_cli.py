@@ -13,13 +13,11 @@ from pathlib import Path
 import typer
 
 from host.bus import DEFAULT_ENDPOINT
+from host.config import stop_event
 
 
 def _stop_on_signals() -> threading.Event:
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
+    return stop_event(signals=(signal.SIGINT, signal.SIGTERM, signal.SIGHUP))
 
 
 def env_connect() -> list[str]:

@@ -151,12 +151,8 @@ def latency(robots: int, rate_hz: float, seconds: float,
     from host.messages import Cmd
 
     tick = tick_ms if tick_ms is not None else 1000.0 / rate_hz
-    endpoint = f"tcp/127.0.0.1:{bus.free_port()}"
-    stop, ready = threading.Event(), threading.Event()
-    rt = threading.Thread(target=router.main, kwargs={"listen": [endpoint], "stop": stop,
-                                                      "ready": ready}, daemon=True)
-    rt.start()
-    ready.wait(10)
+    rt = router.BackgroundRouter()
+    endpoint = rt.endpoint
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(0.05)
@@ -196,7 +192,7 @@ def latency(robots: int, rate_hz: float, seconds: float,
                 raise RuntimeError("radio did not start")
             th = threading.Thread(target=rx, daemon=True)
             th.start()
-            pubs = [bus.Publisher(s, keys.cmd(i)) for i in range(robots)]
+            pubs: list[bus.Publisher[Cmd]] = [bus.Publisher(s, keys.cmd(i)) for i in range(robots)]
             period = 1.0 / rate_hz
             t0 = time.monotonic()
             warm = 1.0
@@ -218,8 +214,7 @@ def latency(robots: int, rate_hz: float, seconds: float,
     finally:
         proc.terminate()
         proc.wait(10)
-        stop.set()
-        rt.join(5)
+        rt.stop()
         sock.close()
     arr = np.array(lat) * 1000.0
     return {

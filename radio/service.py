@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import signal
 import threading
 import time
 from typing import Literal
@@ -17,7 +16,7 @@ from pydantic import field_validator
 
 from host import bus
 from host.bus import keys
-from host.config import ServiceSettings
+from host.config import ServiceSettings, stop_event
 from host.messages import Cmd, Estop, Feedback, RadioStats
 from radio.faults import FaultConfig, FaultyTransport
 from radio.link import RadioCore
@@ -71,10 +70,7 @@ def main(
     duration_s: float | None = None,
     transport: Transport | None = None,
 ) -> RadioCore:
-    stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+    stop = stop_event(stop)
     ids = bus.parse_ids(settings.robots)
     link = transport or make_transport(settings.link, "host", settings.faults, settings.fault_seed)
     # auth links use a wall-clock start so a restarted host is ahead of what robots saw

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -58,14 +57,8 @@ def _publish(renderer: Any, poses: np.ndarray, ids: np.ndarray, frames: int,
     from host import bus, router
     from host.bus import keys
     from host.messages import FrameHeader
-    from tests.conftest import free_port
-
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    stop, ready = threading.Event(), threading.Event()
-    rt = threading.Thread(target=router.main, kwargs={"listen": [ep], "stop": stop,
-                                                      "ready": ready}, daemon=True)
-    rt.start()
-    ready.wait(10)
+    rt = router.BackgroundRouter()
+    ep = rt.endpoint
     got: list[float] = []
     m = renderer.model
     try:
@@ -90,8 +83,7 @@ def _publish(renderer: Any, poses: np.ndarray, ids: np.ndarray, frames: int,
                 time.sleep(0.02)
             sub.undeclare()
     finally:
-        stop.set()
-        rt.join(5)
+        rt.stop()
     return {"frames_put": frames, "frames_received": len(got), "put_fps": frames / elapsed,
             "received_fps": len(got) / max(1e-9, (got[-1] - t0) if got else 1e-9)}
 
@@ -100,6 +92,7 @@ def live(robots: int, width: int, height: int, fps: float, seconds: float, delay
          json_path: Path | None, noise_mode: str = "static", shm: bool = True) -> dict[str, Any]:
     """A real `soccer-host simbot` process: frames received per second by a subscriber and
     the age of each frame on arrival (should be the configured sensor delay)."""
+    import socket
     import subprocess
     import sys
 
@@ -108,17 +101,12 @@ def live(robots: int, width: int, height: int, fps: float, seconds: float, delay
     from host import bus, router
     from host.bus import keys
     from host.messages import FrameHeader, decode
-    from tests.conftest import free_port
-
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    stop, ready = threading.Event(), threading.Event()
-    rt = threading.Thread(target=router.main, kwargs={"listen": [ep], "stop": stop,
-                                                      "ready": ready}, daemon=True)
-    rt.start()
-    ready.wait(10)
+    rt = router.BackgroundRouter()
+    ep = rt.endpoint
     proc = subprocess.Popen(
         [sys.executable, "-m", "host.cli", "--log-level", "WARNING", "simbot", "--robots",
-         str(robots), "--radio", f"udp://127.0.0.1:{free_port(2)}", "--connect", ep,
+         str(robots), "--radio", f"udp://127.0.0.1:{bus.free_port(socket.SOCK_DGRAM)}",
+         "--connect", ep,
          "--camera-fps", f"{fps:g}", "--width", str(width), "--height", str(height),
          "--delay-ms", f"{delay_ms:g}", "--duration", f"{seconds + 4:g}",
          "--noise-mode", noise_mode, "--shm" if shm else "--no-shm"],
@@ -149,8 +137,7 @@ def live(robots: int, width: int, height: int, fps: float, seconds: float, delay
     finally:
         if proc.poll() is None:
             proc.kill()
-        stop.set()
-        rt.join(5)
+        rt.stop()
     win = arrivals[n0:n1]
     ages = np.array([a[1] for a in win]) * 1000 if win else np.zeros(1)
     frames = [a[2] for a in win]

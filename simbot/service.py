@@ -11,7 +11,6 @@ import collections
 import json
 import logging
 import math
-import signal
 import threading
 import time
 
@@ -20,7 +19,7 @@ from pydantic import field_validator
 
 from host import bus
 from host.bus import keys
-from host.config import ServiceSettings
+from host.config import ServiceSettings, stop_event
 from host.field import FIELD
 from host.messages import FrameHeader, Truth, TruthBall, TruthRobot
 from radio.faults import FaultConfig, FaultyTransport
@@ -115,10 +114,7 @@ def main(
     duration_s: float | None = None,
     transport: Transport | None = None,
 ) -> FirmwareBank:
-    stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+    stop = stop_event(stop)
     ids = list(range(settings.robots))
     key = bytes.fromhex(settings.key_hex) if settings.key_hex else None
     fw_params = FirmwareParams(watchdog_s=settings.watchdog_ms / 1000.0, key=key)

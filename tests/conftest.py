@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -47,16 +46,9 @@ def router_endpoint() -> Iterator[str]:
     """An in-process Zenoh router on a free port; yields its endpoint."""
     from host import router
 
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    stop, ready = threading.Event(), threading.Event()
-    t = threading.Thread(
-        target=router.main, kwargs={"listen": [endpoint], "stop": stop, "ready": ready}, daemon=True
-    )
-    t.start()
-    assert ready.wait(10), "router did not start"
-    yield endpoint
-    stop.set()
-    t.join(10)
+    r = router.BackgroundRouter()
+    yield r.endpoint
+    r.stop()
 
 
 @pytest.fixture

@@ -47,13 +47,8 @@ def run_live(
 ) -> dict[str, Any]:
     from host import router
 
-    endpoint = f"tcp/127.0.0.1:{bus.free_port()}"
-    stop_r, ready_r = threading.Event(), threading.Event()
-    rt = threading.Thread(target=router.main, kwargs={"listen": [endpoint], "stop": stop_r,
-                                                        "ready": ready_r}, daemon=True)
-    rt.start()
-    if not ready_r.wait(10):
-        raise RuntimeError("router did not start")
+    rt = router.BackgroundRouter()
+    endpoint = rt.endpoint
     log_dir = log_dir or Path(os.environ.get("TMPDIR", "/tmp"))
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     repo = Path(__file__).resolve().parents[1]
@@ -113,8 +108,7 @@ def run_live(
         for f in logs:
             f.close()
         session.close()
-        stop_r.set()
-        rt.join(10)
+        rt.stop()
     res = score(got, tt, tp, robots, delay_ms / 1000.0, seconds, fps)
     for name in ("vision", "simbot"):
         text = (log_dir / f"vision-live-{name}.log").read_text(errors="replace").splitlines()

@@ -113,13 +113,8 @@ def run(*, json_path: Path | None = None, clients: int = 10, robots: int = 22,
     from host import router
     from host.messages import Goal
 
-    endpoint = f"tcp/127.0.0.1:{bus.free_port()}"
-    rstop, rready = threading.Event(), threading.Event()
-    kw = {"listen": [endpoint], "stop": rstop, "ready": rready}
-    rt = threading.Thread(target=router.main, daemon=True, kwargs=kw)
-    rt.start()
-    if not rready.wait(10):
-        raise RuntimeError("router did not start")
+    rt = router.BackgroundRouter()
+    endpoint = rt.endpoint
     port = bus.free_port()
     tmp = tempfile.TemporaryDirectory()
     log = open(Path(tmp.name) / "web.log", "wb")  # noqa: SIM115 - closed below
@@ -197,8 +192,7 @@ def run(*, json_path: Path | None = None, clients: int = 10, robots: int = 22,
             web.kill()
         log.close()
         tmp.cleanup()
-        rstop.set()
-        rt.join(10)
+        rt.stop()
 
     result = {
         "clients": clients, "robots": robots, "telemetry_rate_hz": rate_hz,

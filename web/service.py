@@ -11,7 +11,6 @@ HTTP socket is listening.
 from __future__ import annotations
 
 import logging
-import signal
 import threading
 import time
 from pathlib import Path
@@ -21,7 +20,7 @@ from pydantic import Field, SecretStr, field_validator
 
 from host import bus
 from host.bus import keys
-from host.config import ConfigError, ServiceSettings
+from host.config import ConfigError, ServiceSettings, stop_event
 from host.goals import GoalServer, GoalStore
 from host.messages import (
     MAX_ROBOTS,
@@ -153,10 +152,7 @@ def main(
     import uvicorn
 
     check_bind(settings)
-    stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+    stop = stop_event(stop)
     with zenoh.open(bus.make_config(settings.connect)) as session:
         backend = ZenohBackend(session, settings)
         token = settings.api_token.get_secret_value() if settings.api_token else None

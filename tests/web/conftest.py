@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,17 +41,10 @@ def _make(sessions: tuple[str, object, object], db: Path, token: str | None,
 def web_router() -> Iterator[str]:
     """One real Zenoh router per test module (each test still gets fresh sessions/state)."""
     from host import router
-    from tests.conftest import free_port
 
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    stop, ready = threading.Event(), threading.Event()
-    t = threading.Thread(target=router.main, daemon=True,
-                         kwargs={"listen": [endpoint], "stop": stop, "ready": ready})
-    t.start()
-    assert ready.wait(10), "router did not start"
-    yield endpoint
-    stop.set()
-    t.join(10)
+    r = router.BackgroundRouter()
+    yield r.endpoint
+    r.stop()
 
 
 @pytest.fixture(scope="module")

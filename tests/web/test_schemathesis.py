@@ -49,12 +49,8 @@ def live_app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
     from web.app import AppConfig, create_app
     from web.service import WebSettings, ZenohBackend
 
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    stop, ready = threading.Event(), threading.Event()
-    t = threading.Thread(target=router.main, daemon=True,
-                         kwargs={"listen": [endpoint], "stop": stop, "ready": ready})
-    t.start()
-    assert ready.wait(10)
+    rt = router.BackgroundRouter()
+    endpoint = rt.endpoint
     db = Path(tmp_path_factory.mktemp("st")) / "goals.sqlite"
     session = bus.open_session([endpoint])
     backend = ZenohBackend(session, WebSettings(connect=[endpoint], db=db))
@@ -72,8 +68,7 @@ def live_app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
     ut.join(10)
     backend.close()
     session.close()
-    stop.set()
-    t.join(10)
+    rt.stop()
 
 
 @schema.parametrize()
