@@ -12,7 +12,7 @@ import logging
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import zenoh
@@ -20,6 +20,22 @@ import zenoh
 from host.messages import Estop, Goal, MessageError, Pose, decode
 
 log = logging.getLogger(__name__)
+
+
+M = TypeVar("M", Pose, Goal)
+
+
+def _decode_for(cls: type[M], robot_id: int, sample: zenoh.Sample) -> M | None:
+    """The message of a robot's key, or None (logged) if invalid or for another robot."""
+    try:
+        msg = decode(cls, sample.payload.to_bytes())
+        if msg.robot_id != robot_id:
+            raise MessageError(f"{cls.__name__.lower()} for robot {msg.robot_id} on "
+                               f"{sample.key_expr}")
+    except MessageError as exc:
+        log.warning("dropped %s: %s", cls.__name__.lower(), exc)
+        return None
+    return msg
 
 
 @dataclass
@@ -49,13 +65,9 @@ class PoseBoard:
         if sample.kind != zenoh.SampleKind.PUT:
             return
         now = time.monotonic()
-        try:
-            msg = decode(Pose, sample.payload.to_bytes())
-            if msg.robot_id != robot_id:
-                raise MessageError(f"pose for robot {msg.robot_id} on {sample.key_expr}")
-        except MessageError as exc:
+        msg = _decode_for(Pose, robot_id, sample)
+        if msg is None:
             self.rejected += 1
-            log.warning("dropped pose: %s", exc)
             return
         with self._lock:
             self.received += 1
@@ -99,13 +111,9 @@ class GoalInbox:
                 self._pending[robot_id] = None
                 self._live_seen.add(robot_id)
             return
-        try:
-            goal = decode(Goal, sample.payload.to_bytes())
-            if goal.robot_id != robot_id:
-                raise MessageError(f"goal for robot {goal.robot_id} on {sample.key_expr}")
-        except MessageError as exc:
+        goal = _decode_for(Goal, robot_id, sample)
+        if goal is None:
             self.rejected += 1
-            log.warning("dropped goal: %s", exc)
             return
         with self._lock:
             self._pending[robot_id] = goal
