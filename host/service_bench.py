@@ -71,8 +71,9 @@ def _renice(control: bool = False) -> None:
 
 
 def _spawn(args: list[str], log_path: Path) -> subprocess.Popen[bytes]:
-    """`soccer-host ARGS` (or `python ARGS` when ARGS start with -m) as a child."""
-    control = args[0] in ("control", "-m")
+    """`soccer-host ARGS` (or `python ARGS` when ARGS start with -m) as a child; with PIN,
+    everything but the router (control, or the floor's echo) runs on the control CPU."""
+    control = args[0] != "router"
     cmd = [sys.executable, *args] if args[0] == "-m" else [sys.executable, "-m", "host.cli", *args]
     return subprocess.Popen(
         cmd,

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import threading
 import time
 from typing import Literal
@@ -93,9 +92,7 @@ def main(
                 latest[cmd.robot_id] = (cmd, now)
                 if not on_burst:
                     return
-                opened = trigger.deadline() == math.inf  # the first command not yet sent
-                trigger.on_cmd(cmd.robot_id, cmd.t_issue, now)
-                wake_loop = opened or trigger.due(now)
+                wake_loop = trigger.on_cmd(cmd.robot_id, cmd.t_issue, now)
             if wake_loop:  # send now, or re-arm the wait for the coalescing deadline
                 wake.set()
 

@@ -30,16 +30,21 @@ class BurstTrigger:
     _complete: bool = False
     _urgent: bool = False
 
-    def on_cmd(self, robot_id: int, t_issue: float, now: float) -> None:
-        """A command arrived at monotonic time `now` (its `t_issue` is the wall stamp)."""
+    def on_cmd(self, robot_id: int, t_issue: float, now: float) -> bool:
+        """A command arrived at monotonic time `now` (its `t_issue` is the wall stamp).
+
+        Returns True when the sender should look again now: the commands are due, or this
+        one opened a coalescing window (its deadline is new)."""
         if t_issue < self._t_issue.get(robot_id, -math.inf):
-            return  # older than what we have (reordered): nothing new to send
+            return False  # older than what we have (reordered): nothing new to send
+        opened = self._first_unsent == math.inf
         self._t_issue[robot_id] = t_issue
         self._arrival[robot_id] = now
         self._first_unsent = min(self._first_unsent, now)
         newest = max(self._t_issue.values())
         in_view = [r for r, a in self._arrival.items() if now - a <= self.window_s]
         self._complete = all(self._t_issue[r] == newest for r in in_view)
+        return opened or self.due(now)
 
     def urgent(self) -> None:
         """Send at once (an e-stop changed)."""

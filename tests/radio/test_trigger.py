@@ -10,11 +10,11 @@ def test_complete_burst_is_due_at_once() -> None:
     assert tr.due(1.0003) and tr.deadline() == -math.inf
     tr.sent()
     assert not tr.due(1.01) and tr.deadline() == math.inf
-    tr.on_cmd(0, 100.0167, 1.0167)
-    tr.on_cmd(1, 100.0167, 1.0168)
+    assert tr.on_cmd(0, 100.0167, 1.0167)  # opens a window: the sender must re-arm its wait
+    assert not tr.on_cmd(1, 100.0167, 1.0168)  # nothing new for the sender
     assert not tr.due(1.0168)  # robot 2 of this tick is still on its way
     assert math.isclose(tr.deadline(), 1.0167 + 0.002)
-    tr.on_cmd(2, 100.0167, 1.0169)
+    assert tr.on_cmd(2, 100.0167, 1.0169)  # complete: due
     assert tr.due(1.0169)
 
 
