@@ -14,11 +14,7 @@ RUN apt-get update \
 
 WORKDIR /app
 COPY pyproject.toml README.md ./
-COPY host ./host
-COPY vision ./vision
-COPY radio ./radio
-COPY simbot ./simbot
-COPY web ./web
+COPY soccer ./soccer
 RUN pip install .
 
 # an unprivileged user that may open serial radios and cameras
@@ -27,5 +23,5 @@ RUN useradd --create-home --groups dialout,video soccer \
 USER soccer
 VOLUME ["/data"]
 
-ENTRYPOINT ["python", "-m", "host.cli"]
+ENTRYPOINT ["python", "-m", "soccer.tools.cli"]
 CMD ["--help"]

@@ -27,7 +27,7 @@ test: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/mypy host/control host/messages.py simbot/model.py radio/codec.py
+	$(BIN)/mypy soccer/control soccer/kernel soccer/radio/codec.py
 
 clean:
 	rm -rf $(VENV) out

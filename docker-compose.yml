@@ -4,7 +4,7 @@
 #   docker compose --profile sim up --build    # simulated robots + virtual camera
 #   docker compose --profile hw up --build     # serial radio on /dev/ttyUSB0, camera /dev/video0
 #
-# Every service runs `python -m host.cli <service>` (the image's entrypoint) with no
+# Every service runs `python -m soccer.tools.cli <service>` (the image's entrypoint) with no
 # further arguments and is configured through SOCCER_* variables, exactly as
 # `soccer-host up` runs it on one machine. Set SOCCER_ROBOTS, SOCCER_DELAY_MS, ... in
 # `.env` or the shell. Healthchecks ask Zenoh whether the service's liveliness token
@@ -51,7 +51,7 @@ services:
       SOCCER_DELAY_MS: ${SOCCER_DELAY_MS:-150}
       SOCCER_INSTANCE: "0"
     healthcheck:
-      test: ["CMD", "python", "-m", "host.cli", "health", "--service", "control", "--instance", "0"]
+      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "control", "--instance", "0"]
       <<: *health
 
   web:
@@ -71,7 +71,7 @@ services:
     volumes:
       - web-data:/data
     healthcheck:
-      test: ["CMD", "python", "-m", "host.cli", "health", "--service", "web", "--instance", "0"]
+      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "web", "--instance", "0"]
       <<: *health
 
   # --- profile sim: simbot (robots + virtual camera), radio over UDP, vision on frames
@@ -86,7 +86,7 @@ services:
       SOCCER_DELAY_MS: ${SOCCER_DELAY_MS:-150}
       SOCCER_CAMERA: "true"
     healthcheck:
-      test: ["CMD", "python", "-m", "host.cli", "health", "--service", "simbot", "--instance", "0"]
+      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "simbot", "--instance", "0"]
       <<: *health
 
   radio-sim:
@@ -98,7 +98,7 @@ services:
       SOCCER_LINK: udp://simbot:47300
       SOCCER_TICK_MS: ${SOCCER_RADIO_TICK_MS:-16.667}  # keep-alive; commands go out on arrival
     healthcheck:
-      test: ["CMD", "python", "-m", "host.cli", "health", "--service", "radio", "--instance", "0"]
+      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "radio", "--instance", "0"]
       <<: *health
 
   vision-sim:
@@ -110,7 +110,7 @@ services:
       SOCCER_CAMERA: "0"
       SOCCER_SOURCE: zenoh
     healthcheck:
-      test: ["CMD", "python", "-m", "host.cli", "health", "--service", "vision", "--instance", "0"]
+      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "vision", "--instance", "0"]
       <<: *health
 
   # --- profile hw: the real field (radio dongle on serial, a USB camera)
@@ -125,7 +125,7 @@ services:
     devices:
       - "${SOCCER_RADIO_DEVICE:-/dev/ttyUSB0}:/dev/ttyUSB0"
     healthcheck:
-      test: ["CMD", "python", "-m", "host.cli", "health", "--service", "radio", "--instance", "0"]
+      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "radio", "--instance", "0"]
       <<: *health
 
   vision-hw:
@@ -143,7 +143,7 @@ services:
     volumes:
       - ./calibration:/calibration:ro
     healthcheck:
-      test: ["CMD", "python", "-m", "host.cli", "health", "--service", "vision", "--instance", "0"]
+      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "vision", "--instance", "0"]
       <<: *health
 
 volumes:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from host.bus import free_port  # noqa: F401 - tests import it from here
+from soccer.fabric.bus import free_port  # noqa: F401 - tests import it from here
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
@@ -44,7 +44,7 @@ def wait_until(pred: Callable[[], bool], timeout_s: float, poll_s: float = 0.02)
 @pytest.fixture
 def router_endpoint() -> Iterator[str]:
     """An in-process Zenoh router on a free port; yields its endpoint."""
-    from host import router
+    from soccer.fabric import router
 
     r = router.BackgroundRouter()
     yield r.endpoint
@@ -53,7 +53,7 @@ def router_endpoint() -> Iterator[str]:
 
 @pytest.fixture
 def session(router_endpoint: str) -> Iterator[object]:
-    from host import bus
+    from soccer.fabric import bus
 
     s = bus.open_session([router_endpoint])
     yield s
@@ -69,7 +69,7 @@ class Proc:
         self._log = open(log_path, "wb")  # noqa: SIM115 - closed in stop()
         full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
         self.p = subprocess.Popen(
-            [sys.executable, "-m", "host.cli", *args],
+            [sys.executable, "-m", "soccer.tools.cli", *args],
             stdout=self._log,
             stderr=subprocess.STDOUT,
             env=full_env,

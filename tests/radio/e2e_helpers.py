@@ -10,8 +10,8 @@ import threading
 import time
 from typing import Any
 
-from radio import codec
-from radio.faults import FaultConfig, FaultInjector
+from soccer.radio import codec
+from soccer.radio.faults import FaultConfig, FaultInjector
 
 
 class FaultProxy:

@@ -20,7 +20,8 @@ from tests.conftest import REPO
     ],
 )
 def test_bad_options_fail_clearly(args: list[str], needle: str) -> None:
-    p = subprocess.run([sys.executable, "-m", "host.cli", *args], cwd=REPO, capture_output=True,
+    p = subprocess.run([sys.executable, "-m", "soccer.tools.cli", *args], cwd=REPO,
+                       capture_output=True,
                        text=True, timeout=60)
     assert p.returncode == 2, p.stdout + p.stderr
     assert needle in p.stderr, p.stderr

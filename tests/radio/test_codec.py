@@ -9,8 +9,8 @@ from crc import Calculator, Crc32
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from radio import codec
-from radio.seq import SeqTracker, seq_diff, seq_newer
+from soccer.radio import codec
+from soccer.radio.seq import SeqTracker, seq_diff, seq_newer
 
 KEY = b"k" * 16
 speeds = st.floats(-codec.WHEEL_MAX, codec.WHEEL_MAX, allow_nan=False)
@@ -142,7 +142,7 @@ def test_decoder_total_on_random_bytes(data: bytes) -> None:
 
 def test_fuzz_bounded_sample_never_applies_unsent() -> None:
     """A bounded slice of the million-packet fuzz of `soccer-host bench radio`."""
-    from radio.bench import fuzz_decoder
+    from soccer.tools.bench.radio import fuzz_decoder
 
     res = fuzz_decoder(20_000, seed=3)
     assert res["crashes"] == 0
@@ -177,7 +177,7 @@ def test_seq_wrap_65535_to_0() -> None:
 
 
 def test_auth_wrong_mac_and_replay_rejected_then_next_accepted() -> None:
-    from simbot.firmware import FirmwareParams, RobotFirmware
+    from soccer.simbot.firmware import FirmwareParams, RobotFirmware
 
     fw = RobotFirmware(2, FirmwareParams(key=KEY))
 

@@ -9,10 +9,10 @@ import time
 import numpy as np
 import pytest
 
-from host import bus
-from host.bus import keys
-from host.messages import Cmd, Feedback, Truth
-from radio.faults import FaultConfig
+from soccer.fabric import bus
+from soccer.fabric.bus import keys
+from soccer.kernel.messages import Cmd, Feedback, Truth
+from soccer.radio.faults import FaultConfig
 from tests.conftest import free_port, wait_until
 from tests.radio.e2e_helpers import FaultProxy, Recorder, final_json
 from tests.radio.ptybridge import PtyBridge
@@ -67,7 +67,7 @@ def _check_follows(truth: list[Truth], t_cmd: float, wheels: tuple[float, float]
     """Commands ran from t_cmd for >= 3 s: in the window [t_cmd + 1, t_cmd + 3] the truth
     must agree with the robot model: body speed and yaw rate as eq. (3) gives for the
     commanded wheel speeds, and the pose where exact unicycle integration puts it."""
-    from host.control.kinematics import unicycle_step, wheels_to_body
+    from soccer.kernel.kinematics import unicycle_step, wheels_to_body
 
     v_arr, w_arr = wheels_to_body(np.array([wheels[0]]), np.array([wheels[1]]))
     v_exp, w_exp = float(np.ravel(v_arr)[0]), float(np.ravel(w_arr)[0])

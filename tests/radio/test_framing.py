@@ -6,8 +6,8 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from radio import codec
-from radio.framing import StreamDecoder, frame
+from soccer.radio import codec
+from soccer.radio.framing import StreamDecoder, frame
 
 
 @given(st.lists(st.binary(min_size=1, max_size=32), max_size=20), st.integers(1, 50))

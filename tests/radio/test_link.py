@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
-from host.messages import Cmd
-from radio import codec
-from radio.faults import FaultConfig, FaultInjector
-from radio.link import RadioCore
-from simbot.firmware import FirmwareBank
+from soccer.kernel.messages import Cmd
+from soccer.radio import codec
+from soccer.radio.faults import FaultConfig, FaultInjector
+from soccer.radio.link import RadioCore
+from soccer.simbot.firmware import FirmwareBank
 
 
 def mk(rid: int, seq: int, wl: float, wr: float, stop: bool = False) -> Cmd:

@@ -13,12 +13,12 @@ from collections.abc import Iterator
 
 import pytest
 
-from host import bus
-from host.bus import keys
-from host.messages import Cmd, Estop
-from radio import codec
-from radio.service import RadioSettings, main
-from radio.transport import MemoryTransport
+from soccer.fabric import bus
+from soccer.fabric.bus import keys
+from soccer.kernel.messages import Cmd, Estop
+from soccer.radio import codec
+from soccer.radio.service import RadioSettings, main
+from soccer.radio.transport import MemoryTransport
 
 pytestmark = pytest.mark.timeout(60)
 TICK_MS = {"cmd": 5000.0, "tick": 3000.0}

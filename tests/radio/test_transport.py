@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from radio import codec
-from radio.faults import FaultConfig, FaultInjector, FaultyTransport
-from radio.transport import MemoryTransport, SerialTransport, UdpTransport, open_link
+from soccer.radio import codec
+from soccer.radio.faults import FaultConfig, FaultInjector, FaultyTransport
+from soccer.radio.transport import MemoryTransport, SerialTransport, UdpTransport, open_link
 from tests.conftest import free_port
 from tests.radio.ptybridge import PtyBridge
 

@@ -1,6 +1,6 @@
 import math
 
-from radio.trigger import BurstTrigger
+from soccer.radio.trigger import BurstTrigger
 
 
 def test_complete_burst_is_due_at_once() -> None:

@@ -7,8 +7,8 @@ import re
 import pytest
 from crc import Calculator, Crc32
 
-from radio import codec
-from radio.framing import StreamDecoder, frame
+from soccer.radio import codec
+from soccer.radio.framing import StreamDecoder, frame
 from tests.conftest import REPO
 
 KEY = bytes.fromhex("000102030405060708090a0b0c0d0e0f")

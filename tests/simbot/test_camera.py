@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from simbot.camera import CameraModel, Renderer, RenderParams, render_frame, visible
-from vision import marker
+from soccer.simbot.camera import CameraModel, Renderer, RenderParams, render_frame, visible
+from soccer.vision import marker
 
 CLEAN = RenderParams(pixel_noise_std=0.0, blur_sigma_px=0.0, lighting_gradient=0.0,
                      field_lines=False)

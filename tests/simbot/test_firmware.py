@@ -6,8 +6,8 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from radio import codec
-from simbot.firmware import FirmwareBank, FirmwareParams, RobotFirmware
+from soccer.radio import codec
+from soccer.simbot.firmware import FirmwareBank, FirmwareParams, RobotFirmware
 
 
 def cmd(seq: int, rid: int, wl: float, wr: float, **kw: bool) -> bytes:

@@ -8,13 +8,13 @@ import time
 import numpy as np
 import pytest
 
-from host import bus
-from host.bus import keys
-from host.config import ConfigError, load_settings
-from host.messages import FrameHeader, Truth, decode
-from radio import codec
-from radio.transport import MemoryTransport
-from simbot import service
+from soccer.fabric import bus
+from soccer.fabric.bus import keys
+from soccer.fabric.config import ConfigError, load_settings
+from soccer.kernel.messages import FrameHeader, Truth, decode
+from soccer.radio import codec
+from soccer.radio.transport import MemoryTransport
+from soccer.simbot import service
 from tests.conftest import wait_until
 
 

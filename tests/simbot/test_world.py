@@ -6,9 +6,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from host.field import FIELD, ROBOT_RADIUS_M
-from simbot.model import RobotParams, initial_state, plant_step
-from simbot.world import World, WorldParams
+from soccer.kernel.field import FIELD, ROBOT_RADIUS_M
+from soccer.kernel.robot import RobotParams, initial_state, plant_step
+from soccer.simbot.world import World, WorldParams
 
 
 def test_world_matches_model_inside_field() -> None:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from host.field import Field
-from simbot.camera import Renderer, RenderParams
-from vision.aruco import ArucoMarkerDetector, dictionary
-from vision.geometry import CameraModel
+from soccer.kernel.field import Field
+from soccer.simbot.camera import Renderer, RenderParams
+from soccer.vision.aruco import ArucoMarkerDetector, dictionary
+from soccer.vision.geometry import CameraModel
 
 
 def test_aruco_markers_give_id_position_and_heading() -> None:
@@ -41,11 +41,11 @@ def test_service_with_aruco_markers_from_an_image_folder(router_endpoint: str, s
 
     import cv2
 
-    from host import bus
-    from host.bus import keys
-    from host.messages import Pose
+    from soccer.fabric import bus
+    from soccer.fabric.bus import keys
+    from soccer.kernel.messages import Pose
+    from soccer.vision.service import VisionSettings, main
     from tests.conftest import wait_until
-    from vision.service import VisionSettings, main
 
     model = CameraModel.virtual(1280, 1024, Field(0.0, 1.0, 0.0, 0.8))
     cal = tmp_path / "closeup.json"

@@ -11,15 +11,15 @@ import cv2
 import numpy as np
 import pytest
 
+from soccer.vision.calib import Pattern, calibrate_field, calibrate_intrinsics
+from soccer.vision.geometry import CalibrationError, CameraModel
 from tests.conftest import REPO, SHARED
-from vision.calib import Pattern, calibrate_field, calibrate_intrinsics
-from vision.geometry import CalibrationError, CameraModel
 
 ACIRCLES = SHARED / "data" / "calibration" / "acircles-4x11"
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "host.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "soccer.tools.cli", *args], capture_output=True,
                           text=True, cwd=REPO, timeout=120)
 
 

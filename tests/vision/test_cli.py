@@ -8,13 +8,13 @@ import sys
 
 import numpy as np
 
+from soccer.vision import marker
+from soccer.vision.lut import ColorLut
 from tests.conftest import REPO
-from vision import marker
-from vision.lut import ColorLut
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "host.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "soccer.tools.cli", *args], capture_output=True,
                           text=True, cwd=REPO, timeout=120)
 
 

@@ -9,13 +9,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from simbot.camera import Renderer, RenderParams
-from vision import marker
-from vision.bench import accuracy, make_scene
-from vision.detect import ColorDetector, fit_template
-from vision.geometry import CameraModel
-from vision.lut import marker_lut
-from vision.naive import NaiveDetector
+from soccer.simbot.camera import Renderer, RenderParams
+from soccer.tools.bench.naive_vision import NaiveDetector
+from soccer.tools.bench.vision import accuracy, make_scene
+from soccer.vision import marker
+from soccer.vision.detect import ColorDetector, fit_template
+from soccer.vision.geometry import CameraModel
+from soccer.vision.lut import marker_lut
 
 MODEL = CameraModel.virtual(1280, 1024)
 LUT = marker_lut()
@@ -104,7 +104,7 @@ def test_naive_pipeline_finds_the_same_robots() -> None:
 
 def test_overlapping_regions_do_not_duplicate_blobs() -> None:
     """Two robots close together: their padded regions overlap (seen in 2 of 1000 frames)."""
-    from vision.detect import merge_boxes
+    from soccer.vision.detect import merge_boxes
 
     assert merge_boxes([(0, 0, 10, 10), (5, 5, 20, 20), (30, 30, 40, 40)]) == [
         (0, 0, 20, 20), (30, 30, 40, 40)]

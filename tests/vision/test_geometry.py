@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vision.geometry import CalibrationError, CameraModel
+from soccer.vision.geometry import CalibrationError, CameraModel
 
 DISTORTED = CameraModel(
     1280, 1024,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from vision.live import run_live
+from soccer.tools.bench.vision_live import run_live
 
 
 @pytest.mark.slow

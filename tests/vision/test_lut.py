@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vision import marker
-from vision.lut import ColorLut, LutError, build_lut, marker_lut
+from soccer.vision import marker
+from soccer.vision.lut import ColorLut, LutError, build_lut, marker_lut
 
 
 def test_marker_colours_classify_under_the_lighting_range() -> None:

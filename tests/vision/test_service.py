@@ -12,16 +12,16 @@ import cv2
 import numpy as np
 import pytest
 
-from host import bus
-from host.bus import keys
-from host.config import ConfigError
-from host.messages import Ball, Pose
-from simbot.camera import Renderer, RenderParams
+from soccer.fabric import bus
+from soccer.fabric.bus import keys
+from soccer.fabric.config import ConfigError
+from soccer.kernel.messages import Ball, Pose
+from soccer.simbot.camera import Renderer, RenderParams
+from soccer.tools.bench.vision import make_scene
+from soccer.vision.geometry import CameraModel
+from soccer.vision.service import VisionSettings, main
+from soccer.vision.sources import frame_sample
 from tests.conftest import wait_until
-from vision.bench import make_scene
-from vision.geometry import CameraModel
-from vision.service import VisionSettings, main
-from vision.sources import frame_sample
 
 W, H = 1280, 1024
 

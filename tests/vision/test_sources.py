@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vision.sources import (
+from soccer.vision.sources import (
     CaptureSource,
     DirSource,
     SourceError,

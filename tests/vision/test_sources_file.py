@@ -5,7 +5,7 @@ import time
 import cv2
 import numpy as np
 
-from vision.sources import CaptureSource
+from soccer.vision.sources import CaptureSource
 
 
 def _video(path, n=5):

@@ -15,7 +15,7 @@ AUTH = {"Authorization": f"Bearer {TOKEN}"}
 @dataclass
 class WebEnv:
     client: object  # fastapi.testclient.TestClient
-    backend: object  # web.service.ZenohBackend
+    backend: object  # soccer.web.service.ZenohBackend
     peer: object  # a second zenoh session: plays the other services
     endpoint: str
     db: Path
@@ -25,8 +25,8 @@ def _make(sessions: tuple[str, object, object], db: Path, token: str | None,
           robots: int = 22) -> Iterator[WebEnv]:
     from fastapi.testclient import TestClient
 
-    from web.app import AppConfig, create_app
-    from web.service import WebSettings, ZenohBackend
+    from soccer.web.app import AppConfig, create_app
+    from soccer.web.service import WebSettings, ZenohBackend
 
     endpoint, web_session, peer = sessions
     settings = WebSettings(connect=[endpoint], db=db, robots=robots, history_s=30.0)
@@ -40,7 +40,7 @@ def _make(sessions: tuple[str, object, object], db: Path, token: str | None,
 @pytest.fixture(scope="module")
 def web_router() -> Iterator[str]:
     """One real Zenoh router per test module (each test still gets fresh sessions/state)."""
-    from host import router
+    from soccer.fabric import router
 
     r = router.BackgroundRouter()
     yield r.endpoint
@@ -50,7 +50,7 @@ def web_router() -> Iterator[str]:
 @pytest.fixture(scope="module")
 def web_sessions(web_router: str) -> Iterator[tuple[str, object, object]]:
     """(endpoint, the web's session, a peer session playing the other services)."""
-    from host import bus
+    from soccer.fabric import bus
 
     web_session, peer = bus.open_session([web_router]), bus.open_session([web_router])
     yield web_router, web_session, peer

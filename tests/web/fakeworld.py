@@ -13,10 +13,9 @@ import time
 
 import zenoh
 
-from host import bus
-from host.bus import keys
-from host.goals import fetch_goals
-from host.messages import Ball, Command, Estop, Goal, Pose2D, PoseError, Telemetry
+from soccer.fabric import bus
+from soccer.fabric.bus import fetch_goals, keys
+from soccer.kernel.messages import Ball, Command, Estop, Goal, Pose2D, PoseError, Telemetry
 
 
 class FakeWorld:

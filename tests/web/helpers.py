@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import time
 
-from host import bus
-from host.bus import keys
-from host.messages import Command, Feedback, Pose2D, PoseError, Telemetry
+from soccer.fabric import bus
+from soccer.fabric.bus import keys
+from soccer.kernel.messages import Command, Feedback, Pose2D, PoseError, Telemetry
 
 
 def telemetry(rid: int, t: float | None = None, x: float = 0.5, **kw: object) -> Telemetry:

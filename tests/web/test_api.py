@@ -9,11 +9,10 @@ import time
 import pytest
 import zenoh
 
-from host import bus
-from host.bus import keys
-from host.field import FIELD, ROBOT_RADIUS_M
-from host.goals import fetch_goals
-from host.messages import Estop, Goal
+from soccer.fabric import bus
+from soccer.fabric.bus import fetch_goals, keys
+from soccer.kernel.field import FIELD, ROBOT_RADIUS_M
+from soccer.kernel.messages import Estop, Goal
 from tests.conftest import wait_until
 from tests.web.conftest import AUTH
 from tests.web.helpers import feedback, publish_telemetry

@@ -7,7 +7,7 @@ import math
 
 
 def test_bench_web_smoke(tmp_path):
-    from web.bench import run
+    from soccer.tools.bench.web import run
 
     out = tmp_path / "bench.json"
     r = run(json_path=out, clients=2, robots=3, rate_hz=30.0, seconds=1.0, puts=10,

@@ -30,9 +30,9 @@ from pathlib import Path
 import httpx
 import pytest
 
-from host import bus
-from host.bus import keys
-from host.messages import Estop, Goal
+from soccer.fabric import bus
+from soccer.fabric.bus import keys
+from soccer.kernel.messages import Estop, Goal
 from tests.conftest import REPO, free_port, wait_until
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -55,8 +55,9 @@ def _mode() -> str:
         return "url"
     import importlib.util
 
-    full = all(importlib.util.find_spec(m) for m in ("host.up", "simbot.service", "radio.service",
-                                                      "vision.service", "host.service"))
+    mods = ("soccer.tools.up", "soccer.simbot.service", "soccer.radio.service",
+            "soccer.vision.service", "soccer.control.service")
+    full = all(importlib.util.find_spec(m) for m in mods)
     return "up" if full else "fake"
 
 

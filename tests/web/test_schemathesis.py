@@ -26,13 +26,13 @@ class _SchemaOnly:
     """Enough of a backend to build the app's OpenAPI document at import time."""
 
     def __init__(self) -> None:
-        from web.state import WebState
+        from soccer.web.state import WebState
 
         self.state = WebState()
 
 
 def _openapi() -> dict:
-    from web.app import AppConfig, create_app
+    from soccer.web.app import AppConfig, create_app
 
     return create_app(_SchemaOnly(), AppConfig(api_token=TOKEN)).openapi()  # type: ignore[arg-type]
 
@@ -45,9 +45,9 @@ schema = schemathesis.openapi.from_dict(_openapi())
 
 @pytest.fixture(scope="module")
 def live_app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
-    from host import bus, router
-    from web.app import AppConfig, create_app
-    from web.service import WebSettings, ZenohBackend
+    from soccer.fabric import bus, router
+    from soccer.web.app import AppConfig, create_app
+    from soccer.web.service import WebSettings, ZenohBackend
 
     rt = router.BackgroundRouter()
     endpoint = rt.endpoint

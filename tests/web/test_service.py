@@ -6,10 +6,9 @@ import time
 
 import httpx
 
-from host import bus
-from host.bus import keys
-from host.goals import fetch_goals
-from host.messages import Estop
+from soccer.fabric import bus
+from soccer.fabric.bus import fetch_goals, keys
+from soccer.kernel.messages import Estop
 from tests.conftest import free_port, wait_until
 
 

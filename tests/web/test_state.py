@@ -8,8 +8,15 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
+from soccer.web.state import (
+    HISTORY_COLUMNS,
+    History,
+    WebState,
+    is_loopback,
+    telemetry_row,
+    wrap_angle,
+)
 from tests.web.helpers import telemetry
-from web.state import HISTORY_COLUMNS, History, WebState, is_loopback, telemetry_row, wrap_angle
 
 
 @given(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False))
@@ -69,7 +76,7 @@ def test_loopback_hosts():
 
 
 def test_web_settings_accept_controls_id_spec_for_robots(monkeypatch):
-    from web.service import WebSettings
+    from soccer.web.service import WebSettings
 
     monkeypatch.setenv("SOCCER_ROBOTS", "0-10")
     assert WebSettings().robots == 11

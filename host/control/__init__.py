@@ -1,1 +1,0 @@
-"""host.control package."""

@@ -1,1 +1,0 @@
-"""radio package."""

@@ -1,0 +1,1 @@
+"""soccer: see docs/architecture.md."""

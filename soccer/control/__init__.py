@@ -1,0 +1,1 @@
+"""soccer.control: see docs/architecture.md."""

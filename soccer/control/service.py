@@ -1,0 +1,390 @@
+"""The control service: poses/goals/e-stop in, `cmd` + `telemetry` out, every period.
+
+Thin shell around the pure `soccer.control.loop.ControlLoop`: this module owns the Zenoh
+session, the clock and the schedule. Per robot it subscribes to
+`soccer/robot/{id}/pose` (latest value only) and `soccer/robot/{id}/goal` (a DELETE on
+the key clears the goal), plus `soccer/estop`; at start it asks for the current goals
+(`soccer.fabric.bus.fetch_goals`) and the e-stop state (a `get` on `soccer/estop`). It claims
+each robot with a liveliness token (`keys.claim(id)`) and refuses to start when a live
+instance already holds one.
+Ticks follow a drift-free grid (`soccer.control.schedule`), phase-aligned to the pose
+arrivals by default. An e-stop wakes the loop at once and zeroes every robot.
+"""
+
+from __future__ import annotations
+
+import collections
+import functools
+import gc
+import logging
+import math
+import os
+import socket
+import threading
+import time
+from typing import Any, Literal
+
+import numpy as np
+import zenoh
+
+from soccer.control.controllers import ControlParams
+from soccer.control.inbox import EstopFlag, GoalInbox, PoseBoard
+from soccer.control.loop import ControlLoop, LoopParams, TickResult
+from soccer.control.schedule import PhaseAligner, Schedule
+from soccer.control.supervisor import STATE_NAMES, SupervisorParams
+from soccer.fabric import bus
+from soccer.fabric.bus import fetch_goals, keys
+from soccer.fabric.config import ServiceSettings, stop_event
+from soccer.kernel.messages import (
+    Command,
+    Estop,
+    Pose2D,
+    PoseError,
+    Telemetry,
+    cmd_json,
+    encode,
+)
+
+log = logging.getLogger(__name__)
+
+
+class ControlSettings(ServiceSettings):
+    """`soccer-host control` settings (env `SOCCER_...`, TOML table `[control]`)."""
+
+    robots: str = "0-10"
+    period_ms: float = 1000.0 / 60.0
+    stale_ms: float = 250.0
+    delay_ms: float = 150.0
+    """Expected sensor delay; a pose older than delay_ms + stale_ms is stale."""
+    controller: str = "pfc-delay"
+    actuation_delay_ms: float = 0.0
+    """Command issue -> the robot's wheels get it (radio hop, firmware step); the
+    delay-aware predictors model it. Measure it on your link (docs/control.md)."""
+    goal_tol_m: float = 0.03
+    goal_tol_deg: float = 10.0
+    align: bool = True
+    """Phase-align ticks to pose arrivals (period unchanged)."""
+    trigger: Literal["grid", "frame"] = "frame"
+    """`frame` (default): tick as soon as every robot seen in the last 0.25 s has a pose of
+    the newest frame (same `t_capture`; one camera), at most one tick per grid slot and at
+    least half a period apart; the (aligned) grid time is the deadline, so without complete
+    frames (several cameras, lost poses) it runs as `grid`. `grid`: ticks on the (aligned)
+    grid only."""
+    align_margin_ms: float = 0.5
+    goal_fetch_s: float = 1.0
+    claim_check_s: float = 0.5
+    telemetry: bool = True
+    cmd_express: bool = False
+    """Send each cmd at once instead of letting zenoh batch them (see docs/topics.md)."""
+    instance: str = ""
+    """Instance name; empty -> `<host>-<pid>`."""
+
+    def robot_ids(self) -> list[int]:
+        return bus.parse_ids(self.robots)
+
+    def loop_params(self) -> LoopParams:
+        if not 0.0 <= self.actuation_delay_ms < self.period_ms:
+            raise ValueError(
+                f"actuation_delay_ms must be in [0, period_ms), got {self.actuation_delay_ms}"
+            )
+        return LoopParams(
+            period_s=self.period_ms / 1000.0,
+            supervisor=SupervisorParams(
+                expected_delay_s=self.delay_ms / 1000.0,
+                stale_age_s=self.stale_ms / 1000.0,
+                goal_tol_m=self.goal_tol_m,
+                goal_tol_rad=float(np.radians(self.goal_tol_deg)),
+            ),
+            default_controller=self.controller,
+            control=ControlParams(
+                period_s=self.period_ms / 1000.0,
+                actuation_delay_s=self.actuation_delay_ms / 1000.0,
+            ),
+        )
+
+    def instance_name(self) -> str:
+        return self.instance or f"{socket.gethostname()}-{os.getpid()}"
+
+
+class ClaimError(RuntimeError):
+    """Another live control instance already drives one of our robots."""
+
+
+def _p2(row: list[float]) -> Pose2D | None:
+    x, y, th = row
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+        return None
+    return Pose2D(x=x, y=y, theta=th)
+
+
+def _f(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def check_claims(session: zenoh.Session, robot_ids: list[int], timeout_s: float) -> None:
+    """Raise ClaimError if a live control instance already claims one of `robot_ids`."""
+    taken: set[int] = set()
+    for key in bus.alive_snapshot(session, "soccer/alive/control-robot/*", settle_s=timeout_s):
+        try:
+            taken.add(int(key.rsplit("/", 1)[1]))
+        except ValueError:
+            continue
+    clash = sorted(taken & set(robot_ids))
+    if clash:
+        raise ClaimError(
+            f"robots {clash} are already claimed by a live control instance "
+            f"(liveliness keys soccer/alive/control-robot/<id>); pick a disjoint --robots set"
+        )
+
+
+class ControlService:
+    """Everything `main` runs, reachable for the bench and tests."""
+
+    def __init__(self, session: zenoh.Session, settings: ControlSettings) -> None:
+        self.session = session
+        self.settings = settings
+        self.instance = settings.instance_name()
+        self.robot_ids = settings.robot_ids()
+        self.loop = ControlLoop(self.robot_ids, settings.loop_params())
+        self.period = settings.period_ms / 1000.0
+        self.wake = threading.Event()
+        self.board = PoseBoard(self.robot_ids)
+        self.goals = GoalInbox()
+        self.estop = EstopFlag(self.wake)
+        self.seq = np.zeros(len(self.robot_ids), dtype=np.int64)
+        self.aligner = (
+            PhaseAligner(self.period, margin_s=settings.align_margin_ms / 1000.0)
+            if settings.align
+            else None
+        )
+        self.frame_ready = False
+        self.frame_ticks = 0
+        self._last_tick = -np.inf
+        if settings.trigger == "frame":
+            self.board.on_frame = self._on_frame
+        self.ticks = 0
+        self.estop_ticks = 0
+        self.max_tick_s = 0.0
+        self.cmd_done_s: collections.deque[float] = collections.deque(maxlen=10000)
+        self.step_done_s: collections.deque[float] = collections.deque(maxlen=10000)
+        self._decls: list[Any] = []
+        self._last_arrival = np.full(len(self.robot_ids), -np.inf)
+        self._due = -np.inf  # monotonic grid time of the slot being ticked
+
+    # -- set-up ---------------------------------------------------------------------------
+    def declare(self) -> None:
+        s, st = self.session, self.settings
+        check_claims(s, self.robot_ids, st.claim_check_s)
+        for rid in self.robot_ids:
+            self._decls.append(s.liveliness().declare_token(keys.claim(rid)))
+            self._decls.append(
+                s.liveliness().declare_token(keys.claim_holder(rid, self.instance))
+            )
+        self._resolve_simultaneous_claims()
+        for slot, rid in enumerate(self.robot_ids):
+            self._decls.append(
+                s.declare_subscriber(
+                    keys.pose(rid), functools.partial(self.board.on_sample, slot, rid)
+                )
+            )
+            self._decls.append(
+                s.declare_subscriber(keys.goal(rid), functools.partial(self.goals.on_sample, rid))
+            )
+        self._decls.append(s.declare_subscriber(keys.ESTOP, self.estop.on_sample))
+        self.goals.offer_fetched(fetch_goals(s, self.robot_ids, timeout_s=st.goal_fetch_s))
+        # the e-stop state too (the web service answers `get` on soccer/estop)
+        self.estop.offer_fetched(
+            [m for _, m in bus.query(s, keys.ESTOP, Estop, timeout_s=st.goal_fetch_s)]
+        )
+        self.cmd_pubs = [
+            s.declare_publisher(
+                keys.cmd(r), encoding=bus.JSON, priority=zenoh.Priority.REAL_TIME,
+                express=st.cmd_express,
+            )
+            for r in self.robot_ids
+        ]
+        self.tel_pubs = [
+            s.declare_publisher(keys.telemetry(r), encoding=bus.JSON, priority=zenoh.Priority.DATA)
+            for r in self.robot_ids
+        ]
+        self._decls.extend(self.cmd_pubs + self.tel_pubs)
+        self._decls.append(s.liveliness().declare_token(keys.alive("control", self.instance)))
+
+    def _resolve_simultaneous_claims(self) -> None:
+        """Two instances that passed `check_claims` at the same moment both hold tokens now;
+        the holder tokens name them, and the one with the greater name backs off."""
+        rivals: set[tuple[int, str]] = set()
+        for key in bus.alive_snapshot(
+            self.session, "soccer/alive/control-robot/*/*", settle_s=self.settings.claim_check_s
+        ):
+            parts = key.split("/")
+            try:
+                rid, inst = int(parts[3]), parts[4]
+            except (IndexError, ValueError):
+                continue
+            if rid in self.robot_ids and inst != self.instance:
+                rivals.add((rid, inst))
+        losing = sorted(r for r in rivals if r[1] < self.instance)
+        if losing:
+            self.undeclare()
+            raise ClaimError(
+                f"robots {sorted({r for r, _ in losing})} are already claimed by a live control "
+                f"instance ({', '.join(sorted({i for _, i in losing}))}, started at the same "
+                f"time); pick a disjoint --robots set"
+            )
+
+    def _on_frame(self) -> None:
+        self.frame_ready = True
+        self.wake.set()
+
+    def undeclare(self) -> None:
+        bus.close_quietly(reversed(self._decls))
+        self._decls.clear()
+
+    # -- one tick -------------------------------------------------------------------------
+    def apply_goals(self) -> None:
+        for rid, goal in self.goals.drain().items():
+            if goal is None:
+                self.loop.clear_goal(rid)
+                log.info("robot %d: goal cleared", rid)
+                continue
+            self.loop.set_goal(
+                rid, (goal.x, goal.y, goal.theta), goal.max_speed, goal.controller
+            )
+            log.info("robot %d: goal %s", rid, goal.model_dump(exclude_none=True))
+
+    def tick(self, now_mono: float) -> TickResult:
+        t = time.time()
+        self.apply_goals()
+        pose, t_capture, arrival, t_snap = self.board.snapshot()
+        res = self.loop.tick(t, pose, t_capture, self.estop.active)
+        self.step_done_s.append(time.time() - t)
+        zero = res.decision.zero.tolist()
+        wl, wr = res.omega_left.tolist(), res.omega_right.tolist()
+        v, w, tcs, seq = res.v.tolist(), res.omega.tolist(), t_capture.tolist(), self.seq.tolist()
+        for i, rid in enumerate(self.robot_ids):
+            self.cmd_pubs[i].put(
+                cmd_json(rid, seq[i], wl[i], wr[i], v[i], w[i], t, tcs[i], zero[i])
+            )
+        self.seq += 1
+        self.cmd_done_s.append(time.time() - t)
+        if self.aligner is not None:
+            # wait measured against the slot's grid time: a frame-triggered tick comes
+            # before it, and the grid (the deadline) must still follow the camera
+            ref = max(t_snap, self._due)
+            new = arrival > self._last_arrival
+            wait = float(np.min(ref - arrival[new])) if new.any() else None
+            shift = self.aligner.observe(wait)
+            if shift:
+                self.schedule.shift(shift)
+        self._last_arrival = arrival
+        if self.settings.telemetry:
+            self.publish_telemetry(res)
+        self.ticks += 1
+        return res
+
+    def publish_telemetry(self, res: TickResult) -> None:
+        d = res.decision
+        states = d.state.tolist()
+        meas, pred, comp = res.measured.tolist(), res.predicted.tolist(), res.compensated.tolist()
+        ref, goal, err = res.reference.tolist(), res.goal.tolist(), res.error.tolist()
+        delay, terr = res.delay.tolist(), res.tracking_error.tolist()
+        v, w = res.v.tolist(), res.omega.tolist()
+        wl, wr = res.omega_left.tolist(), res.omega_right.tolist()
+        for i, rid in enumerate(self.robot_ids):
+            e = err[i]
+            self.tel_pubs[i].put(
+                encode(
+                    Telemetry(
+                        robot_id=rid,
+                        t=res.t,
+                        state=STATE_NAMES[states[i]],  # type: ignore[arg-type]
+                        controller=res.controller[i],  # type: ignore[arg-type]
+                        measured=_p2(meas[i]),
+                        predicted=_p2(pred[i]),
+                        compensated=_p2(comp[i]),
+                        reference=_p2(ref[i]),
+                        goal=_p2(goal[i]),
+                        error=PoseError(x=e[0], y=e[1], theta=e[2], d=e[3])
+                        if all(map(math.isfinite, e))
+                        else None,
+                        delay=_f(delay[i]),
+                        tracking_error=_f(terr[i]),
+                        command=Command(v=v[i], omega=w[i], omega_left=wl[i], omega_right=wr[i]),
+                        instance=self.instance,
+                    )
+                )
+            )
+
+    # -- the loop -------------------------------------------------------------------------
+    def run(self, stop: threading.Event, duration_s: float | None = None) -> None:
+        start = time.monotonic()
+        end = start + duration_s if duration_s is not None else float("inf")
+        self.schedule = Schedule(origin=start, period=self.period)
+        handled_estop = False
+        while not stop.is_set():
+            now = time.monotonic()
+            if now >= end:
+                break
+            due = self.schedule.next_time
+            if now < due:
+                self.wake.wait(min(due - now, end - now))
+                self.wake.clear()
+                if self.estop.active and not handled_estop:
+                    # e-stop: zero everyone now, do not wait for the grid
+                    handled_estop = True
+                    self.estop_ticks += 1
+                    self.tick(time.monotonic())
+                    continue
+                now = time.monotonic()
+                if not (self.frame_ready and now - self._last_tick >= self.period / 2):
+                    continue
+                self.frame_ticks += 1  # frame trigger: this slot's tick, early
+            self.frame_ready = False
+            handled_estop = self.estop.active
+            self._last_tick = now
+            self._due = due
+            self.tick(now)
+            self.max_tick_s = max(self.max_tick_s, time.monotonic() - now)
+            self.schedule.advance(time.monotonic())
+
+
+def main(
+    settings: ControlSettings,
+    *,
+    stop: threading.Event | None = None,
+    ready: threading.Event | None = None,
+    duration_s: float | None = None,
+) -> None:
+    """Run the control service until `stop`, SIGINT/SIGTERM or `duration_s`.
+
+    Raises ClaimError (before declaring anything) if one of the robots is already claimed.
+    """
+    stop = stop_event(stop)
+    with zenoh.open(bus.make_config(settings.connect)) as session:
+        svc = ControlService(session, settings)
+        svc.loop.warm_up(time.time())
+        svc.declare()
+        gc.freeze()  # start-up objects out of the collector's way: shorter GC pauses in ticks
+        log.info(
+            "control %s ready: robots %s, period %.2f ms", svc.instance, svc.robot_ids,
+            settings.period_ms,
+        )
+        print(f"control {svc.instance} ready robots={svc.robot_ids}", flush=True)
+        if ready is not None:
+            ready.set()
+        try:
+            svc.run(stop, duration_s)
+        finally:
+            svc.undeclare()
+            cd, sd = (np.asarray(x) * 1e3 for x in (svc.cmd_done_s, svc.step_done_s))
+            log.info(
+                "control %s stopped: %d ticks (%d frame-triggered), %d skipped, max tick %.2f ms, "
+                "tick -> step done "
+                "p50 %.2f p99 %.2f ms, -> last cmd put p50 %.2f p99 %.2f ms, poses %d (%d bad)",
+                svc.instance, svc.ticks, svc.frame_ticks, svc.schedule.skipped,
+                svc.max_tick_s * 1e3,
+                *(np.percentile(sd, [50, 99]) if sd.size else (np.nan, np.nan)),
+                *(np.percentile(cd, [50, 99]) if cd.size else (np.nan, np.nan)),
+                svc.board.received, svc.board.rejected,
+            )

@@ -1,0 +1,1 @@
+"""soccer.fabric: see docs/architecture.md."""

@@ -1,0 +1,96 @@
+"""Settings plumbing: one pydantic-settings class per service, env prefix `SOCCER_`.
+
+Precedence (highest first): CLI options, environment (`SOCCER_...`), a TOML file
+(`--config FILE`, the table named after the service or the top level), defaults.
+Invalid values fail fast with a message naming the field.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+import tomllib
+from pathlib import Path
+from typing import Any, TypeVar
+
+from pydantic import ValidationError
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from soccer.fabric.bus import DEFAULT_ENDPOINT
+
+S = TypeVar("S", bound="ServiceSettings")
+
+
+class ConfigError(SystemExit):
+    """Raised (exit code 2) for a bad setting, with a readable message."""
+
+    def __init__(self, message: str) -> None:
+        print(f"configuration error: {message}", file=sys.stderr)
+        super().__init__(2)
+        self.message = message
+
+
+class ServiceSettings(BaseSettings):
+    """Fields every service has."""
+
+    model_config = SettingsConfigDict(
+        env_prefix="SOCCER_", extra="forbid", env_nested_delimiter="__"
+    )
+
+    connect: list[str] = [DEFAULT_ENDPOINT]
+    instance: str = "0"
+    log_level: str = "INFO"
+
+
+def load_settings(
+    cls: type[S], config_file: Path | None = None, section: str | None = None, **overrides: Any
+) -> S:
+    """Build settings: CLI overrides > env (`SOCCER_...`) > TOML file > defaults.
+
+    `None` overrides (options not given) are ignored. The file's top-level keys apply, and
+    those of the `[section]` table on top of them.
+    """
+    data: dict[str, Any] = {}
+    if config_file is not None:
+        try:
+            raw = tomllib.loads(Path(config_file).read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise ConfigError(f"cannot read config file {config_file}: {exc}") from None
+        data.update({k: v for k, v in raw.items() if not isinstance(v, dict)})
+        if section and isinstance(raw.get(section), dict):
+            data.update(raw[section])
+    given = {k: v for k, v in overrides.items() if v is not None and v != [] and v != ()}
+    # pydantic-settings ranks init kwargs above the environment, so a file value is passed
+    # only where the environment does not set that field
+    from_env = _env_keys(cls)
+    merged = {k: v for k, v in data.items() if k not in from_env} | given
+    try:
+        return cls(**merged)
+    except ValidationError as exc:
+        errs = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()
+        )
+        raise ConfigError(f"{cls.__name__}: {errs}") from None
+
+
+def _env_keys(cls: type[ServiceSettings]) -> set[str]:
+    """Fields of `cls` that the environment sets."""
+    prefix = str(cls.model_config.get("env_prefix", "SOCCER_")).upper()
+    present = {k.upper() for k in os.environ}
+    return {name for name in cls.model_fields if f"{prefix}{name.upper()}" in present}
+
+
+def stop_event(
+    stop: threading.Event | None = None,
+    signals: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM),
+) -> threading.Event:
+    """The event a service's `main` runs until: `stop`, or a new one. In the main thread,
+    `signals` set it (a clean exit on Ctrl-C / SIGTERM); elsewhere (tests, benches running
+    a service in a thread) the caller's event is the only way to stop."""
+    stop = stop or threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for sig in signals:
+            signal.signal(sig, lambda *_: stop.set())
+    return stop

@@ -1,0 +1,1 @@
+"""soccer.kernel: see docs/architecture.md."""

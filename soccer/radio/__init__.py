@@ -1,0 +1,1 @@
+"""soccer.radio: see docs/architecture.md."""

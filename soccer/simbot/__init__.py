@@ -1,0 +1,1 @@
+"""soccer.simbot: see docs/architecture.md."""

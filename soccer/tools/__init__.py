@@ -1,0 +1,1 @@
+"""soccer.tools: see docs/architecture.md."""

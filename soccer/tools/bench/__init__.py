@@ -1,0 +1,1 @@
+"""soccer.tools.bench: see docs/architecture.md."""

@@ -1,0 +1,114 @@
+"""Timing of the control step (for `soccer-host bench control`). Reads a clock: not pure."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
+from soccer.control.fuzzy import paper_fuzzy
+
+
+def _time_controller(name: str, n: int, repeat: int, delay_s: float) -> tuple[float, float]:
+    p = ControlParams()
+    rng = np.random.default_rng(0)
+    c = make_controller(name, n, p)
+    pose = np.column_stack([rng.uniform(0, 2, n), rng.uniform(0, 2, n), rng.uniform(-3, 3, n)])
+    ref = pose + rng.normal(0, 0.05, (n, 3))
+    vel = np.column_stack([rng.uniform(0, 1, n), rng.uniform(-1, 1, n)])
+    goal = np.tile([2.0, 2.0, 1.57], (n, 1))
+    T = p.period_s
+    warm = int(delay_s / T) + 5  # fill the command history so the rollout has full work
+    for k in range(warm):
+        c.step(k * T, pose, np.full(n, k * T - delay_s), ref, vel, goal)
+    best = best_cpu = np.inf
+    k = warm
+    block = max(1, repeat // 5)
+    for _ in range(5):  # best of 5 blocks: robust to other load on a shared machine
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(block):
+            c.step(k * T, pose, np.full(n, k * T - delay_s), ref, vel, goal)
+            k += 1
+        best = min(best, (time.perf_counter() - t0) / block)
+        best_cpu = min(best_cpu, (time.process_time() - c0) / block)
+    return best * 1e6, best_cpu * 1e6
+
+
+def _time_skfuzzy() -> float | None:
+    try:
+        import warnings
+
+        import skfuzzy as fuzz
+        from skfuzzy import control as ctrl
+    except ImportError:
+        return None
+    from soccer.control.fuzzy import SET_NAMES, TABLE_I
+
+    def var(obj: Any, U: float) -> Any:
+        w = U / 3
+        for k, s in enumerate(SET_NAMES):
+            c = (k - 3) * w
+            obj[s] = fuzz.trimf(obj.universe, [c - w, c, c + w])
+        return obj
+
+    et = var(ctrl.Antecedent(np.linspace(-np.pi, np.pi, 601), "e_theta"), np.pi)
+    ed = var(ctrl.Antecedent(np.linspace(-0.2, 0.2, 601), "e_d"), 0.2)
+    v = var(ctrl.Consequent(np.linspace(-2, 2, 1201), "v", defuzzify_method="mom"), 2.0)
+    w = var(ctrl.Consequent(np.linspace(-2 * np.pi, 2 * np.pi, 1201), "omega",
+                            defuzzify_method="mom"), 2 * np.pi)
+    rules = [ctrl.Rule(et[a] if b is None else et[a] & ed[b], (w[co], v[cv]))
+             for a, b, co, cv in TABLE_I]
+    sim = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules), cache=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim.input["e_theta"], sim.input["e_d"] = 0.3, 0.05
+        sim.compute()  # first call builds caches
+        best = np.inf
+        for i in range(5):
+            t0 = time.perf_counter()
+            sim.input["e_theta"], sim.input["e_d"] = 0.3 + 0.01 * i, 0.05
+            sim.compute()
+            best = min(best, time.perf_counter() - t0)
+    return float(best * 1e6)
+
+
+def bench_controllers(counts: list[int], repeat: int = 200, delay_s: float = 0.8) -> dict[str, Any]:
+    """us per step for every controller and robot count, the numpy fuzzy engine alone, and one
+    scikit-fuzzy evaluation (one robot) for reference."""
+    out: dict[str, Any] = {
+        "delay_s": delay_s, "repeat": repeat, "step_us": {}, "step_cpu_us": {},
+        "fuzzy_infer_us": {},
+    }
+    f = paper_fuzzy("centroid")
+    for n in counts:
+        times = {nm: _time_controller(nm, n, repeat, delay_s) for nm in CONTROLLER_NAMES}
+        out["step_us"][str(n)] = {nm: w for nm, (w, _) in times.items()}
+        out["step_cpu_us"][str(n)] = {nm: c for nm, (_, c) in times.items()}
+        x, y = np.random.default_rng(1).uniform(-1, 1, (2, n))
+        best = np.inf
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for _ in range(max(1, repeat // 5)):
+                f.infer(x, 0.2 * y)
+            best = min(best, (time.perf_counter() - t0) / max(1, repeat // 5))
+        out["fuzzy_infer_us"][str(n)] = best * 1e6
+    out["skfuzzy_one_eval_us"] = _time_skfuzzy()
+    return out
+
+
+def format_bench(res: dict[str, Any]) -> str:
+    names = CONTROLLER_NAMES
+    lines = [f"control step, us per tick, wall (process CPU) (measurement age "
+             f"{res['delay_s'] * 1000:.0f} ms, best of 5 blocks of {max(1, res['repeat'] // 5)} "
+             "steps)",
+             f"{'robots':>7} " + " ".join(f"{n:>15}" for n in names) + f" {'fuzzy only':>11}"]
+    for n, row in res["step_us"].items():
+        cpu = res["step_cpu_us"][n]
+        cells = " ".join(f"{f'{row[nm]:.0f} ({cpu[nm]:.0f})':>15}" for nm in names)
+        lines.append(f"{n:>7} {cells} {res['fuzzy_infer_us'][n]:>11.1f}")
+    sk = res["skfuzzy_one_eval_us"]
+    lines.append("scikit-fuzzy, one evaluation (1 robot): "
+                 + ("not installed" if sk is None else f"{sk:.0f} us"))
+    return "\n".join(lines)

@@ -1,0 +1,131 @@
+"""CLI: `soccer-host experiment` (the paper's scenario, offline) and `bench control`."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import typer
+
+
+def _floats(text: str, n: int | None, what: str) -> list[float]:
+    try:
+        vals = [float(x) for x in text.replace(" ", "").split(",") if x != ""]
+    except ValueError as exc:
+        raise typer.BadParameter(f"{what}: expected comma-separated numbers, got {text!r}") from exc
+    if n is not None and len(vals) != n:
+        raise typer.BadParameter(f"{what}: expected {n} numbers, got {text!r}")
+    if not all(math.isfinite(v) for v in vals):
+        raise typer.BadParameter(f"{what}: numbers must be finite")
+    return vals
+
+
+def register(app: typer.Typer, bench: typer.Typer) -> None:
+    @app.command()
+    def experiment(
+        controllers: str = typer.Option("pid,fuzzy,pfc,pfc-delay,kanayama", help="comma list"),
+        delays_ms: str = typer.Option("150,800", "--delays-ms", help="sensor delays, comma list"),
+        start: str = typer.Option("0,0,0", help="x,y,deg"),
+        goal: str = typer.Option("2,2,90", help="x,y,deg"),
+        seed: int = typer.Option(0, help="first seed"),
+        seeds: int = typer.Option(10, help="number of seeds per controller and delay"),
+        noise_mm: float = typer.Option(2.0, "--noise-mm", help="pose noise std (mm)"),
+        noise_deg: float = typer.Option(math.degrees(0.01), "--noise-deg", help="heading std"),
+        slip: float = typer.Option(0.03, help="wheel slip noise std (per 1 ms)"),
+        cmd_loss: float = typer.Option(0.0, "--cmd-loss", help="probability a command is lost"),
+        actuation_delay_ms: float = typer.Option(
+            0.0, "--actuation-delay-ms", help="command issue -> wheels (radio hop), < period"
+        ),
+        actuation_known: bool = typer.Option(
+            True, "--actuation-known/--actuation-unknown",
+            help="controllers are configured with the actuation delay (or not)",
+        ),
+        control_period_ms: float = typer.Option(1000 / 60, "--control-period-ms"),
+        camera_fps: float = typer.Option(60.0, "--camera-fps"),
+        plant_hz: float = typer.Option(500.0, "--plant-hz", help="plant integration rate (Hz)"),
+        ref_speed: float = typer.Option(0.8, "--ref-speed", help="reference max speed m/s"),
+        ref_accel: float = typer.Option(1.0, "--ref-accel", help="reference max accel m/s^2"),
+        settle_s: float = typer.Option(3.0, "--settle-s", help="simulated time after t_end"),
+        sweep: bool = typer.Option(False, help="sweep delays 0..1000 ms step 100 instead"),
+        ablation: bool = typer.Option(False, help="print the ablation table of docs/control.md"),
+        json_path: Path | None = typer.Option(None, "--json", help="write results here"),
+        plot: Path | None = typer.Option(None, help="write a Fig. 5 style PNG here"),
+    ) -> None:
+        """Reproduce the paper's experiment offline (start -> goal, two sensor delays)."""
+        import time
+
+        from soccer.control.controllers import CONTROLLER_NAMES
+        from soccer.tools.experiment import (
+            Scenario,
+            format_table,
+            plot_results,
+            run_experiment,
+            summarise,
+        )
+
+        names = tuple(c.strip() for c in controllers.split(",") if c.strip())
+        bad = [c for c in names if c not in CONTROLLER_NAMES]
+        if bad or not names:
+            raise typer.BadParameter(f"unknown controller(s) {bad}; choose from {CONTROLLER_NAMES}")
+        delays = _floats(delays_ms, None, "--delays-ms")
+        if sweep:
+            delays = [float(d) for d in range(0, 1001, 100)]
+        if not delays or min(delays) < 0:
+            raise typer.BadParameter("--delays-ms: need non-negative delays")
+        if seeds < 1 or not 0 <= cmd_loss < 1 or slip < 0 or control_period_ms <= 0:
+            raise typer.BadParameter("need seeds >= 1, 0 <= cmd-loss < 1, slip >= 0, period > 0")
+        if not 0 <= actuation_delay_ms < control_period_ms:
+            raise typer.BadParameter("need 0 <= actuation-delay-ms < control-period-ms")
+        sx, sy, sd = _floats(start, 3, "--start")
+        gx, gy, gd = _floats(goal, 3, "--goal")
+        sc = Scenario(
+            start=(sx, sy, math.radians(sd)), goal=(gx, gy, math.radians(gd)),
+            controllers=names, delays_s=tuple(d / 1000 for d in delays), seed=seed, seeds=seeds,
+            noise_xy_m=noise_mm / 1000, noise_theta_rad=math.radians(noise_deg), slip=slip,
+            cmd_loss=cmd_loss, actuation_delay_s=actuation_delay_ms / 1000,
+            actuation_known=actuation_known,
+            control_period_s=control_period_ms / 1000, camera_fps=camera_fps,
+            plant_hz=plant_hz, ref_max_speed=ref_speed, ref_max_accel=ref_accel,
+            settle_s=settle_s,
+        )
+        t0 = time.perf_counter()
+        if ablation:
+            from soccer.tools.ablation import run_ablation
+
+            typer.echo(run_ablation(sc))
+            typer.echo(f"({time.perf_counter() - t0:.1f} s wall)")
+            return
+        results = run_experiment(sc, keep_series=bool(json_path or plot))
+        wall = time.perf_counter() - t0
+        rows = summarise(results)
+        typer.echo(format_table(rows))
+        typer.echo(f"({len(results)} runs simulated in {wall:.2f} s wall)")
+        if json_path:
+            json_path.parent.mkdir(parents=True, exist_ok=True)
+            doc = {"scenario": sc.to_json(), "summary": rows, "results": results,
+                   "wall_s": wall}
+            json_path.write_text(json.dumps(doc))
+            typer.echo(f"wrote {json_path}")
+        if plot:
+            plot.parent.mkdir(parents=True, exist_ok=True)
+            plot_results(results, str(plot), title=f"start {start} -> goal {goal}")
+            typer.echo(f"wrote {plot}")
+
+    @bench.command("control")
+    def bench_control(
+        robots: str = typer.Option("1,22,1000", help="robot counts, comma list"),
+        repeat: int = typer.Option(200, help="steps timed per case"),
+        delay_ms: float = typer.Option(800.0, "--delay-ms", help="measurement age"),
+        json_path: Path | None = typer.Option(None, "--json"),
+    ) -> None:
+        """Microseconds per control step (vectorised), plus one scikit-fuzzy evaluation."""
+        from soccer.tools.bench.control import bench_controllers, format_bench
+
+        counts = [int(x) for x in _floats(robots, None, "--robots")]
+        res = bench_controllers(counts, repeat=repeat, delay_s=delay_ms / 1000)
+        typer.echo(format_bench(res))
+        if json_path:
+            json_path.parent.mkdir(parents=True, exist_ok=True)
+            json_path.write_text(json.dumps(res, indent=1))
+            typer.echo(f"wrote {json_path}")

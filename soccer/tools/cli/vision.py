@@ -1,0 +1,243 @@
+"""`soccer-host vision ...` (service and calibration tools) and `bench vision`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import NoReturn
+
+import typer
+
+
+def _fail(msg: str) -> NoReturn:
+    typer.echo(f"error: {msg}", err=True)
+    raise typer.Exit(2)
+
+
+def register(app: typer.Typer, bench: typer.Typer) -> None:
+    vision = typer.Typer(
+        help="Vision service (no subcommand) and its calibration tools.",
+        invoke_without_command=True,
+    )
+    app.add_typer(vision, name="vision")
+
+    @vision.callback(invoke_without_command=True)
+    def service(
+        ctx: typer.Context,
+        camera: int | None = typer.Option(None, help="camera id (topic and liveliness)"),
+        source: str | None = typer.Option(None, help="zenoh | device:N | file:PATH | dir:PATH"),
+        connect: list[str] = typer.Option([], "--connect", help="Zenoh endpoint (repeatable)"),
+        calibration: Path | None = typer.Option(None, help="camera calibration JSON"),
+        colors: Path | None = typer.Option(None, help="colour table .npz (calibrate-colors)"),
+        marker: str | None = typer.Option(None, help="color | aruco"),
+        aruco_dict: str | None = typer.Option(None, help="ArUco dictionary, e.g. DICT_4X4_50"),
+        fps: float | None = typer.Option(None, help="pacing of dir: replay"),
+        loop: bool | None = typer.Option(None, "--loop/--no-loop", help="replay dir: forever"),
+        min_confidence: float | None = typer.Option(None, help="drop weaker detections"),
+        duration: float | None = typer.Option(None, help="stop after this many seconds"),
+        config: Path | None = typer.Option(None, "--config", help="TOML settings file"),
+    ) -> None:
+        """Run the vision service (when no subcommand is given)."""
+        if ctx.invoked_subcommand is not None:
+            return
+        from soccer.fabric.config import load_settings
+        from soccer.vision import service as svc
+
+        settings = load_settings(
+            svc.VisionSettings, config, "vision", camera=camera, source=source, connect=connect,
+            calibration=calibration, colors=colors, marker=marker, aruco_dict=aruco_dict,
+            fps=fps, loop=loop, min_confidence=min_confidence,
+        )
+        svc.main(settings, duration_s=duration)
+
+    @vision.command("calibrate-intrinsics")
+    def calibrate_intrinsics(
+        images: list[Path] = typer.Argument(..., help="photos of the pattern (or folders)"),
+        pattern: str = typer.Option(..., help="chessboard:9x6 | acircles:4x11 | circles:CxR"),
+        out: Path = typer.Option(..., "--out", help="calibration JSON to write"),
+        spacing: float = typer.Option(1.0, help="square size / circle spacing (any unit)"),
+    ) -> None:
+        """Camera matrix and distortion from photos of a chessboard or circle grid."""
+        import cv2
+        import numpy as np
+
+        from soccer.vision.calib import Pattern, calibrate_intrinsics
+        from soccer.vision.geometry import CalibrationError
+        from soccer.vision.sources import IMAGE_SUFFIXES
+
+        files: list[Path] = []
+        for p in images:
+            if p.is_dir():
+                files += sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
+            else:
+                files.append(p)
+        ims = []
+        for f in files:
+            im = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
+            if im is None:
+                _fail(f"cannot read image {f}")
+            ims.append(np.asarray(im, np.uint8))
+        try:
+            res = calibrate_intrinsics(ims, Pattern.parse(pattern, spacing))
+        except CalibrationError as exc:
+            _fail(str(exc))
+            return
+        res.model.save(out)
+        m = res.model
+        typer.echo(f"pattern found in {len(res.used)}/{len(files)} images; "
+                   f"RMS reprojection error {m.rms:.4f} px")
+        typer.echo(f"fx={m.camera_matrix[0, 0]:.2f} fy={m.camera_matrix[1, 1]:.2f} "
+                   f"cx={m.camera_matrix[0, 2]:.2f} cy={m.camera_matrix[1, 2]:.2f} "
+                   f"dist={[round(float(v), 5) for v in m.dist_coeffs]}")
+        typer.echo(f"wrote {out}")
+
+    @vision.command("calibrate-field")
+    def calibrate_field(
+        out: Path = typer.Option(..., "--out", help="calibration JSON to write"),
+        intrinsics: Path | None = typer.Option(None, help="JSON from calibrate-intrinsics"),
+        point: list[str] = typer.Option([], "--point", help="'u,v,x,y': pixel and field metres"),
+        points: Path | None = typer.Option(None, help="JSON [[u, v, x, y], ...] or CSV rows"),
+        size: str | None = typer.Option(None, help="WxH without intrinsics (ideal lens)"),
+        virtual: bool = typer.Option(False, help="write the ideal virtual camera for --size"),
+    ) -> None:
+        """Pixel -> field homography from four or more known field points."""
+        import numpy as np
+
+        from soccer.vision.calib import calibrate_field as fit
+        from soccer.vision.geometry import CalibrationError, CameraModel
+
+        try:
+            if virtual or intrinsics is None:
+                if not size:
+                    _fail("give --intrinsics FILE or --size WxH")
+                    return
+                w, h = (int(v) for v in size.lower().split("x"))
+                base = CameraModel.virtual(w, h)
+                if virtual:
+                    base.save(out)
+                    typer.echo(f"wrote the virtual {w}x{h} camera to {out}")
+                    return
+                base = CameraModel(w, h)
+            else:
+                base = CameraModel.load(intrinsics, require_field=False)
+            rows = [[float(v) for v in p.split(",")] for p in point]
+            if points is not None:
+                text = points.read_text()
+                try:
+                    rows += [[float(v) for v in r] for r in json.loads(text)]
+                except json.JSONDecodeError:
+                    rows += [[float(v) for v in ln.split(",")] for ln in text.splitlines()
+                             if ln.strip() and not ln.lstrip().startswith("#")]
+            arr = np.array(rows, float).reshape(-1, 4)
+            model, rms = fit(base, arr[:, :2], arr[:, 2:])
+        except (CalibrationError, ValueError, OSError) as exc:
+            _fail(str(exc))
+            return
+        model.save(out)
+        typer.echo(f"homography from {len(arr)} points; RMS field error {rms * 1e3:.2f} mm")
+        typer.echo(f"wrote {out}")
+
+    @vision.command("calibrate-colors")
+    def calibrate_colors(
+        out: Path = typer.Option(..., "--out", help="colour table .npz to write"),
+        samples: Path | None = typer.Option(None, help="CSV rows 'class,b,g,r'"),
+        image: list[Path] = typer.Option([], "--image", help="frame with a --mask (repeatable)"),
+        mask: list[Path] = typer.Option([], "--mask", help="PNG of class indices, 255 = skip"),
+        bits: int = typer.Option(6, help="bits per channel of the table"),
+        gain_min: float = typer.Option(0.65, help="darkest lighting (marker-derived table)"),
+        gain_max: float = typer.Option(1.15, help="brightest lighting (marker-derived table)"),
+    ) -> None:
+        """Build the colour lookup table (from samples, or from the marker definition)."""
+        import cv2
+        import numpy as np
+
+        from soccer.vision import marker
+        from soccer.vision.lut import LutError, build_lut, marker_samples
+
+        names = list(marker.CLASS_NAMES)
+        groups: dict[int, list[np.ndarray]] = {}
+        if len(image) != len(mask):
+            _fail("give one --mask per --image")
+        try:
+            if samples is not None:
+                for ln in samples.read_text().splitlines():
+                    if not ln.strip() or ln.lstrip().startswith("#"):
+                        continue
+                    name, *bgr = [v.strip() for v in ln.split(",")]
+                    if name.lower() in ("class", "name"):
+                        continue
+                    k = int(name) if name.isdigit() else names.index(name)
+                    groups.setdefault(k, []).append(np.array([float(v) for v in bgr[:3]]))
+            for ip, mp in zip(image, mask, strict=True):
+                im = cv2.imread(str(ip), cv2.IMREAD_COLOR)
+                mk = cv2.imread(str(mp), cv2.IMREAD_GRAYSCALE)
+                if im is None or mk is None or im.shape[:2] != mk.shape:
+                    _fail(f"cannot use {ip} with mask {mp} (unreadable or sizes differ)")
+                for k in np.unique(mk):
+                    if k < len(names):
+                        groups.setdefault(int(k), []).extend(im[mk == k].astype(float))
+        except (OSError, ValueError) as exc:
+            _fail(f"bad samples: {exc}")
+        try:
+            if groups:
+                cls = {k: np.array(v) for k, v in groups.items() if k != marker.NONE}
+                bg = [np.array(groups[marker.NONE])] if marker.NONE in groups else []
+                lut = build_lut(cls, bg, bits=bits)
+            else:
+                c, b = marker_samples((gain_min, gain_max))
+                lut = build_lut(c, b, bits=bits)
+        except LutError as exc:
+            _fail(str(exc))
+            return
+        lut.save(out)
+        counts = np.bincount(lut.table, minlength=len(names))
+        typer.echo("table cells per class: " + ", ".join(
+            f"{n}={int(c)}" for n, c in zip(names, counts, strict=True)))
+        typer.echo(f"wrote {out}")
+
+    @bench.command("vision")
+    def bench_vision(
+        frames: int = typer.Option(200, help="frames timed per resolution"),
+        accuracy_frames: int = typer.Option(1000, help="frames scored for accuracy (0 = skip)"),
+        seed: int = typer.Option(1),
+        json_path: Path | None = typer.Option(None, "--json", help="also write results here"),
+    ) -> None:
+        """Detection ms/frame (LUT vs naive HSV, single-threaded) and accuracy."""
+        from soccer.tools.bench.vision import run
+
+        res = run(frames, accuracy_frames, seed)
+        for t in res["timing"]:  # type: ignore[attr-defined]
+            typer.echo(
+                f"{t['width']}x{t['height']} ({t['px_per_m']:.0f} px/m, {t['frames']} frames, "
+                f"1 thread): LUT {t['lut_ms_median']:.2f} ms median "
+                f"(p95 {t['lut_ms_p95']:.2f}), naive HSV {t['naive_ms_median']:.2f} ms "
+                f"(p95 {t['naive_ms_p95']:.2f}), speedup {t['speedup']:.1f}x; thread CPU "
+                f"LUT {t['lut_cpu_ms_median']:.2f} ms, naive {t['naive_cpu_ms_median']:.2f} ms "
+                f"({t['speedup_cpu']:.1f}x); "
+                f"robots/frame LUT {t['lut_robots_per_frame']:.2f} "
+                f"naive {t['naive_robots_per_frame']:.2f}"
+            )
+        for key in ("accuracy_1280x1024", "accuracy_1280x1024_pose_noise"):
+            if key in res:
+                typer.echo(f"{key}: " + json.dumps(res[key]))
+        if json_path is not None:
+            json_path.write_text(json.dumps(res, indent=2))
+            typer.echo(f"wrote {json_path}")
+
+    @bench.command("vision-live")
+    def bench_vision_live(
+        robots: int = typer.Option(22, help="simulated robots"),
+        seconds: float = typer.Option(10.0, help="measurement window"),
+        delay_ms: float = typer.Option(150.0, help="simulated sensor delay"),
+        noise_mm: float = typer.Option(2.0, help="simbot pose noise, mm"),
+        noise_deg: float = typer.Option(0.57, help="simbot heading noise, deg"),
+        fps: float = typer.Option(60.0, help="camera frame rate"),
+        json_path: Path | None = typer.Option(None, "--json", help="also write results here"),
+    ) -> None:
+        """End to end: simbot camera -> vision poses; added latency and accuracy vs truth."""
+        from soccer.tools.bench.vision_live import run_live
+
+        res = run_live(robots, seconds, delay_ms, noise_mm, noise_deg, fps)
+        typer.echo(json.dumps(res, indent=2))
+        if json_path is not None:
+            json_path.write_text(json.dumps(res, indent=2))

@@ -1,0 +1,1 @@
+"""soccer.vision: see docs/architecture.md."""

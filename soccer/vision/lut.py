@@ -1,0 +1,140 @@
+"""Colour lookup table: one table lookup per pixel (the CMVision / SSL-Vision approach).
+
+A BGR pixel is quantised to `bits` bits per channel; the (2**bits)**3 table holds its
+colour class (soccer.vision.marker class indices, 0 = none). The table is built from
+calibration samples: each class is modelled as a Gaussian in BGR (mean, covariance
+from its samples, regularised), every table cell gets the class with the smallest
+Mahalanobis distance, or NONE if that distance is too large or the winner is a
+"background" class (carpet, top plate, lines). For the virtual camera the samples
+are derived from the marker colours under the renderer's lighting range.
+
+Pure: numpy in, numpy out. File format: `.npz` with `table`, `bits`, `names`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from soccer.vision import marker
+
+
+class LutError(ValueError):
+    """A colour table that cannot be used; the text says why."""
+
+
+@dataclass(frozen=True, eq=False)
+class ColorLut:
+    table: NDArray[np.uint8]
+    bits: int = 6
+    names: tuple[str, ...] = marker.CLASS_NAMES
+
+    def __post_init__(self) -> None:
+        if not 3 <= self.bits <= 8:
+            raise LutError(f"bits must be 3..8, got {self.bits}")
+        if self.table.shape != (1 << (3 * self.bits),) or self.table.dtype != np.uint8:
+            raise LutError(f"table must be uint8 of length 2**{3 * self.bits}")
+        if int(self.table.max(initial=0)) >= len(self.names):
+            raise LutError("table refers to a class with no name")
+
+    def indices(self, img: NDArray[np.uint8]) -> NDArray[np.intp]:
+        """(H, W, 3) BGR -> (H, W) table indices."""
+        s = 8 - self.bits
+        q = img >> s if s else img
+        b, g, r = q[..., 0], q[..., 1], q[..., 2]
+        return np.asarray(
+            (b.astype(np.intp) << (2 * self.bits)) | (g.astype(np.intp) << self.bits) | r
+        )
+
+    def classify(self, img: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        """(H, W, 3) BGR uint8 -> (H, W) class image (uint8), one lookup per pixel."""
+        return self.table[self.indices(img)]
+
+    def save(self, path: str | Path) -> None:
+        np.savez_compressed(
+            Path(path), table=self.table, bits=np.int64(self.bits), names=np.array(self.names)
+        )
+
+    @staticmethod
+    def load(path: str | Path) -> ColorLut:
+        try:
+            with np.load(Path(path), allow_pickle=False) as z:
+                table = np.asarray(z["table"])
+                bits = int(z["bits"])
+                names = tuple(str(n) for n in z["names"])
+        except Exception as exc:  # noqa: BLE001 - zip, pickle, key, value errors alike
+            raise LutError(f"cannot read colour table {path}: {exc}") from None
+        if names[: len(marker.CLASS_NAMES)] != marker.CLASS_NAMES:
+            raise LutError(f"colour table {path}: classes {names} do not match the marker")
+        try:
+            return ColorLut(table.astype(np.uint8) if table.dtype == np.uint8 else table, bits,
+                            names)
+        except LutError as exc:
+            raise LutError(f"colour table {path}: {exc}") from None
+
+
+def build_lut(
+    samples: dict[int, NDArray[Any]],
+    background: list[NDArray[Any]] | None = None,
+    bits: int = 6,
+    max_sigma: float = 4.0,
+    reg_std: float = 4.0,
+) -> ColorLut:
+    """Table from labelled BGR samples: {class index: (N, 3)}, plus background samples.
+
+    `max_sigma`: a cell farther than this many standard deviations from every class
+    stays NONE. `reg_std`: grey levels of isotropic spread added to each covariance.
+    """
+    models: list[tuple[int, NDArray[Any], NDArray[Any]]] = []
+    groups = [(int(c), np.asarray(s, float).reshape(-1, 3)) for c, s in samples.items()]
+    groups += [(marker.NONE, np.asarray(s, float).reshape(-1, 3)) for s in background or []]
+    for cls, pts in groups:
+        if not 0 <= cls < len(marker.CLASS_NAMES):
+            raise LutError(f"unknown class index {cls}")
+        if len(pts) < 4:
+            raise LutError(f"class {marker.CLASS_NAMES[cls]}: need >= 4 samples, got {len(pts)}")
+        mean = pts.mean(axis=0)
+        cov = np.cov(pts.T) + np.eye(3) * reg_std**2
+        models.append((cls, mean, np.linalg.inv(cov)))
+    n = 1 << bits
+    step = 256 / n
+    centres = (np.arange(n) + 0.5) * step
+    b, g, r = np.meshgrid(centres, centres, centres, indexing="ij")
+    cells = np.stack([b.ravel(), g.ravel(), r.ravel()], axis=1)
+    best = np.full(len(cells), np.inf)
+    label = np.zeros(len(cells), np.uint8)
+    for cls, mean, icov in models:
+        d = cells - mean
+        d2 = np.einsum("ni,ij,nj->n", d, icov, d)
+        better = d2 < best
+        best[better] = d2[better]
+        label[better] = cls
+    label[best > max_sigma**2] = marker.NONE
+    return ColorLut(label, bits)
+
+
+def marker_samples(
+    gain_range: tuple[float, float] = (0.65, 1.15), noise_std: float = 4.0, n: int = 400,
+    seed: int = 0,
+) -> tuple[dict[int, NDArray[np.float64]], list[NDArray[np.float64]]]:
+    """Synthetic samples of every marker colour under a range of lighting gains."""
+    rng = np.random.default_rng(seed)
+
+    def spread(bgr: tuple[int, int, int]) -> NDArray[np.float64]:
+        gain = rng.uniform(*gain_range, n)[:, None]
+        pts = np.asarray(bgr, float)[None] * gain + rng.normal(0, noise_std, (n, 3))
+        return np.clip(pts, 0, 255)
+
+    cls = {i: spread(marker.COLORS_BGR[name]) for i, name in enumerate(marker.CLASS_NAMES) if i}
+    bg = [spread(c) for c in marker.BACKGROUND_BGR.values()]
+    return cls, bg
+
+
+def marker_lut(bits: int = 6, gain_range: tuple[float, float] = (0.65, 1.15)) -> ColorLut:
+    """The table for the virtual camera, derived from the marker definition."""
+    cls, bg = marker_samples(gain_range)
+    return build_lut(cls, bg, bits=bits)

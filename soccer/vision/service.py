@@ -1,0 +1,246 @@
+"""The vision service: frames in, `soccer/robot/{id}/pose` and `soccer/ball` out.
+
+Thin shell: owns the Zenoh session, the frame source and the clock; detection is
+the pure soccer.vision.detect / soccer.vision.aruco code. A robot not seen in a frame gets no
+pose. Bad frames are logged and dropped; a bad calibration or colour table stops
+the service at start with a clear message.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from soccer.fabric.config import ConfigError, ServiceSettings
+from soccer.kernel.messages import Ball, Pose
+from soccer.vision.detect import Detections
+from soccer.vision.geometry import CalibrationError, CameraModel
+from soccer.vision.lut import ColorLut, LutError
+
+log = logging.getLogger(__name__)
+
+
+class VisionSettings(ServiceSettings):
+    camera: int = 0
+    source: str = "zenoh"
+    """zenoh | device:N | file:PATH | dir:PATH"""
+    calibration: Path | None = None
+    """Camera JSON (soccer/vision/geometry.py); default: the ideal virtual camera for the frame
+    size."""
+    colors: Path | None = None
+    """Colour table .npz (calibrate-colors); default: derived from the marker definition."""
+    marker: Literal["color", "aruco"] = "color"
+    aruco_dict: str = "DICT_4X4_50"
+    fps: float = 0.0
+    """Pacing for dir: replay (0 = as fast as possible)."""
+    loop: bool = False
+    min_confidence: float = 0.0
+    """Detections below this confidence are not published."""
+    stats_period_s: float = 10.0
+
+
+class Detector(Protocol):
+    def detect(self, img: NDArray[np.uint8]) -> Detections: ...
+
+
+@dataclass
+class ServiceStats:
+    frames: int = 0
+    poses: int = 0
+    balls: int = 0
+    bad_frames: int = 0
+    latency_ms: dict[str, float] = field(default_factory=dict)
+    """p50/p99 of t_sent - t_received (vision's own work) and t_sent - t_capture."""
+
+
+def pose_messages(
+    det: Detections, t_capture: float, t_sent: float, camera: int, frame: int,
+    min_confidence: float = 0.0,
+) -> list[Pose]:
+    """Pose messages for one frame's detections (pure)."""
+    out = []
+    for rid, (x, y, th), conf in zip(det.ids, det.poses, det.confidence, strict=True):
+        if conf < min_confidence:
+            continue
+        out.append(Pose(robot_id=int(rid), x=float(x), y=float(y), theta=float(th),
+                        t_capture=t_capture, t_sent=t_sent, camera=camera, frame=frame,
+                        confidence=float(np.clip(conf, 0.0, 1.0))))
+    return out
+
+
+class DetectorFactory:
+    """Builds (and caches per frame size) the detector for the configured marker type."""
+
+    def __init__(self, settings: VisionSettings) -> None:
+        self.settings = settings
+        self.model: CameraModel | None = None
+        self.lut: ColorLut | None = None
+        if settings.calibration is not None:
+            self.model = CameraModel.load(settings.calibration)
+        if settings.marker == "color":
+            if settings.colors is not None:
+                self.lut = ColorLut.load(settings.colors)
+            else:
+                from soccer.vision.lut import marker_lut
+
+                self.lut = marker_lut()
+        else:
+            from soccer.vision.aruco import dictionary
+
+            try:
+                dictionary(settings.aruco_dict)
+            except ValueError as exc:
+                raise ConfigError(str(exc)) from None
+        self._cache: dict[tuple[int, int], Detector] = {}
+
+    def for_frame(self, width: int, height: int) -> Detector:
+        """The detector for this frame size; ValueError if the calibration says otherwise."""
+        key = (width, height)
+        d = self._cache.get(key)
+        if d is not None:
+            return d
+        if self.model is not None:
+            if (self.model.width, self.model.height) != key:
+                raise ValueError(
+                    f"frame is {width}x{height} but the calibration is for "
+                    f"{self.model.width}x{self.model.height}"
+                )
+            model = self.model
+        else:
+            model = CameraModel.virtual(width, height)
+        if self.settings.marker == "aruco":
+            from soccer.vision.aruco import ArucoMarkerDetector
+
+            d = ArucoMarkerDetector(model, self.settings.aruco_dict)
+        else:
+            from soccer.vision.detect import ColorDetector
+
+            assert self.lut is not None
+            d = ColorDetector(model, self.lut)
+            ppm = model.pixels_per_metre()
+            if ppm < 250:
+                log.warning("camera scale %.0f px/m: colour markers need >= 250 px/m to be "
+                            "read reliably; expect few detections", ppm)
+        if len(self._cache) > 4:
+            self._cache.clear()
+        self._cache[key] = d
+        return d
+
+
+def main(
+    settings: VisionSettings,
+    *,
+    stop: threading.Event | None = None,
+    ready: threading.Event | None = None,
+    duration_s: float | None = None,
+) -> ServiceStats:
+    try:
+        factory = DetectorFactory(settings)
+    except (CalibrationError, LutError) as exc:
+        raise ConfigError(str(exc)) from None
+    stop = stop or threading.Event()
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    try:
+        return _run(settings, factory, stop, ready, duration_s)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _run(
+    settings: VisionSettings, factory: DetectorFactory, stop: threading.Event,
+    ready: threading.Event | None, duration_s: float | None,
+) -> ServiceStats:
+    import zenoh
+
+    from soccer.fabric import bus
+    from soccer.fabric.bus import keys
+    from soccer.vision.sources import SourceError, open_source
+
+    stats = ServiceStats()
+    cam = settings.camera
+    with zenoh.open(bus.make_config(settings.connect)) as session:
+        try:
+            source = open_source(settings.source, session, cam, settings.fps, settings.loop)
+        except SourceError as exc:
+            raise ConfigError(str(exc)) from None
+        pubs: dict[int, bus.Publisher[Pose]] = {}
+        ball_pub: bus.Publisher[Ball] = bus.Publisher(session, keys.BALL)
+        token = session.liveliness().declare_token(keys.alive("vision", str(cam)))
+        log.info("vision camera %d ready: source %s, marker %s", cam, settings.source,
+                 settings.marker)
+        if ready is not None:
+            ready.set()
+        own: deque[float] = deque(maxlen=5000)
+        total: deque[float] = deque(maxlen=5000)
+        t_end = None if duration_s is None else time.monotonic() + duration_s
+        next_stats = time.monotonic() + settings.stats_period_s
+        try:
+            while not stop.is_set() and (t_end is None or time.monotonic() < t_end):
+                if time.monotonic() >= next_stats:
+                    next_stats += settings.stats_period_s
+                    stats.latency_ms = _percentiles(own, total)
+                    log.info("vision camera %d: %s, source %s", cam, stats, source.stats)
+                frame = source.read(0.1)
+                if frame is None:
+                    if source.ended:
+                        log.info("source %s ended", settings.source)
+                        break
+                    continue
+                h, w = frame.image.shape[:2]
+                try:
+                    det = factory.for_frame(w, h).detect(frame.image)
+                except ValueError as exc:
+                    stats.bad_frames += 1
+                    if stats.bad_frames <= 5 or stats.bad_frames % 100 == 0:
+                        log.warning("dropped frame %d: %s (bad frames so far: %d)",
+                                    frame.frame, exc, stats.bad_frames)
+                    continue
+                stats.frames += 1
+                t_sent = time.time()
+                for msg in pose_messages(det, frame.t_capture, t_sent, cam, frame.frame,
+                                         settings.min_confidence):
+                    pub = pubs.get(msg.robot_id)
+                    if pub is None:
+                        pub = pubs[msg.robot_id] = bus.Publisher(
+                            session, keys.pose(msg.robot_id)
+                        )
+                    pub.put(msg)
+                    stats.poses += 1
+                own.append(t_sent - frame.t_received)
+                total.append(t_sent - frame.t_capture)
+                if det.ball is not None:
+                    ball_pub.put(Ball(x=float(det.ball[0]), y=float(det.ball[1]),
+                                      t_capture=frame.t_capture, t_sent=t_sent, camera=cam,
+                                      frame=frame.frame))
+                    stats.balls += 1
+        finally:
+            stats.latency_ms = _percentiles(own, total)
+            source.close()
+            token.undeclare()
+            bus.close_quietly([*pubs.values(), ball_pub])
+            log.info("vision camera %d stopped: %s, source %s", cam, stats, source.stats)
+    stats.bad_frames += source.stats.bad
+    return stats
+
+
+def _percentiles(own: deque[float], total: deque[float]) -> dict[str, float]:
+    if not own:
+        return {}
+    o, t = np.array(own) * 1e3, np.array(total) * 1e3
+    return {"own_p50": round(float(np.percentile(o, 50)), 2),
+            "own_p99": round(float(np.percentile(o, 99)), 2),
+            "since_capture_p50": round(float(np.percentile(t, 50)), 2),
+            "since_capture_p99": round(float(np.percentile(t, 99)), 2)}

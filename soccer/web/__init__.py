@@ -1,0 +1,1 @@
+"""soccer.web: see docs/architecture.md."""

@@ -1,0 +1,189 @@
+"""`soccer-host web`: the thin shell that owns the Zenoh session, the SQLite goal store
+and the uvicorn server around `soccer.web.app.create_app`.
+
+Subscribes to telemetry, feedback, ball, truth, radio stats, e-stop and liveliness
+(`soccer/alive/**`); publishes goals (GoalServer, which also answers late joiners'
+`get`) and the e-stop (re-published every `estop_repeat_s` while active, and served
+by a queryable on `soccer/estop`). Declares `soccer/alive/web/{instance}` once the
+HTTP socket is listening.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from pathlib import Path
+
+import zenoh
+from pydantic import Field, SecretStr, field_validator
+
+from soccer.fabric import bus
+from soccer.fabric.bus import keys
+from soccer.fabric.config import ConfigError, ServiceSettings, stop_event
+from soccer.kernel.messages import (
+    MAX_ROBOTS,
+    Ball,
+    Estop,
+    Feedback,
+    Goal,
+    RadioStats,
+    Telemetry,
+    Truth,
+    encode,
+)
+from soccer.web.app import AppConfig, create_app
+from soccer.web.goals import GoalServer, GoalStore
+from soccer.web.state import WebState, is_loopback
+
+log = logging.getLogger(__name__)
+
+
+class WebSettings(ServiceSettings):
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=0, le=65535)
+    db: Path = Path("data/goals.sqlite3")
+    robots: int = Field(default=22, ge=0, le=MAX_ROBOTS, description="ids 0..N-1 are known")
+    history_s: float = Field(default=30.0, gt=0.0, le=600.0)
+    ws_rate_hz: float = Field(default=30.0, gt=0.0, le=60.0)
+    estop_repeat_s: float = Field(default=0.5, gt=0.0)
+    cors_origins: list[str] = []
+    api_token: SecretStr | None = None  # env SOCCER_API_TOKEN; empty means unset
+
+    @field_validator("robots", mode="before")
+    @classmethod
+    def _id_spec_means_its_count(cls, v: object) -> object:
+        """`SOCCER_ROBOTS` is shared with control, which takes an id spec ("0-10"):
+        accept that form too and know ids 0..max."""
+        if isinstance(v, str) and ("-" in v or "," in v):
+            from soccer.fabric.bus import parse_ids
+
+            return max(parse_ids(v)) + 1
+        return v
+
+    @field_validator("api_token", mode="after")
+    @classmethod
+    def _empty_is_unset(cls, v: SecretStr | None) -> SecretStr | None:
+        return None if v is None or not v.get_secret_value() else v
+
+
+def check_bind(settings: WebSettings) -> None:
+    """Without an API token only loopback may be bound (exit 2 otherwise)."""
+    if settings.api_token is None and not is_loopback(settings.host):
+        raise ConfigError(
+            f"refusing to bind {settings.host!r} without SOCCER_API_TOKEN: anyone on the "
+            "network could set goals; set a token or bind 127.0.0.1"
+        )
+
+
+class ZenohBackend:
+    """The app's port to Zenoh (see soccer.web.app.Backend)."""
+
+    def __init__(self, session: zenoh.Session, settings: WebSettings) -> None:
+        self.session = session
+        self.settings = settings
+        self.state = WebState(n_robots=settings.robots, history_s=settings.history_s)
+        self.store = GoalStore(settings.db)
+        self.goals = GoalServer(session, self.store)
+        self._lock = threading.Lock()
+        s = self.state
+        mono = time.monotonic
+        self._decls: list = [
+            bus.subscribe(session, keys.ALL_TELEMETRY, Telemetry,
+                          lambda _k, m: s.on_telemetry(m, mono())),
+            bus.subscribe(session, keys.ALL_FEEDBACK, Feedback,
+                          lambda _k, m: s.on_feedback(m, mono())),
+            bus.subscribe(session, keys.BALL, Ball, lambda _k, m: s.on_ball(m)),
+            bus.subscribe(session, keys.TRUTH, Truth, lambda _k, m: s.on_truth(m)),
+            bus.subscribe(session, keys.RADIO_STATS, RadioStats, lambda _k, m: s.on_radio_stats(m)),
+            bus.subscribe(session, keys.ESTOP, Estop, lambda _k, m: s.on_estop(m)),
+            session.liveliness().declare_subscriber(keys.ALL_ALIVE, self._on_alive, history=True),
+            session.declare_queryable(keys.ESTOP, self._on_estop_query),
+        ]  # fmt: skip
+        self._estop_pub = session.declare_publisher(
+            keys.ESTOP, encoding=bus.JSON, priority=zenoh.Priority.REAL_TIME, express=True
+        )
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        self.state.on_alive(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT, time.time())
+
+    def _on_estop_query(self, query: zenoh.Query) -> None:
+        e = self.state.estop
+        if e is not None:
+            query.reply(keys.ESTOP, encode(e), encoding=bus.JSON)
+
+    # ---- Backend ----
+    def set_goal(self, goal: Goal) -> None:
+        self.goals.set(goal)
+
+    def clear_goal(self, robot_id: int) -> bool:
+        return self.goals.clear(robot_id)
+
+    def get_goal(self, robot_id: int) -> Goal | None:
+        return self.store.get(robot_id)
+
+    def set_estop(self, active: bool, reason: str) -> Estop:
+        e = Estop(active=active, reason=reason, t=time.time())
+        with self._lock:
+            self.state.on_estop(e)  # our own view at once (do not wait for the echo)
+            self._estop_pub.put(encode(e))
+        return e
+
+    def repeat_estop(self) -> None:
+        """Re-publish an active e-stop so late starters and lossy links get it."""
+        e = self.state.estop
+        if e is not None and e.active:
+            with self._lock:
+                self._estop_pub.put(encode(e))
+
+    def close(self) -> None:
+        bus.close_quietly([*self._decls, self.goals, self._estop_pub])
+        self.store.close()
+
+
+def main(
+    settings: WebSettings,
+    *,
+    stop: threading.Event | None = None,
+    ready: threading.Event | None = None,
+    duration_s: float | None = None,
+) -> None:
+    """Serve until `stop`, SIGINT/SIGTERM or `duration_s`."""
+    import uvicorn
+
+    check_bind(settings)
+    stop = stop_event(stop)
+    with zenoh.open(bus.make_config(settings.connect)) as session:
+        backend = ZenohBackend(session, settings)
+        token = settings.api_token.get_secret_value() if settings.api_token else None
+        app = create_app(backend, AppConfig(api_token=token, history_s=settings.history_s,
+                                            ws_rate_hz=settings.ws_rate_hz,
+                                            cors_origins=settings.cors_origins))  # fmt: skip
+        server = uvicorn.Server(uvicorn.Config(
+            app, host=settings.host, port=settings.port, log_level="warning",
+            lifespan="on", ws="websockets", ws_ping_interval=20.0))  # fmt: skip
+        thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
+        thread.start()
+        t_end = None if duration_s is None else time.monotonic() + duration_s
+        alive = None
+        try:
+            while not stop.is_set() and thread.is_alive():
+                if alive is None and server.started:
+                    alive = session.liveliness().declare_token(keys.alive("web", settings.instance))
+                    port = server.servers[0].sockets[0].getsockname()[1] if server.servers else 0
+                    log.info("web ready on http://%s:%s", settings.host, port)
+                    print(f"web ready on http://{settings.host}:{port}", flush=True)
+                    if ready is not None:
+                        ready.set()
+                if t_end is not None and time.monotonic() >= t_end:
+                    break
+                backend.repeat_estop()
+                stop.wait(settings.estop_repeat_s if alive else 0.05)
+        finally:
+            server.should_exit = True
+            thread.join(10)
+            if alive is not None:
+                alive.undeclare()
+            backend.close()
+        if alive is None and not stop.is_set():
+            raise ConfigError(f"web server failed to start on {settings.host}:{settings.port}")

@@ -1,0 +1,110 @@
+"""ControlLoop (pure): reference tabulation, controller grouping, zeroing, a closed loop."""
+
+import math
+
+import numpy as np
+import pytest
+
+from soccer.control.loop import ControlLoop, LoopParams, RefBank
+from soccer.control.reference import plan_reference
+from soccer.control.supervisor import ESTOP, HOLDING, STALE, TRACKING
+from soccer.kernel.robot import RobotParams, initial_state, plant_step
+
+T = 1 / 60
+
+
+def test_refbank_matches_the_trajectory():
+    trajs = [
+        plan_reference(np.zeros(3), np.array([2.0, 2.0, math.pi / 2]), 10.0),
+        plan_reference(np.array([1.0, 0.0, math.pi]), np.array([1.0, 0.0, -math.pi / 2]), 11.0),
+        None,
+    ]
+    bank = RefBank(3, T / 4)
+    for i, tr in enumerate(trajs):
+        bank.set(i, tr)
+    rng = np.random.default_rng(0)
+    for t in rng.uniform(9.0, 20.0, 200):
+        pose, vel = bank.sample(t)
+        for i, tr in enumerate(trajs[:2]):
+            rp = tr.sample(t)
+            assert np.hypot(*(pose[i, :2] - rp.pose[:2])) < 2e-4
+            assert abs(math.remainder(pose[i, 2] - rp.pose[2], 2 * math.pi)) < 2e-3
+            assert vel[i] == pytest.approx([rp.v, rp.omega], abs=0.02)
+        assert np.isnan(pose[2]).all() and (vel[2] == 0).all()
+    done = bank.done(trajs[0].t_end + 0.01)
+    assert done[0] and not done[2]
+    # per-robot times (used for reference(t_capture))
+    pose, _ = bank.sample(np.array([trajs[0].t_end + 5, 0.0, 0.0]))
+    assert pose[0] == pytest.approx([2.0, 2.0, math.pi / 2])
+    assert pose[1] == pytest.approx([1.0, 0.0, math.pi])  # before t0: at the start
+
+
+def test_controllers_per_goal_are_grouped_and_zero_states_send_zero():
+    loop = ControlLoop([4, 7, 9])
+    loop.set_goal(4, (1.0, 1.0, 0.0))
+    loop.set_goal(7, (1.0, -1.0, 0.0), controller="kanayama")
+    pose = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    t = 100.0
+    for k in range(5):
+        res = loop.tick(t + k * T, pose, np.full(3, t + k * T - 0.1), False)
+    assert res.controller == ["pfc-delay", "kanayama", "pfc-delay"]
+    assert sorted(loop._controllers) == ["kanayama", "pfc-delay"]
+    assert list(res.decision.state[:2]) == [TRACKING, TRACKING]
+    assert abs(res.v[0]) > 0 and abs(res.v[1]) > 0 and res.v[2] == 0.0  # robot 9: no goal
+    assert np.isfinite(res.error[:2]).all() and np.isnan(res.error[2]).all()
+    # stale for robot 4 only
+    tc = np.array([t - 5.0, t + 5 * T - 0.1, np.nan])
+    res = loop.tick(t + 5 * T, pose, tc, False)
+    assert res.decision.state[0] == STALE and res.v[0] == 0 and res.omega_left[0] == 0
+    assert res.decision.state[1] == TRACKING
+    res = loop.tick(t + 6 * T, pose, np.full(3, t), True)
+    assert (res.decision.state == ESTOP).all()
+    assert not np.any([res.v, res.omega, res.omega_left, res.omega_right])
+
+
+def test_warm_up_leaves_no_history_or_goal():
+    loop = ControlLoop([1, 2])
+    loop.warm_up(5.0)
+    assert "pfc-delay" in loop._controllers and not loop.has_goal.any()
+    res = loop.tick(6.0, np.zeros((2, 3)), np.full(2, 5.9), False)
+    assert not res.decision.run.any() and not np.any(res.v)
+
+
+def test_bad_goal_rejected():
+    loop = ControlLoop([0])
+    with pytest.raises(ValueError, match="unknown controller"):
+        loop.set_goal(0, (1, 1, 0), controller="magic")
+    with pytest.raises(ValueError, match="finite"):
+        loop.set_goal(0, (1, float("nan"), 0))
+    with pytest.raises(ValueError, match="period_s"):
+        LoopParams(period_s=0.0)
+
+
+def test_offline_closed_loop_reaches_the_goal_and_holds():
+    """The paper's scenario with a 150 ms delay line, in simulated time."""
+    rng = np.random.default_rng(3)
+    loop = ControlLoop([0])
+    params = RobotParams()
+    state = initial_state(np.zeros((1, 3)))
+    goal = (2.0, 2.0, math.pi / 2)
+    loop.set_goal(0, goal)
+    delay = 0.15
+    line: list[tuple[float, np.ndarray]] = []
+    pose, tc = np.full((1, 3), np.nan), np.full(1, np.nan)
+    t0, states = 50.0, []
+    for k in range(int(14 / T)):
+        t = t0 + k * T
+        line.append((t, state.pose[0] + np.r_[rng.normal(0, 0.002, 2), 0.0]))
+        while line and line[0][0] + delay <= t + 1e-9:
+            tc[0], pose[0] = line.pop(0)
+        res = loop.tick(t, pose, tc, False)
+        states.append(int(res.decision.state[0]))
+        cmd = np.array([[res.omega_left[0], res.omega_right[0]]])
+        for _ in range(4):
+            state = plant_step(state, cmd, T / 4, params, rng)
+    assert states[-1] == HOLDING
+    assert math.hypot(state.pose[0, 0] - 2.0, state.pose[0, 1] - 2.0) < 0.03
+    # stale only until the first pose has come through the delay line (9 ticks = 150 ms)
+    first = states.index(TRACKING)
+    assert set(states[:first]) == {STALE} and first <= int(delay / T) + 1
+    assert STALE not in states[first:]

@@ -1,0 +1,92 @@
+"""Experiment: short runs of the paper's scenario; the pfc-delay bound; the CLI and outputs."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from soccer.simbot.sensor import SensorModel
+from soccer.tools.experiment import Scenario, format_table, run_experiment, summarise
+
+
+def test_pfc_delay_bound_on_a_short_run():
+    sc = Scenario(controllers=("pfc-delay", "fuzzy"), seeds=3, settle_s=0.5)
+    res = run_experiment(sc, keep_series=True)
+    assert len(res) == 2 * 2 * 3
+    by = {(r["controller"], r["delay_ms"]): [] for r in res}
+    for r in res:
+        by[(r["controller"], r["delay_ms"])].append(r["max_error_m"])
+        assert len(r["series"]["t"]) == len(r["series"]["error_m"]) > 100
+    # the paper's own figure for its controller at 800 ms: <= 8 cm; ours stays far below
+    assert max(by[("pfc-delay", 800.0)]) <= 0.08
+    assert max(by[("pfc-delay", 150.0)]) <= 0.03
+    # conventional fuzzy on the measured pose degrades with the delay
+    assert min(by[("fuzzy", 800.0)]) > 2 * max(by[("pfc-delay", 800.0)])
+    rows = summarise(res)
+    assert {r["controller"] for r in rows} == {"pfc-delay", "fuzzy"}
+    assert "pfc-delay" in format_table(rows)
+
+
+def test_deterministic_given_seed():
+    sc = Scenario(controllers=("kanayama",), delays_s=(0.3,), seeds=1, settle_s=0.2, plant_hz=240)
+    a = run_experiment(sc, keep_series=False)
+    b = run_experiment(sc, keep_series=False)
+    c = run_experiment(replace(sc, seed=5), keep_series=False)
+    assert a == b and a[0]["max_error_m"] != c[0]["max_error_m"]
+
+
+def test_sensor_delay_and_prefill():
+    s = SensorModel(60.0, np.array([0.0, 0.5]), 0.0, 0.0, np.random.default_rng(0))
+    for k in range(61):
+        t = k / 60
+        s.record(t, np.array([[t, 0.0, 0.0], [t, 0.0, 0.0]]))
+    pose, tcap, _ = s.read(1.0)
+    assert np.allclose(tcap, [1.0, 0.5]) and np.allclose(pose[:, 0], [1.0, 0.5])
+    s2 = SensorModel(60.0, np.array([0.5]), 0.0, 0.0, np.random.default_rng(0))
+    s2.record(0.0, np.array([[1.0, 2.0, 0.3]]))
+    pose, tcap, _ = s2.read(0.1)  # before the first frame: the robot stood at its start
+    assert tcap[0] < 0 and np.allclose(pose, [[1.0, 2.0, 0.3]])
+
+
+@pytest.mark.timeout(120)
+def test_cli_experiment_writes_json_and_plot(tmp_path):
+    js, png = tmp_path / "e.json", tmp_path / "e.png"
+    cmd = [sys.executable, "-m", "soccer.tools.cli", "experiment", "--controllers", "pfc-delay,pid",
+           "--delays-ms", "150,800", "--seeds", "1", "--settle-s", "0.5", "--goal", "2,2,90",
+           "--json", str(js), "--plot", str(png)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=110, check=True).stdout
+    assert "pfc-delay" in out and "max cm" in out
+    doc = json.loads(js.read_text())
+    assert math.isclose(doc["scenario"]["goal"][2], math.pi / 2)
+    keys = {"controller", "delay_ms", "seed", "max_error_m", "rms_error_m", "final_error_m",
+            "final_heading_error_rad", "time_to_goal_s", "series"}
+    assert len(doc["results"]) == 4 and keys <= set(doc["results"][0])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    bad = subprocess.run([sys.executable, "-m", "soccer.tools.cli", "experiment",
+                          "--controllers", "lqr"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and "lqr" in bad.stderr + bad.stdout
+
+
+def test_actuation_delay_modelled_by_the_predictor():
+    """A radio hop of 5 ms: told about it, pfc-delay tracks about as if it were not there;
+    not told, the error grows with the sensor delay (clean sensor, no slip: nothing else)."""
+    base = Scenario(controllers=("pfc-delay",), delays_s=(0.8,), seeds=1, settle_s=0.5,
+                    slip=0.0, noise_xy_m=0.0, noise_theta_rad=0.0)
+
+    def worst(**kw):
+        return max(r["max_error_m"] for r in run_experiment(replace(base, **kw), keep_series=False))
+
+    none = worst()
+    known = worst(actuation_delay_s=0.005)
+    unknown = worst(actuation_delay_s=0.005, actuation_known=False)
+    assert known < unknown / 2
+    assert known < none + 0.002
+    with pytest.raises(ValueError, match="actuation delay"):
+        run_experiment(replace(base, actuation_delay_s=base.control_period_s), keep_series=False)

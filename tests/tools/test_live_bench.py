@@ -1,0 +1,57 @@
+"""The live bench's tracking-error arithmetic (pure)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from soccer.tools.bench.live import summarise, tracking_errors
+
+
+def test_reference_compared_with_truth_one_period_later() -> None:
+    period = 0.02
+    t = np.arange(0.0, 1.0, period)
+    # the robot moves at 1 m/s along x; the reference for t + period is exactly there
+    truth = np.column_stack(
+        [np.arange(0.0, 1.2, 0.005), np.arange(0.0, 1.2, 0.005), 0 * np.arange(0.0, 1.2, 0.005)]
+    )
+    tel = np.column_stack([t, t + period, np.zeros_like(t)])
+    times, err = tracking_errors(tel, truth, period)
+    assert len(err) == len(t) and np.allclose(err, 0.0, atol=1e-9)
+    assert np.allclose(times, t + period)
+    # comparing at t instead would be off by one period of motion (2 cm)
+    _, err0 = tracking_errors(tel, truth, 0.0)
+    assert np.allclose(err0[1:], period, atol=1e-9)
+
+
+def test_samples_outside_the_truth_span_are_dropped_and_summary() -> None:
+    truth = np.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    tel = np.array([[0.5, 0.0, 0.3], [1.5, 0.0, 0.4], [2.5, 0.0, 0.0]])
+    times, err = tracking_errors(tel, truth, 0.0)
+    assert times.tolist() == [1.5] and np.allclose(err, [0.4])
+    s = summarise(times, err)
+    assert s["samples"] == 1 and abs(s["max_error_m"] - 0.4) < 1e-12
+    assert summarise(np.zeros(0), np.zeros(0))["max_error_m"] is None
+    assert tracking_errors(np.zeros((0, 3)), truth, 0.0)[1].size == 0
+
+
+def test_vision_noise_and_prediction_error_split() -> None:
+    from soccer.tools.bench.live import prediction_error, vision_noise
+
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 10.0, 0.01)
+    truth = np.column_stack([t, 0.5 * t, np.zeros_like(t), np.zeros_like(t)])  # +x at 0.5 m/s
+    tc = np.arange(0.1, 9.9, 1 / 60)
+    noise = rng.normal(0.0, [0.002, 0.002, 0.01], (len(tc), 3))
+    poses = np.column_stack([tc, 0.5 * tc + noise[:, 0], noise[:, 1], 0.3 + noise[:, 2]])
+    v = vision_noise(poses, truth)
+    assert abs(v["vision_xy_std_m"] - 0.002) < 2e-4
+    assert abs(v["vision_theta_mean_rad"] - 0.3) < 2e-3  # a heading bias shows as the mean
+    assert abs(v["vision_theta_std_rad"] - 0.01) < 1e-3
+    assert abs(v["vision_theta_autocorr_lag1"]) < 0.1  # white
+    # predictions 1 cm ahead along the heading and 2 mm to its left, for t + T
+    period = 1 / 60
+    comp = np.column_stack([tc, 0.5 * (tc + period) + 0.01, np.full_like(tc, 0.002)])
+    p = prediction_error(comp, truth, period)
+    assert abs(p["prediction_bias_along_m"] - 0.01) < 1e-6
+    assert abs(p["prediction_bias_across_m"] - 0.002) < 1e-6
+    assert vision_noise(poses[:0], truth) == {} and prediction_error(comp[:0], truth, period) == {}

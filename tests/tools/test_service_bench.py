@@ -1,0 +1,33 @@
+"""`soccer-host bench loop` end to end on a tiny run: real router, control and echo
+processes; checks the report's shape and that every pose got its answer (no timing
+asserts: speed is read from the printed numbers, not tested)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from soccer.tools.bench.loop import run_bench
+
+pytestmark = [pytest.mark.timeout(120), pytest.mark.flaky]
+
+
+def test_bench_loop_reports_floor_and_pipeline(tmp_path: Path) -> None:
+    out = tmp_path / "bench.json"
+    res = run_bench(
+        robots=2, rate_hz=60.0, seconds=0.5, sweep=[], align=True, json_path=out, pin=True,
+    )
+    assert json.loads(out.read_text())["runs"][0]["robots"] == 2
+    floor = res["floor"]
+    assert floor["sent"] == 2 * 30 and floor["answered"] == floor["sent"]
+    fl = floor["latency_ms"]
+    assert 0 < fl["p50"] <= fl["p99"] <= fl["max"]
+    run = res["runs"][0]
+    assert run["poses_sent"] == 60 and run["poses_used"] + run["superseded"] == 60
+    assert run["poses_used"] > 0
+    lat = run["latency_ms"]
+    assert all(math.isfinite(lat[k]) and lat[k] > 0 for k in ("p50", "p99", "max"))
+    assert [c["robots"] for c in res["tick_cost"]] == [8, 16, 22, 32]
