@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import socket
 import threading
 import time
@@ -18,7 +19,7 @@ from typing import Any, Generic, TypeVar
 
 import zenoh
 
-from soccer.kernel.messages import Goal, Message, MessageError, decode, encode
+from soccer.kernel.messages import MAX_ROBOTS, Goal, Message, MessageError, decode, encode
 
 log = logging.getLogger(__name__)
 
@@ -306,26 +307,42 @@ def wait_alive(
     return False
 
 
-def parse_ids(spec: str) -> list[int]:
-    """'0-3,7,9-10' -> [0, 1, 2, 3, 7, 9, 10]; ValueError with the reason otherwise."""
-    ids: set[int] = set()
+MAX_ID_SPEC_CHARS = 256
+"""Longest id spec `parse_ids` reads (32 ids written one by one fit in 90 characters)."""
+_ID_PART = re.compile(r"([0-9]+)(?:-([0-9]+))?")
+
+
+def parse_ids(spec: str, max_id: int = MAX_ROBOTS - 1) -> list[int]:
+    """'0-3,7,9-10' -> [0, 1, 2, 3, 7, 9, 10]; ValueError with the reason otherwise.
+
+    Every part is checked (syntax, 0..max_id, start <= end) before any id is generated,
+    so a hostile spec such as '0-99999999999' costs no more than a valid one: the work
+    and memory are bounded by MAX_ID_SPEC_CHARS and max_id (docs/web.md).
+    """
+    if not isinstance(spec, str):
+        raise ValueError(f"an id spec is a string such as '0-3,7', got {type(spec).__name__}")
+    if len(spec) > MAX_ID_SPEC_CHARS:
+        raise ValueError(f"id spec too long ({len(spec)} > {MAX_ID_SPEC_CHARS} characters)")
+    ranges: list[tuple[int, int]] = []
     for part in spec.replace(" ", "").split(","):
         if not part:
             continue
-        if "-" in part:
-            a, b = part.split("-", 1)
-            lo, hi = int(a), int(b)
-            if lo > hi:
-                raise ValueError(f"bad id range {part!r}: start after end")
-            ids.update(range(lo, hi + 1))
-        else:
-            ids.add(int(part))
-    bad = [i for i in ids if not 0 <= i < 32]
-    if bad:
-        raise ValueError(f"robot ids must be 0..31, got {sorted(bad)}")
-    if not ids:
+        m = _ID_PART.fullmatch(part)
+        if m is None:
+            shown = part if len(part) <= 20 else part[:20] + "..."
+            raise ValueError(
+                f"bad id {shown!r}: use ids 0..{max_id} and ranges like 0-3, comma-separated"
+            )
+        lo = int(m.group(1))
+        hi = lo if m.group(2) is None else int(m.group(2))
+        if lo > hi:
+            raise ValueError(f"bad id range {part!r}: start after end")
+        if hi > max_id:
+            raise ValueError(f"robot ids must be 0..{max_id}, got {part!r}")
+        ranges.append((lo, hi))
+    if not ranges:
         raise ValueError("no robot ids given")
-    return sorted(ids)
+    return sorted({i for lo, hi in ranges for i in range(lo, hi + 1)})
 
 
 def close_quietly(objs: Iterable[Any]) -> None:
