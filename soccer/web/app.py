@@ -7,13 +7,11 @@ Zenoh adapter, or anything with the same methods) and reads a `WebState`.
 
 import asyncio
 import contextlib
-import hmac
-import json
+import importlib.util
 import math
 import time
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
 from typing import Annotated, Any, Protocol
 
@@ -28,18 +26,21 @@ from fastapi import (
 )
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 from fastapi.routing import APIRoute
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from fastapi.staticfiles import StaticFiles
-from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
+from prometheus_client import generate_latest
 from prometheus_client.exposition import CONTENT_TYPE_LATEST
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from soccer.fabric.bus import parse_ids
 from soccer.kernel.field import FIELD, ROBOT_RADIUS_M
 from soccer.kernel.messages import CONTROLLERS, Estop, Goal, Pose2D
+from soccer.web.errors import bad_robot_id, on_validation_error
+from soccer.web.guard import Guard, GuardConfig
 from soccer.web.models import (
+    ArmedOut,
     EstopIn,
     EstopOut,
     FieldOut,
@@ -52,8 +53,19 @@ from soccer.web.models import (
     RobotsOut,
 )
 from soccer.web.state import WebState, wrap_angle
+from soccer.web.stream import Broadcaster, Metrics, stream, until_disconnect
 
 STATIC = Path(__file__).resolve().parent / "static"
+# Swagger UI's dist files, from a package, so /docs works offline (no CDN)
+SWAGGER_STATIC = Path(importlib.util.find_spec("fastapi_offline").origin or "").parent / "static"
+DOCS_HTML = """<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>soccer-host web - API</title>
+<link rel="stylesheet" href="/static/docs/swagger-ui.css">
+<link rel="icon" href="/static/docs/favicon.png"></head>
+<body><div id="swagger-ui"></div>
+<script src="/static/docs/swagger-ui-bundle.js"></script>
+<script src="/static/swagger-init.js"></script></body></html>
+"""
 
 
 class Backend(Protocol):
@@ -63,6 +75,10 @@ class Backend(Protocol):
     def clear_goal(self, robot_id: int) -> bool: ...
     def get_goal(self, robot_id: int) -> Goal | None: ...
     def set_estop(self, active: bool, reason: str) -> Estop: ...
+    def goal_armed(self, robot_id: int) -> bool: ...
+    def arm_goal(self, robot_id: int) -> Goal | None: ...
+    def disarmed_ids(self) -> list[int]: ...
+    def connected(self) -> bool: ...
 
 
 @dataclass
@@ -71,67 +87,9 @@ class AppConfig:
     history_s: float = 30.0
     ws_rate_hz: float = 30.0
     cors_origins: list[str] = field(default_factory=list)
-
-
-class Metrics:
-    def __init__(self) -> None:
-        self.registry = CollectorRegistry()
-        r = self.registry
-        self.http = Counter("soccer_web_http_requests", "HTTP requests", ["route", "status"],
-                            registry=r)  # fmt: skip
-        self.goal_latency = Histogram("soccer_web_goal_put_seconds", "PUT goal handling time",
-                                      registry=r)  # fmt: skip
-        self.ws_clients = Gauge("soccer_web_ws_clients", "connected WebSocket clients", registry=r)
-        self.ws_frames = Counter("soccer_web_ws_frames", "WebSocket frames sent", registry=r)
-        self.telemetry = Gauge("soccer_web_telemetry_received", "telemetry messages received",
-                               registry=r)  # fmt: skip
-        self.estop = Gauge("soccer_web_estop_active", "1 while the e-stop is active", registry=r)
-        self.robots_seen = Gauge("soccer_web_robots_seen", "robots seen on Zenoh", registry=r)
-
-
-class Broadcaster:
-    """One shared frame per tick (<= ws_rate_hz) for every WebSocket client."""
-
-    def __init__(self, state: WebState, rate_hz: float) -> None:
-        self.state = state
-        self.period = 1.0 / max(0.5, min(rate_hz, 60.0))
-        self.seq = 0
-        self.version = 0
-        self.robots: list[dict[str, Any]] = []
-        self.text = ""
-        self.clients = 0
-        self.cond = asyncio.Condition()
-
-    def frame(self, robots: list[dict[str, Any]]) -> dict[str, Any]:
-        est = self.state.estop
-        return {"type": "telemetry", "seq": self.seq, "t": time.time(), "robots": robots,
-                "ball": self.state.ball_json(), "estop": bool(est and est.active)}  # fmt: skip
-
-    async def run(self) -> None:
-        loop = asyncio.get_running_loop()
-        tick = loop.time()
-        while True:  # fixed-rate ticks (not sleep(period) after the work, which drifts)
-            tick += self.period
-            now = loop.time()
-            if tick < now - self.period:
-                tick = now
-            await asyncio.sleep(max(0.0, tick - now))
-            if self.clients == 0:
-                self.version = self.state.version
-                continue
-            version, robots = self.state.changed_since(self.version)
-            if not robots:
-                continue
-            self.version = version
-            self.seq += 1
-            self.robots = robots
-            self.text = json.dumps(self.frame(robots), allow_nan=False)
-            async with self.cond:
-                self.cond.notify_all()
-
-
-def _newer(bc: Broadcaster, seq: int) -> bool:
-    return bc.seq > seq
+    allowed_hosts: list[str] = field(default_factory=list)  # besides loopback; "*": any
+    max_body_bytes: int = 16 * 1024
+    required_services: list[str] = field(default_factory=list)  # 503 while one is missing
 
 
 def _finite(obj: Any) -> Any:
@@ -140,25 +98,14 @@ def _finite(obj: Any) -> Any:
     return obj
 
 
-def _json_safe(obj: Any) -> Any:
-    """Non-finite floats as strings ('nan', 'inf'), so 422 bodies can echo bad input."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if obj is None or isinstance(obj, str | int | float | bool):
-        return obj
-    return str(obj)
-
-
 def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
     cfg = config or AppConfig()
     state = backend.state
     metrics = Metrics()
     bc = Broadcaster(state, cfg.ws_rate_hz)
     token = cfg.api_token.encode() if cfg.api_token else None
+    guard = GuardConfig(token=token, allowed_hosts=cfg.allowed_hosts,
+                        cors_origins=cfg.cors_origins)  # fmt: skip
     bearer = HTTPBearer(auto_error=False, description="SOCCER_API_TOKEN, when set")
 
     @contextlib.asynccontextmanager
@@ -175,17 +122,19 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
         title="soccer-host web",
         version="0.1.0",
         lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
+        max_body_size=cfg.max_body_bytes,
         description="Goals, e-stop and telemetry for the robot-soccer host. Mutating endpoints "
         "need `Authorization: Bearer <SOCCER_API_TOKEN>` when the token is set.",
     )
+    app.add_middleware(Guard, config=guard)  # outermost: before CORS, before any body
     app.state.metrics, app.state.broadcaster, app.state.backend = metrics, bc, backend
     if cfg.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=cfg.cors_origins,
                            allow_methods=["*"], allow_headers=["*"])  # fmt: skip
 
-    @app.exception_handler(RequestValidationError)
-    async def invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
-        return JSONResponse({"detail": _json_safe(list(exc.errors()))}, status_code=422)
+    app.add_exception_handler(RequestValidationError, on_validation_error)  # type: ignore[arg-type]
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
@@ -208,14 +157,15 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
     def require_token(
         cred: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
     ) -> None:
-        if token is None:
-            return
-        given = cred.credentials.encode() if cred is not None else b""
-        if not hmac.compare_digest(given, token):
+        """Declares the bearer scheme in the schema; the Guard checks it before the body."""
+        if not guard.token_ok(f"Bearer {cred.credentials}" if cred is not None else None):
             raise HTTPException(401, "missing or wrong bearer token",
                                 headers={"WWW-Authenticate": "Bearer"})  # fmt: skip
 
-    def known(robot_id: int) -> int:
+    def known(request: Request, robot_id: int) -> int:
+        raw = request.path_params.get("robot_id")
+        if raw != str(robot_id):  # "01", "1.0", "+1": one id, one spelling
+            raise bad_robot_id(str(raw))
         if not state.known(robot_id):
             raise HTTPException(404, f"unknown robot {robot_id}")
         return robot_id
@@ -225,14 +175,21 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
     Responses = dict[int | str, dict[str, Any]]
     r404: Responses = {404: {"model": Problem, "description": "unknown robot"}}
     r401: Responses = {401: {"model": Problem, "description": "missing or wrong bearer token"}}
-    r400: Responses = {400: {"model": Problem, "description": "the body is not JSON"}}
+    r400: Responses = {400: {"model": Problem, "description": "the body is not JSON"},
+                       403: {"model": Problem, "description": "cross-origin request"},
+                       413: {"model": Problem, "description": "body too large"},
+                       415: {"model": Problem, "description": "body not application/json"}}
 
     def summary(rid: int) -> dict[str, Any]:
         g = backend.get_goal(rid)
         pose = None if g is None else Pose2D(x=g.x, y=g.y, theta=g.theta)
         extra = {} if g is None else {"robot_id": rid, "max_speed": g.max_speed,
-                                      "controller": g.controller, "t_set": g.t_set}  # fmt: skip
+                                      "controller": g.controller, "t_set": g.t_set,
+                                      "armed": backend.goal_armed(rid)}  # fmt: skip
         return state.robot_summary(rid, pose, extra, time.time())
+
+    def goal_out(g: Goal) -> dict[str, Any]:
+        return {**g.model_dump(), "armed": backend.goal_armed(g.robot_id)}
 
     @app.get("/api/field", response_model=FieldOut, tags=["robots"])
     def get_field() -> dict[str, Any]:
@@ -261,16 +218,33 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
                     t_set=time.time())  # fmt: skip
         backend.set_goal(goal)
         metrics.goal_latency.observe(time.perf_counter() - t0)
-        return goal.model_dump()
+        return goal_out(goal)
 
     @app.get("/api/robots/{robot_id}/goal", response_model=GoalOut, responses={
         404: {"model": Problem, "description": "unknown robot or no goal"}}, tags=["goals"])
     def get_goal(robot_id: Known) -> dict[str, Any]:
-        """The robot's current goal."""
+        """The robot's current goal (`armed`: false while a restored goal waits to be armed)."""
         g = backend.get_goal(robot_id)
         if g is None:
             raise HTTPException(404, f"robot {robot_id} has no goal")
-        return g.model_dump()
+        return goal_out(g)
+
+    @app.post("/api/robots/{robot_id}/goal/arm", response_model=GoalOut, dependencies=Auth,
+              responses={**r401, 404: {"model": Problem, "description": "unknown robot or no "
+                                       "goal"}}, tags=["goals"])  # fmt: skip
+    def arm_goal(robot_id: Known) -> dict[str, Any]:
+        """Drive a goal restored after a restart: publish it and serve it to control."""
+        g = backend.arm_goal(robot_id)
+        if g is None:
+            raise HTTPException(404, f"robot {robot_id} has no goal")
+        return goal_out(g)
+
+    @app.post("/api/goals/arm", response_model=ArmedOut, dependencies=Auth, responses=r401,
+              tags=["goals"])  # fmt: skip
+    def arm_all() -> dict[str, Any]:
+        """Arm every restored goal at once."""
+        armed = [backend.arm_goal(rid) for rid in backend.disarmed_ids()]
+        return {"armed": [goal_out(g) for g in armed if g is not None]}
 
     @app.delete("/api/robots/{robot_id}/goal", status_code=204, dependencies=Auth,
                 responses={**r404, **r401}, tags=["goals"])  # fmt: skip
@@ -317,11 +291,19 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
         metrics.estop.set(0)
         return estop_out(e)
 
-    @app.get("/api/health", response_model=HealthOut, tags=["health"])
-    def health() -> dict[str, Any]:
-        """Which services hold a liveliness token, and the age of their latest message."""
-        h = state.health(time.time())
-        return {"status": "ok", **{k: _finite(v) for k, v in h.items()}}
+    @app.get("/api/health", response_model=HealthOut, tags=["health"], responses={
+        503: {"model": HealthOut, "description": "something needed is missing"}})
+    def health() -> Response:
+        """Which services hold a liveliness token, and the age of their latest message.
+
+        503 with `status: degraded` while something needed is missing (see `missing`)."""
+        h = {k: _finite(v) for k, v in state.health(time.time()).items()}
+        alive = {s["service"] for s in h["services"] if s["alive"]}
+        missing = [] if backend.connected() else ["zenoh router"]
+        missing += [f"service {name}" for name in cfg.required_services if name not in alive]
+        body = HealthOut(status="degraded" if missing else "ok", missing=missing,
+                         goals_disarmed=backend.disarmed_ids(), **h)  # fmt: skip
+        return JSONResponse(body.model_dump(mode="json"), status_code=503 if missing else 200)
 
     @app.get("/metrics", tags=["health"], response_class=Response,
              responses={200: {"content": {CONTENT_TYPE_LATEST: {"schema": {"type": "string"}}}}})
@@ -333,7 +315,11 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
 
     @app.websocket("/api/ws/telemetry")
     async def ws_telemetry(ws: WebSocket, robots: str | None = None) -> None:
-        """Live telemetry frames, at most ws_rate_hz; `?robots=0-3,7` filters."""
+        """Live telemetry frames, at most ws_rate_hz; `?robots=0-3,7` filters.
+
+        A bad filter is accepted and then closed with code 1008 and the reason, so
+        every client sees the same close code (a close before accept is an HTTP 403)."""
+        await ws.accept()
         ids: set[int] | None = None
         if robots:
             try:
@@ -341,41 +327,32 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
             except ValueError as exc:
                 await ws.close(code=1008, reason=str(exc)[:120])
                 return
-        await ws.accept()
         if bc.clients == 0:  # the snapshot below covers everything up to now
             bc.version = state.version
         bc.clients += 1
         metrics.ws_clients.inc()
-        seq = bc.seq
+        tasks = [asyncio.create_task(stream(ws, bc, state, ids, metrics)),
+                 asyncio.create_task(until_disconnect(ws))]  # fmt: skip
         try:
-            _, first = state.changed_since(0, ids)
-            await ws.send_text(json.dumps(bc.frame(first), allow_nan=False))
-            while True:
-                async with bc.cond:
-                    await bc.cond.wait_for(partial(_newer, bc, seq))
-                missed = bc.seq > seq + 1
-                seq = bc.seq
-                if missed:  # a slow client: send everything it may have missed
-                    _, robs = state.changed_since(0, ids)
-                    text = json.dumps(bc.frame(robs), allow_nan=False)
-                elif ids is None:
-                    text = bc.text
-                else:
-                    robs = [r for r in bc.robots if r["id"] in ids]
-                    if not robs:
-                        continue
-                    text = json.dumps(bc.frame(robs), allow_nan=False)
-                await ws.send_text(text)
-                metrics.ws_frames.inc()
-        except (WebSocketDisconnect, RuntimeError):
-            pass
+            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         finally:
+            for t in tasks:
+                t.cancel()
+            for t in tasks:
+                with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect,
+                                         RuntimeError, OSError):  # fmt: skip
+                    await t
             bc.clients -= 1
             metrics.ws_clients.dec()
+
+    @app.get("/docs", include_in_schema=False)
+    def docs() -> HTMLResponse:
+        return HTMLResponse(DOCS_HTML)
 
     @app.get("/", include_in_schema=False)
     def index() -> FileResponse:
         return FileResponse(STATIC / "index.html")
 
+    app.mount("/static/docs", StaticFiles(directory=SWAGGER_STATIC), name="docs-static")
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     return app

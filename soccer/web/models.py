@@ -1,77 +1,108 @@
 """Request and response bodies of the REST API (they generate the OpenAPI schema).
 
+Shapes that exist on the wire are the message schemas themselves
+(`soccer.kernel.messages`: Pose2D, PoseError, Command, Goal, Estop, RobotId, ...); this
+module only adds what REST has on top (a goal's `armed` flag, the robot summary, health).
+
 Goal validation lives here so the schema states it: a goal must keep the whole robot
 inside the field (soccer.kernel.field.FIELD shrunk by ROBOT_RADIUS_M), numbers must be finite,
-the controller must be one of soccer.kernel.messages.CONTROLLERS. Violations are 422s whose
-`detail` names the field and the reason.
+|theta| <= 1e6 rad, the controller must be one of soccer.kernel.messages.CONTROLLERS.
+Violations are 422s whose `detail` names the field and the reason. The same check is
+applied to goals read back from the store (`check_stored_goal`).
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
 from soccer.kernel.field import FIELD, ROBOT_RADIUS_M
-from soccer.kernel.messages import ControllerName, RobotState
+from soccer.kernel.messages import (
+    Command,
+    ControllerName,
+    Estop,
+    Goal,
+    Pose2D,
+    PoseError,
+    RobotId,
+    RobotState,
+)
 
 X_MIN, X_MAX = FIELD.x_min + ROBOT_RADIUS_M, FIELD.x_max - ROBOT_RADIUS_M
 Y_MIN, Y_MAX = FIELD.y_min + ROBOT_RADIUS_M, FIELD.y_max - ROBOT_RADIUS_M
+THETA_LIMIT = 1e6  # rad; beyond it a float's remainder loses meaning for a heading
+
+
+def _encodable(s: str) -> str:
+    """Reject lone UTF-16 surrogates ("\\ud800"): JSON allows them, UTF-8 cannot carry them."""
+    try:
+        s.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ValueError("text must be valid Unicode (no lone surrogates)") from None
+    return s
+
+
+Text = Annotated[str, AfterValidator(_encodable)]
 
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
+def _goal_field(name: str, **bounds: float) -> object:
+    """A field of messages.Goal with REST's bounds added (same description)."""
+    src = Goal.model_fields[name]
+    return Field(default=src.default, description=src.description, **bounds)  # type: ignore[arg-type]
+
+
 class GoalIn(_Strict):
-    """A goal pose for one robot. theta is wrapped to (-pi, pi]."""
+    """A goal pose for one robot (messages.Goal without robot_id/t_set, bounded).
+
+    theta is optional (default 0 rad) and wrapped to (-pi, pi]."""
 
     x: float = Field(ge=X_MIN, le=X_MAX, description="m; inside the field minus the robot radius")
     y: float = Field(ge=Y_MIN, le=Y_MAX, description="m; inside the field minus the robot radius")
-    theta: float = Field(default=0.0, ge=-1e6, le=1e6, description="rad, any finite angle")
-    max_speed: float | None = Field(default=None, gt=0.0, le=2.0, description="m/s")
-    controller: ControllerName | None = Field(default=None, description="controller name")
+    theta: float = Field(
+        default=0.0, ge=-THETA_LIMIT, le=THETA_LIMIT,
+        description="rad, |theta| <= 1e6, wrapped to (-pi, pi]; default 0",
+    )  # fmt: skip
+    max_speed: float | None = _goal_field("max_speed", gt=0.0, le=2.0)  # type: ignore[assignment]
+    controller: ControllerName | None = _goal_field("controller")  # type: ignore[assignment]
 
 
-class PoseOut(BaseModel):
-    x: float
-    y: float
-    theta: float
+def check_stored_goal(goal: Goal) -> str | None:
+    """Why a goal read back from the store would not be accepted over REST (None if fine)."""
+    try:
+        GoalIn(x=goal.x, y=goal.y, theta=goal.theta, max_speed=goal.max_speed,
+               controller=goal.controller)  # fmt: skip
+    except ValidationError as exc:
+        return "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+    return None
 
 
-class GoalOut(PoseOut):
-    robot_id: int
-    max_speed: float | None = None
-    controller: str | None = None
-    t_set: float | None = None
+class GoalOut(Goal):
+    """messages.Goal as stored, plus whether it is driven."""
 
-
-class ErrorOut(BaseModel):
-    x: float
-    y: float
-    theta: float
-    d: float
-
-
-class CommandOut(BaseModel):
-    v: float
-    omega: float
-    omega_left: float
-    omega_right: float
+    armed: bool = Field(
+        default=True,
+        description="true: published and served to control; false: restored after a restart "
+        "and held back until an operator arms it (POST .../goal/arm) or sets a new goal",
+    )
 
 
 class RobotOut(BaseModel):
-    robot_id: int
+    robot_id: RobotId
     seen: bool = Field(description="any telemetry or feedback received for this robot")
     state: RobotState | None
-    controller: str | None
-    pose: PoseOut | None = Field(description="latest measured pose (from control's telemetry)")
-    reference: PoseOut | None
+    controller: ControllerName | None
+    pose: Pose2D | None = Field(description="latest measured pose (from control's telemetry)")
+    reference: Pose2D | None
     goal: GoalOut | None
-    error: ErrorOut | None
+    error: PoseError | None
     tracking_error: float | None = Field(description="m")
     delay: float | None = Field(description="measurement delay, s")
-    command: CommandOut | None
+    command: Command | None
     telemetry_age: float | None = Field(description="now - telemetry.t, s")
     link_quality: float | None = Field(description="radio acked/sent, 0..1")
     battery_v: float | None
@@ -81,8 +112,12 @@ class RobotsOut(BaseModel):
     robots: list[RobotOut]
 
 
+class ArmedOut(BaseModel):
+    armed: list[GoalOut] = Field(description="the goals armed by this request")
+
+
 class HistoryOut(BaseModel):
-    robot_id: int
+    robot_id: RobotId
     seconds: float
     columns: dict[str, list[float | str | None]] = Field(
         description="one list per column (t, x, y, theta, ref_*, e_*, delay, tracking_error, "
@@ -91,7 +126,7 @@ class HistoryOut(BaseModel):
 
 
 class EstopIn(_Strict):
-    reason: str = Field(default="", max_length=500)
+    reason: Text = Field(default="", max_length=Estop.model_fields["reason"].metadata[0].max_length)
 
 
 class EstopOut(BaseModel):
@@ -110,7 +145,14 @@ class ServiceOut(BaseModel):
 
 
 class HealthOut(BaseModel):
-    status: Literal["ok"]
+    status: Literal["ok", "degraded"] = Field(
+        description="ok (HTTP 200) or degraded (HTTP 503): see `missing`"
+    )
+    missing: list[str] = Field(
+        default_factory=list,
+        description="what is needed and not there: 'zenoh router', a required service "
+        "(SOCCER_REQUIRED_SERVICES) without a liveliness token, 'radio link'",
+    )
     services: list[ServiceOut]
     robot_claims: dict[str, str] = Field(
         default_factory=dict,
@@ -120,6 +162,9 @@ class HealthOut(BaseModel):
     pose_delay_s: float | None
     estop: bool
     telemetry_received: int
+    goals_disarmed: list[int] = Field(
+        default_factory=list, description="robots whose restored goal waits to be armed"
+    )
 
 
 class FieldOut(BaseModel):

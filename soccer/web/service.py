@@ -49,6 +49,17 @@ class WebSettings(ServiceSettings):
     estop_repeat_s: float = Field(default=0.5, gt=0.0)
     cors_origins: list[str] = []
     api_token: SecretStr | None = None  # env SOCCER_API_TOKEN; empty means unset
+    allowed_hosts: list[str] = Field(
+        default=[], description="Host names served besides loopback (and a non-wildcard "
+        "--host); '*' serves any (DNS rebinding protection off)")
+    max_body_bytes: int = Field(default=16 * 1024, ge=256, le=1 << 20,
+                                description="request bodies over this are a 413")  # fmt: skip
+    required_services: list[str] = Field(
+        default=[], description="services (liveliness names, e.g. control, radio) whose "
+        "absence makes /api/health a 503; the zenoh router is always required")
+    resume_goals: bool = Field(
+        default=False, description="drive the goals restored from the store at start "
+        "(default: shown, held until armed)")
 
     @field_validator("robots", mode="before")
     @classmethod
@@ -67,6 +78,17 @@ class WebSettings(ServiceSettings):
         return None if v is None or not v.get_secret_value() else v
 
 
+def app_config(settings: WebSettings) -> AppConfig:
+    token = settings.api_token.get_secret_value() if settings.api_token else None
+    hosts = list(settings.allowed_hosts)
+    if settings.host not in ("0.0.0.0", "::", ""):  # a named bind address serves itself
+        hosts.append(settings.host)
+    return AppConfig(api_token=token, history_s=settings.history_s,
+                     ws_rate_hz=settings.ws_rate_hz, cors_origins=settings.cors_origins,
+                     allowed_hosts=hosts, max_body_bytes=settings.max_body_bytes,
+                     required_services=settings.required_services)  # fmt: skip
+
+
 def check_bind(settings: WebSettings) -> None:
     """Without an API token only loopback may be bound (exit 2 otherwise)."""
     if settings.api_token is None and not is_loopback(settings.host):
@@ -83,7 +105,7 @@ class ZenohBackend:
         self.session = session
         self.settings = settings
         self.state = WebState(n_robots=settings.robots, history_s=settings.history_s)
-        self.store = GoalStore(settings.db)
+        self.store = GoalStore(settings.db, resume=settings.resume_goals)
         self.goals = GoalServer(session, self.store)
         self._lock = threading.Lock()
         s = self.state
@@ -122,6 +144,20 @@ class ZenohBackend:
     def get_goal(self, robot_id: int) -> Goal | None:
         return self.store.get(robot_id)
 
+    def goal_armed(self, robot_id: int) -> bool:
+        return self.store.is_armed(robot_id)
+
+    def arm_goal(self, robot_id: int) -> Goal | None:
+        return self.goals.arm(robot_id)
+
+    def disarmed_ids(self) -> list[int]:
+        return self.store.disarmed_ids()
+
+    def connected(self) -> bool:
+        """True while the session has a router (or, without one, any peer) to talk to."""
+        info = self.session.info
+        return bool(list(info.routers_zid()) or list(info.peers_zid()))
+
     def set_estop(self, active: bool, reason: str) -> Estop:
         e = Estop(active=active, reason=reason, t=time.time())
         with self._lock:
@@ -155,13 +191,13 @@ def main(
     stop = stop_event(stop)
     with zenoh.open(bus.make_config(settings.connect)) as session:
         backend = ZenohBackend(session, settings)
-        token = settings.api_token.get_secret_value() if settings.api_token else None
-        app = create_app(backend, AppConfig(api_token=token, history_s=settings.history_s,
-                                            ws_rate_hz=settings.ws_rate_hz,
-                                            cors_origins=settings.cors_origins))  # fmt: skip
+        app = create_app(backend, app_config(settings))
+        # timeout_graceful_shutdown: a client that does not answer the close handshake
+        # must not hold up SIGTERM past ~1 s (docker's grace period is 10 s)
         server = uvicorn.Server(uvicorn.Config(
             app, host=settings.host, port=settings.port, log_level="warning",
-            lifespan="on", ws="websockets", ws_ping_interval=20.0))  # fmt: skip
+            lifespan="on", ws="websockets", ws_ping_interval=20.0,
+            timeout_graceful_shutdown=0.5))  # fmt: skip
         thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
         thread.start()
         t_end = None if duration_s is None else time.monotonic() + duration_s

@@ -31,8 +31,9 @@ def _make(sessions: tuple[str, object, object], db: Path, token: str | None,
     endpoint, web_session, peer = sessions
     settings = WebSettings(connect=[endpoint], db=db, robots=robots, history_s=30.0)
     backend = ZenohBackend(web_session, settings)  # type: ignore[arg-type]
-    app = create_app(backend, AppConfig(api_token=token, history_s=settings.history_s))
-    with TestClient(app) as client:
+    app = create_app(backend, AppConfig(api_token=token, history_s=settings.history_s,
+                                        allowed_hosts=["testserver"]))
+    with TestClient(app, base_url="http://127.0.0.1") as client:
         yield WebEnv(client, backend, peer, endpoint, db)
     backend.close()
 
