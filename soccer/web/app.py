@@ -33,6 +33,7 @@ from fastapi.staticfiles import StaticFiles
 from prometheus_client import generate_latest
 from prometheus_client.exposition import CONTENT_TYPE_LATEST
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.middleware.body_limit import RequestBodyLimitMiddleware
 
 from soccer.fabric.bus import parse_ids
 from soccer.kernel.field import FIELD, ROBOT_RADIUS_M
@@ -124,11 +125,13 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
         lifespan=lifespan,
         docs_url=None,
         redoc_url=None,
-        max_body_size=cfg.max_body_bytes,
         description="Goals, e-stop and telemetry for the robot-soccer host. Mutating endpoints "
         "need `Authorization: Bearer <SOCCER_API_TOKEN>` when the token is set.",
     )
-    app.add_middleware(Guard, config=guard)  # outermost: before CORS, before any body
+    # last added = outermost: the Guard (host, origin, token, JSON) answers before the
+    # body limit (413) and before anything reads a body
+    app.add_middleware(RequestBodyLimitMiddleware, max_body_size=cfg.max_body_bytes)
+    app.add_middleware(Guard, config=guard)
     app.state.metrics, app.state.broadcaster, app.state.backend = metrics, bc, backend
     if cfg.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=cfg.cors_origins,

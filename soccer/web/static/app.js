@@ -179,11 +179,13 @@ function goalOf(id) {
 }
 function drawGoal(id, sel) {
   const g = goalOf(id); if (!g) return;
-  const [px, py] = toPx(g[0], g[1]), d = view.dpr;
+  const [px, py] = toPx(g[0], g[1]), d = view.dpr, stored = (dash.info.get(id) || {}).goal;
+  ctx.setLineDash(stored && stored.armed === false ? [3 * d, 3 * d] : []);  // restored, not armed
   ctx.strokeStyle = sel ? "#ffe066" : "#ffe06688"; ctx.lineWidth = 2 * d;
   ctx.beginPath(); ctx.arc(px, py, 9 * d, 0, 2 * Math.PI); ctx.stroke();
   ctx.beginPath(); ctx.moveTo(px - 5 * d, py); ctx.lineTo(px + 5 * d, py);
   ctx.moveTo(px, py - 5 * d); ctx.lineTo(px, py + 5 * d); ctx.stroke();
+  ctx.setLineDash([]);
   arrow(g[0], g[1], g[2], 22 * d, sel ? "#ffe066" : "#ffe06688", 2);
 }
 function drawRobot(r, sel) {
@@ -276,20 +278,36 @@ function drawChart() {
 
 // ---------- side panel ----------
 const fmt = (v, k, n) => (v === null || v === undefined ? "–" : (v * k).toFixed(n));
+function el(tag, cls, text) {
+  const e = document.createElement(tag);
+  if (cls) e.className = cls;
+  if (text !== undefined) e.textContent = text;
+  return e;
+}
 function renderPanel() {
   const ids = [...new Set([...dash.info.keys(), ...dash.robots.keys()])].sort((a, b) => a - b);
   const seen = ids.filter((id) => dash.robots.has(id) || (dash.info.get(id) || {}).seen);
   $("robotcount").textContent = `${seen.length} live · ${ids.length} known`;
-  const rows = seen.map((id) => {
+  // rows are built as DOM nodes with textContent: no received string is parsed as HTML
+  const key = JSON.stringify(seen.map((id) => {
     const r = dash.robots.get(id) || {}, info = dash.info.get(id) || {};
-    const col = STATE_COLOURS[r.state] || "#555";
-    return `<tr data-id="${id}" class="${id === dash.selected ? "sel" : ""}"><td>${id}</td>` +
-      `<td><span class="dot" style="background:${col}"></span>${r.state || info.state || "–"}</td>` +
-      `<td>${r.controller || "–"}</td><td>${fmt(r.tracking_error, 100, 1)}</td>` +
-      `<td>${fmt(r.delay, 1000, 0)}</td><td>${fmt(info.link_quality, 100, 0)}${info.link_quality == null ? "" : "%"}</td></tr>`;
-  }).join("");
+    return [id, id === dash.selected, r.state || info.state || null, r.controller || null,
+      fmt(r.tracking_error, 100, 1), fmt(r.delay, 1000, 0), info.link_quality];
+  }));
   const tb = document.querySelector("#robots tbody");
-  if (tb.innerHTML !== rows) tb.innerHTML = rows;
+  if (tb.dataset.key !== key) {
+    tb.dataset.key = key;
+    tb.replaceChildren(...JSON.parse(key).map(([id, sel, state, ctrl, err, del, link]) => {
+      const tr = el("tr", sel ? "sel" : "");
+      tr.dataset.id = String(id);
+      const dot = el("span", "dot"); dot.style.background = STATE_COLOURS[state] || "#555";
+      const st = el("td"); st.append(dot, String(state || "–"));
+      tr.append(el("td", "", String(id)), st, el("td", "", String(ctrl || "–")),
+        el("td", "", err), el("td", "", del),
+        el("td", "", link == null ? "–" : `${(link * 100).toFixed(0)}%`));
+      return tr;
+    }));
+  }
   const id = dash.selected, r = dash.robots.get(id) || {};
   $("selid").textContent = id === null ? "–" : id;
   $("selstate").textContent = r.state || "–";
@@ -297,8 +315,11 @@ function renderPanel() {
   $("selstate").style.color = STATE_COLOURS[r.state] || "#8b949e";
   $("selpose").textContent = r.measured
     ? `${r.measured[0].toFixed(3)}, ${r.measured[1].toFixed(3)} m · ${(r.measured[2] * 180 / Math.PI).toFixed(0)}°` : "–";
-  const g = goalOf(id);
-  $("selgoal").textContent = g ? `${g[0].toFixed(2)}, ${g[1].toFixed(2)} m · ${(g[2] * 180 / Math.PI).toFixed(0)}°` : "none";
+  const g = goalOf(id), stored = (dash.info.get(id) || {}).goal;
+  const disarmed = !!(stored && stored.armed === false);
+  $("selgoal").textContent = g ? `${g[0].toFixed(2)}, ${g[1].toFixed(2)} m · ${(g[2] * 180 / Math.PI).toFixed(0)}°` +
+    (disarmed ? " (restored, not armed)" : "") : "none";
+  $("armgoal").hidden = !disarmed;
   $("selerr").textContent = r.tracking_error == null ? "–" : `${(r.tracking_error * 100).toFixed(1)} cm`;
   $("seldelay").textContent = r.delay == null ? "–" : `${(r.delay * 1000).toFixed(0)} ms`;
 }
@@ -381,21 +402,48 @@ async function pollRobots() {
     if (dash.selected === null) { const s = data.robots.find((r) => r.seen); if (s) dash.selected = s.robot_id; }
   } catch (e) { /* shown by the connection indicator */ }
 }
-async function pollHealth() {
-  try {
-    const h = await api("GET", "/api/health");
-    dash.health = h;
-    const chips = h.services.filter((s) => !s.key.includes("control-robot")).map((s) => {
-      const slow = s.lag_s !== null && s.lag_s > 0.5;
-      const cls = !s.alive ? "down" : slow ? "slow" : "up";
-      const lag = s.lag_s === null ? "" : ` · ${(s.lag_s * 1000).toFixed(0)} ms`;
-      return `<span class="chip ${cls}" title="${s.key}">${s.service}${s.instance && s.instance !== "0" ? "/" + s.instance : ""}${lag}</span>`;
-    });
-    const html = chips.join("") || '<span class="chip down">no services</span>';
-    if ($("services").innerHTML !== html) $("services").innerHTML = html;
-    setEstop(h.estop);
-  } catch (e) { $("services").innerHTML = '<span class="chip down">web unreachable</span>'; }
+function chip(cls, text, title) {
+  const c = el("span", "chip " + cls, text);
+  if (title) c.title = title;
+  return c;
 }
+async function pollHealth() {
+  let h;
+  try {
+    const res = await fetch("/api/health");  // 503 (degraded) still carries the body
+    h = await res.json();
+  } catch (e) { $("services").replaceChildren(chip("down", "web unreachable")); return; }
+  dash.health = h;
+  const chips = (h.services || []).filter((s) => s.service !== "control-robot").map((s) => {
+    const slow = s.lag_s !== null && s.lag_s > 0.5;
+    const cls = !s.alive ? "down" : slow ? "slow" : "up";
+    const lag = s.lag_s === null ? "" : ` · ${(s.lag_s * 1000).toFixed(0)} ms`;
+    const inst = s.instance && s.instance !== "0" ? "/" + s.instance : "";
+    return chip(cls, `${s.service}${inst}${lag}`, s.key);
+  });
+  for (const m of h.missing || []) chips.push(chip("down", `missing: ${m}`));
+  if (!chips.length) chips.push(chip("down", "no services"));
+  const key = JSON.stringify(chips.map((c) => [c.className, c.textContent, c.title]));
+  if ($("services").dataset.key !== key) {
+    $("services").dataset.key = key;
+    $("services").replaceChildren(...chips);
+  }
+  const n = (h.goals_disarmed || []).length;
+  $("armall").hidden = n === 0;
+  $("armall").textContent = `ARM ${n} RESTORED GOAL${n === 1 ? "" : "S"}`;
+  setEstop(h.estop);
+}
+async function armGoals(path, what) {
+  try {
+    await api("POST", path);
+    toast(`${what} armed: robots will drive to them`);
+    pollRobots(); pollHealth();
+  } catch (err) { toast(err.message, true); }
+}
+$("armall").addEventListener("click", () => armGoals("/api/goals/arm", "restored goals"));
+$("armgoal").addEventListener("click", () => {
+  const id = dash.selected; if (id !== null) armGoals(`/api/robots/${id}/goal/arm`, `robot ${id}'s goal`);
+});
 
 async function init() {
   $("token").value = localStorage.getItem("soccer_token") || "";
