@@ -219,7 +219,12 @@ class WebState:
                 self.ball, self.ball_source = (msg.ball.x, msg.ball.y, msg.t), "truth"
 
     def on_estop(self, msg: Estop) -> None:
+        """The newest e-stop state wins: an older message (e.g. the echo of our own
+        engage arriving after a release) does not overwrite a newer one."""
         with self._lock:
+            cur = self.estop
+            if cur is not None and cur.t is not None and msg.t is not None and msg.t < cur.t:
+                return
             self.estop = msg
 
     def on_radio_stats(self, msg: RadioStats) -> None:

@@ -144,8 +144,10 @@ def test_bad_goal_is_422_with_reason(web):
         detail = r.json()["detail"]
         assert any(d["loc"][-1] == loc and words in d["msg"] for d in detail), (body, detail)
     assert web.client.get("/api/robots/2/goal").status_code == 404  # nothing stored
-    time.sleep(0.2)  # give a (wrong) publication a chance to arrive before asserting none did
-    assert col.puts(Goal) == []
+    # positive signal: a valid goal published after the bad ones (same session, same
+    # priority, so delivered in order) has arrived; no bad one came before it
+    assert web.client.put("/api/robots/3/goal", json=GOAL).status_code == 200
+    assert wait_until(lambda: [g.robot_id for g in col.puts(Goal)] == [3], 10), col.samples
 
 
 def test_non_finite_goal_is_422(web):
@@ -189,6 +191,30 @@ def test_estop_post_and_delete_publish_on_zenoh(web):
     assert r.status_code == 200 and r.json()["active"] is False
     assert wait_until(lambda: col.puts(Estop)[-1].active is False, 10)
     assert web.client.post("/api/estop").json()["active"] is True  # body is optional
+
+
+def test_released_estop_is_not_repeated(web):
+    """The repeat loop (service.main calls repeat_estop every estop_repeat_s) sends an
+    active e-stop again, never a released one. A marker published after the repeats on
+    the same session and priority arrives after them: the positive signal."""
+    col = Collector(web.peer, "soccer/**")
+
+    def warmed_up() -> bool:  # the subscriber has reached the e-stop publisher's routes
+        web.backend.set_estop(False, "warm-up")
+        return any(k == keys.ESTOP for _, k, _ in col.samples)
+
+    assert wait_until(warmed_up, 10, poll_s=0.05)
+    web.backend.set_estop(True, "t")
+    web.backend.repeat_estop()
+    web.backend.set_estop(False, "released")
+    for _ in range(3):
+        web.backend.repeat_estop()
+    bus.put(web.backend.session, "soccer/test/marker", Estop(active=False, t=time.time()),
+            priority=zenoh.Priority.REAL_TIME)  # fmt: skip
+    assert wait_until(lambda: any(k == "soccer/test/marker" for _, k, _ in col.samples), 10)
+    got = [Estop.model_validate_json(p) for _, k, p in col.samples if k == keys.ESTOP]
+    got = [e for e in got if e.reason != "warm-up"]  # late warm-ups: before ours, by order
+    assert [(e.active, e.reason) for e in got] == [(True, "t"), (True, "t"), (False, "released")]
 
 
 def test_estop_from_another_publisher_is_reflected(web):
