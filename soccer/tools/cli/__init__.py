@@ -11,8 +11,13 @@ from pathlib import Path
 
 import typer
 
-app = typer.Typer(no_args_is_help=True, help="Soccer-robot host: vision, control, radio, web.")
-bench = typer.Typer(no_args_is_help=True, help="Benchmarks that print numbers.")
+# rich_markup_mode=None: help text is shown as written. With Rich markup on, "[web]" in
+# "TOML file ([web] table)" is taken for a style tag and vanishes (issue 14 item 8);
+# this holds for every option, generated or hand-written, without escaping each one.
+app = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
+                  help="Soccer-robot host: vision, control, radio, web.")
+bench = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
+                    help="Benchmarks that print numbers.")
 app.add_typer(bench, name="bench")
 
 

@@ -13,7 +13,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         robots: str | None = typer.Option(None, "--robots", help="ids: '0-10', '0,3,5-7'"),
         connect: list[str] = typer.Option([], "--connect", help="zenoh endpoint (repeatable)"),
         config: Path | None = typer.Option(
-            None, "--config", help="TOML file (a \\[control] table)"
+            None, "--config", help="TOML file (a [control] table)"
         ),
         period_ms: float | None = typer.Option(None, "--period-ms", help="control period"),
         stale_ms: float | None = typer.Option(
