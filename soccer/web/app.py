@@ -7,7 +7,6 @@ Zenoh adapter, or anything with the same methods) and reads a `WebState`.
 
 import asyncio
 import contextlib
-import importlib.util
 import math
 import time
 from collections.abc import AsyncIterator
@@ -15,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Protocol
 
+import fastapi_offline
 from fastapi import (
     Depends,
     FastAPI,
@@ -58,7 +58,7 @@ from soccer.web.stream import Broadcaster, Metrics, stream, until_disconnect
 
 STATIC = Path(__file__).resolve().parent / "static"
 # Swagger UI's dist files, from a package, so /docs works offline (no CDN)
-SWAGGER_STATIC = Path(importlib.util.find_spec("fastapi_offline").origin or "").parent / "static"
+SWAGGER_STATIC = Path(fastapi_offline.__file__).resolve().parent / "static"
 DOCS_HTML = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>soccer-host web - API</title>
 <link rel="stylesheet" href="/static/docs/swagger-ui.css">

@@ -50,12 +50,6 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
-def _goal_field(name: str, **bounds: float) -> object:
-    """A field of messages.Goal with REST's bounds added (same description)."""
-    src = Goal.model_fields[name]
-    return Field(default=src.default, description=src.description, **bounds)  # type: ignore[arg-type]
-
-
 class GoalIn(_Strict):
     """A goal pose for one robot (messages.Goal without robot_id/t_set, bounded).
 
@@ -67,8 +61,8 @@ class GoalIn(_Strict):
         default=0.0, ge=-THETA_LIMIT, le=THETA_LIMIT,
         description="rad, |theta| <= 1e6, wrapped to (-pi, pi]; default 0",
     )  # fmt: skip
-    max_speed: float | None = _goal_field("max_speed", gt=0.0, le=2.0)  # type: ignore[assignment]
-    controller: ControllerName | None = _goal_field("controller")  # type: ignore[assignment]
+    max_speed: float | None = Field(default=None, gt=0.0, le=2.0, description="m/s")
+    controller: ControllerName | None = Field(default=None, description="controller name")
 
 
 def check_stored_goal(goal: Goal) -> str | None:

@@ -197,7 +197,7 @@ def main(
         server = uvicorn.Server(uvicorn.Config(
             app, host=settings.host, port=settings.port, log_level="warning",
             lifespan="on", ws="websockets", ws_ping_interval=20.0,
-            timeout_graceful_shutdown=0.5))  # fmt: skip
+            timeout_graceful_shutdown=1))  # fmt: skip
         thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
         thread.start()
         t_end = None if duration_s is None else time.monotonic() + duration_s

@@ -40,9 +40,12 @@ def test_goals_survive_a_restart_and_reach_late_joiners(procs, router_endpoint, 
 
     web2 = _start(procs, router_endpoint, db, port)
     assert bus.wait_alive(session, keys.alive("web", "0"), timeout_s=60), web2.output()
+    # restored, shown, but served to late joiners only once armed (start disarmed,
+    # issue 13 item 2: this test used to expect it served at once)
+    assert httpx.get(f"{url}/api/robots/7/goal", timeout=10).json()["theta"] == 0.3
+    assert httpx.post(f"{url}/api/goals/arm", timeout=10).json()["armed"][0]["robot_id"] == 7
     goals = fetch_goals(session, [7])
     assert goals[7].x == 1.5 and goals[7].controller == "pfc"
-    assert httpx.get(f"{url}/api/robots/7/goal", timeout=10).json()["theta"] == 0.3
 
 
 def test_active_estop_is_repeated_and_token_is_enforced(procs, router_endpoint, session,

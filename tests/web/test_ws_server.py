@@ -28,7 +28,7 @@ def server(web_sessions, tmp_path) -> Iterator[str]:
     backend = ZenohBackend(web_session, settings)
     srv = uvicorn.Server(uvicorn.Config(
         create_app(backend, app_config(settings)), host="127.0.0.1", port=settings.port,
-        log_level="warning", ws="websockets", timeout_graceful_shutdown=0.5))  # fmt: skip
+        log_level="warning", ws="websockets", timeout_graceful_shutdown=1))  # fmt: skip
     thread = threading.Thread(target=srv.run, daemon=True)
     thread.start()
     assert wait_until(lambda: srv.started, 20)
