@@ -227,12 +227,16 @@ def test_faults_control_radio_vision_web(system: tuple[up_mod.Up, int, str]) -> 
         assert wait_until(lambda: watch.at(0, far), 60), (stopped_at, watch.robot(0))
         assert watch.tel[0].state in ("holding", "tracking")
 
-        # 2. web restarted: the goals are still there (and still served on Zenoh)
+        # 2. web restarted: the goals are still there, restored disarmed (docs/web.md,
+        # issue 13 item 2), and served on Zenoh again once an operator arms them
         up.restart("web")
         r = http.get("/api/robots/0/goal")
         assert r.status_code == 200 and abs(r.json()["x"] - far[0]) < 1e-9, r.text
+        assert r.json()["armed"] is False
         from soccer.fabric.bus import fetch_goals
 
+        assert fetch_goals(session, [0], timeout_s=1.0) == {}
+        assert http.post("/api/goals/arm").status_code == 200
         assert fetch_goals(session, [0])[0].x == pytest.approx(far[0])
 
         # 3. radio killed while robots move: simbot's watchdog stops every robot
