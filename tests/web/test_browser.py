@@ -118,6 +118,13 @@ def system(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[System]:
     s.close()
 
 
+def wait_js(page, expr: str, arg: object = None, timeout: float = 10_000) -> None:
+    """page.wait_for_function without its in-page eval, which the dashboard's CSP
+    (script-src 'self', no 'unsafe-eval') refuses: poll page.evaluate (run over CDP)."""
+    ok = wait_until(lambda: bool(page.evaluate(expr, arg)), timeout / 1000, poll_s=0.05)
+    assert ok, expr
+
+
 def _robot(system: System, rid: int) -> dict:
     return httpx.get(f"{system.url}/api/robots/{rid}", timeout=10).json()
 
@@ -153,19 +160,19 @@ def test_dashboard_end_to_end(system: System) -> None:
         page.goto(system.url + "/")
 
         # the page loads and draws the robots
-        page.wait_for_function(f"window.dash && window.dash.drawnRobots >= {len(system.robots)}",
-                               timeout=30_000)
+        wait_js(page, f"() => window.dash && window.dash.drawnRobots >= {len(system.robots)}",
+                timeout=30_000)
         # ... and they move (robot b drives towards its goal)
         start = page.evaluate(f"window.dash.robots.get({b}).measured")
-        page.wait_for_function(
-            f"(s) => {{ const m = window.dash.robots.get({b}).measured;"
+        wait_js(
+            page, f"(s) => {{ const m = window.dash.robots.get({b}).measured;"
             " return Math.hypot(m[0] - s[0], m[1] - s[1]) > 0.05; }", arg=start, timeout=30_000)
 
         # select robot a by clicking it, then click the field: a goal is set
         ax, ay = page.evaluate(
             f"window.dash.fieldToClient(...window.dash.robots.get({a}).measured)")
         page.mouse.click(ax, ay)
-        page.wait_for_function(f"window.dash.selected === {a}", timeout=10_000)
+        wait_js(page, f"() => window.dash.selected === {a}", timeout=10_000)
         # (a point well away from the other robots' paths: a click near a robot selects it)
         gx, gy = page.evaluate("window.dash.fieldToClient(2.0, 0.5)")
         page.mouse.click(gx, gy)
@@ -203,7 +210,7 @@ def test_dashboard_end_to_end(system: System) -> None:
         page.click("#estop")
         assert wait_until(lambda: any(e.active for e in estops), 10)
         assert wait_until(lambda: api.get("/api/estop").json()["active"], 10)
-        page.wait_for_function("window.dash.estop === true", timeout=10_000)
+        wait_js(page, "() => window.dash.estop === true", timeout=10_000)
 
         def poses() -> list[tuple[float, float]]:
             return [(r["pose"]["x"], r["pose"]["y"]) for r in (_robot(system, i)
@@ -226,3 +233,66 @@ def test_dashboard_end_to_end(system: System) -> None:
             api.delete(f"/api/robots/{rid}/goal")
     bus.close_quietly(subs)
     api.close()
+
+
+XSS_KEY = "soccer/alive/<img src=x onerror=window.__xss=1>/0"
+
+
+def test_dashboard_is_xss_safe_csp_clean_and_docs_work_offline(router_endpoint, procs,
+                                                                tmp_path) -> None:
+    """Issue 14 items 6, 9 and issue 13 item 2 in a real browser: a hostile liveliness key
+    is shown as text, the CSP blocks nothing the page needs, a restored goal can be armed
+    from the dashboard, and /docs renders with every non-local request refused."""
+    from playwright.sync_api import sync_playwright
+
+    from soccer.web.goals import GoalStore
+
+    db = tmp_path / "goals.sqlite"
+    store = GoalStore(db)
+    store.set(Goal(robot_id=1, x=1.0, y=1.0, theta=0.0))
+    store.close()
+    s = bus.open_session([router_endpoint])
+    token = s.liveliness().declare_token(XSS_KEY)
+    port = free_port()
+    web = procs("web", "--port", str(port), "--connect", router_endpoint, "--db", str(db),
+                "--robots", "4")  # fmt: skip
+    assert bus.wait_alive(s, keys.alive("web", "0"), timeout_s=60), web.output()
+    url = f"http://127.0.0.1:{port}"
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=ARGS)
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        problems: list[str] = []
+        outside: list[str] = []
+        page.on("pageerror", lambda e: problems.append(str(e)))
+        page.on("console", lambda m: problems.append(m.text)
+                if m.type == "error" or "Content Security Policy" in m.text else None)
+
+        def local_only(route) -> None:  # offline: anything not from us is refused
+            if route.request.url.startswith(url):
+                route.continue_()
+            else:
+                outside.append(route.request.url)
+                route.abort()
+
+        page.route("**/*", local_only)
+        page.goto(url + "/")
+        wait_js(page, "() => document.querySelector('#services').textContent"
+                ".includes('<img src=x')", timeout=20_000)  # fmt: skip
+        assert page.evaluate("document.querySelectorAll('#services img').length") == 0
+        assert page.evaluate("window.__xss") is None
+        # the restored goal waits to be armed; the header button arms it
+        page.wait_for_selector("#armall:not([hidden])", timeout=20_000)
+        assert httpx.get(f"{url}/api/robots/1/goal", timeout=10).json()["armed"] is False
+        page.click("#armall")
+        assert wait_until(lambda: httpx.get(f"{url}/api/robots/1/goal", timeout=10)
+                          .json()["armed"] is True, 10)  # fmt: skip
+        page.wait_for_selector("#armall[hidden]", state="attached", timeout=10_000)
+        # /docs: Swagger UI from local files renders the operations
+        page.goto(url + "/docs")
+        page.wait_for_selector(".opblock", timeout=30_000)
+        assert page.locator(".opblock").count() >= 10
+        browser.close()
+    token.undeclare()
+    s.close()
+    assert outside == [], outside
+    assert problems == [], problems
