@@ -253,7 +253,7 @@ class ControlService:
             )
             log.info("robot %d: goal %s", rid, goal.model_dump(exclude_none=True))
 
-    def tick(self, now_mono: float) -> TickResult:
+    def tick(self) -> TickResult:
         t = time.time()
         self.apply_goals()
         pose, t_capture, arrival, t_snap = self.board.snapshot()
@@ -334,7 +334,7 @@ class ControlService:
                     # e-stop: zero everyone now, do not wait for the grid
                     handled_estop = True
                     self.estop_ticks += 1
-                    self.tick(time.monotonic())
+                    self.tick()
                     continue
                 now = time.monotonic()
                 if not (self.frame_ready and now - self._last_tick >= self.period / 2):
@@ -344,7 +344,7 @@ class ControlService:
             handled_estop = self.estop.active
             self._last_tick = now
             self._due = due
-            self.tick(now)
+            self.tick()
             self.max_tick_s = max(self.max_tick_s, time.monotonic() - now)
             self.schedule.advance(time.monotonic())
 

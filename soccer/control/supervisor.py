@@ -103,9 +103,6 @@ class Supervisor:
     def n(self) -> int:
         return int(self.state.shape[0])
 
-    def names(self) -> list[str]:
-        return [STATE_NAMES[int(s)] for s in self.state]
-
     def step(
         self,
         t: float,

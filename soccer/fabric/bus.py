@@ -210,34 +210,6 @@ def subscribe(
     return session.declare_subscriber(key, on_sample)
 
 
-class Latest(Generic[M]):
-    """Latest-value store per key, fed by a subscriber (the ring-of-one pattern).
-
-    `get(key)` returns the newest message and its local monotonic arrival time.
-    """
-
-    def __init__(self, session: zenoh.Session, key: str, cls: type[M]) -> None:
-        self._lock = threading.Lock()
-        self._values: dict[str, tuple[M, float]] = {}
-        self.stats = DecodeStats()
-        self._sub = subscribe(session, key, cls, self._on, self.stats)
-
-    def _on(self, key: str, msg: M) -> None:
-        with self._lock:
-            self._values[key] = (msg, time.monotonic())
-
-    def get(self, key: str) -> tuple[M, float] | None:
-        with self._lock:
-            return self._values.get(key)
-
-    def items(self) -> list[tuple[str, M, float]]:
-        with self._lock:
-            return [(k, m, t) for k, (m, t) in self._values.items()]
-
-    def undeclare(self) -> None:
-        self._sub.undeclare()
-
-
 def query(
     session: zenoh.Session, selector: str, cls: type[M], timeout_s: float = 2.0
 ) -> list[tuple[str, M]]:

@@ -53,11 +53,6 @@ class UdpTransport:
     def bad_frames(self) -> int:
         return self.oversize
 
-    @property
-    def local_address(self) -> tuple[str, int]:
-        host, port = self.sock.getsockname()[:2]
-        return str(host), int(port)
-
     def send(self, packet: bytes) -> None:
         if self.remote is None:
             return  # robot end before it has heard from the host

@@ -40,18 +40,14 @@ log = logging.getLogger(__name__)
 # Key expressions the recorder subscribes to: everything under `soccer/` except the raw
 # frames (`soccer/vision/{camera}/frame`), which would otherwise be shipped to the
 # recorder at 60 x 3.9 MB/s even when dropped. Zenoh has no "all but" expression, so
-# four-chunk keys are covered per second chunk; a new four-chunk `soccer/vision/{c}/...`
-# topic needs adding here. Liveliness tokens (`soccer/alive/**`) are not samples.
+# four-chunk keys are covered per second chunk: today only `soccer/robot/{id}/{topic}`;
+# a new four-chunk topic elsewhere needs adding here (tests/tools/test_record.py checks
+# the catalogue of docs/topics.md). Liveliness tokens (`soccer/alive/**`) are not samples.
 RECORD_KEYS = (
     "soccer/*",
     "soccer/*/*",
     "soccer/*/*/*/*/**",
     "soccer/robot/*/*",
-    "soccer/sim/*/*",
-    "soccer/radio/*/*",
-    "soccer/control/*/*",
-    "soccer/web/*/*",
-    "soccer/vision/*/stats",
 )
 FRAME_KEYS = "soccer/vision/*/frame"
 

@@ -26,15 +26,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from soccer.fabric.bus import DEFAULT_ENDPOINT, keys
-from soccer.tools.up_plan import (  # noqa: F401 - re-exported: `up.plan`, `up.UpOptions`, ...
-    ROUTER_ALIVE,
-    Child,
-    UpOptions,
-    busy_ports,
-    connect_endpoint,
-    describe,
-    plan,
-)
+from soccer.tools.up_plan import Child, describe
 
 # The guardian: a tiny process that outlives `up` only to clean up after it. `up` tells
 # it each child's process group ("+PGID" / "-PGID" lines on its stdin); when its stdin

@@ -22,7 +22,7 @@ from typing import Any
 import pytest
 import yaml
 
-from soccer.tools import up as up_mod
+from soccer.tools import up_plan
 from tests.conftest import REPO, Proc, free_port, wait_until
 
 COMPOSE = REPO / "docker-compose.yml"
@@ -88,7 +88,7 @@ def test_compose_structure_pins_and_profiles() -> None:
 def test_compose_runs_the_same_command_lines_as_up() -> None:
     """Both run `soccer-host <service>` with SOCCER_* settings of the same names."""
     svc = services()
-    plan = {c.name: c for c in up_mod.plan(up_mod.UpOptions())}
+    plan = {c.name: c for c in up_plan.plan(up_plan.UpOptions())}
     for name, s in svc.items():
         if name == "router":
             continue
@@ -231,7 +231,7 @@ def test_every_compose_service_comes_up_locally(local: Localiser, tmp_path: Path
 
     try:
         session = bus.open_session([f"tcp/127.0.0.1:{local.router_port}"])
-        assert bus.wait_alive(session, up_mod.ROUTER_ALIVE, timeout_s=30)
+        assert bus.wait_alive(session, up_plan.ROUTER_ALIVE, timeout_s=30)
         waves = [
             ["simbot", "control", "web"],
             ["radio-sim", "vision-sim"],

@@ -64,6 +64,23 @@ def test_message_type_by_key() -> None:
     assert not record.is_frame_key("soccer/robot/0/pose")
 
 
+def test_record_keys_cover_every_topic_and_only_topics_that_exist() -> None:
+    from soccer.tools.bench.floor import PING, PONG
+
+    topics = [
+        keys.BALL, keys.ESTOP, keys.TRUTH, keys.RADIO_STATS, keys.pose(3), keys.goal(3),
+        keys.cmd(3), keys.telemetry(3), keys.feedback(3), PING.format(0), PONG.format(0),
+    ]
+    exprs = [zenoh.KeyExpr(k) for k in record.RECORD_KEYS]
+    uncovered = [t for t in topics if not any(e.intersects(zenoh.KeyExpr(t)) for e in exprs)]
+    assert not uncovered
+    unused = [k for k, e in zip(record.RECORD_KEYS, exprs, strict=True)
+              if not any(e.intersects(zenoh.KeyExpr(t)) for t in topics)]
+    assert not unused, f"RECORD_KEYS entries no topic uses: {unused}"
+    frame = zenoh.KeyExpr(keys.frame(0))
+    assert not any(e.intersects(frame) for e in exprs)
+
+
 def test_publish_time_is_the_senders_stamp() -> None:
     t = 1_700_000_000.25
     assert record.publish_time_ns(Cmd, bus.encode(_cmd(0, 1, t)), 5) == int(t * 1e9)

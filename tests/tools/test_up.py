@@ -18,7 +18,9 @@ from pathlib import Path
 import pytest
 
 from soccer.tools import up as up_mod
-from soccer.tools.up import Child, StartError, Up, UpOptions
+from soccer.tools import up_plan
+from soccer.tools.up import StartError, Up
+from soccer.tools.up_plan import Child, UpOptions
 from tests.conftest import REPO, child_pids, free_port, wait_until
 
 # A stand-in service: checks its dependencies' tokens are live when it starts, waits a
@@ -54,13 +56,13 @@ CHILD = textwrap.dedent(
 
 def fake(name: str, ep: str, deps: tuple[str, ...] = (), mode: str = "ok") -> Child:
     key = f"soccer/alive/fake-{name}/0"
-    dep_keys = [f"soccer/alive/fake-{d}/0" if d != "router" else up_mod.ROUTER_ALIVE for d in deps]
+    dep_keys = [f"soccer/alive/fake-{d}/0" if d != "router" else up_plan.ROUTER_ALIVE for d in deps]
     cmd = (sys.executable, "-c", CHILD, ep, key, mode, *dep_keys)
     return Child(name, ("fake",), key, deps, command=cmd)
 
 
 def router_child(ep: str) -> Child:
-    return Child("router", ("router", "--listen", ep), up_mod.ROUTER_ALIVE)
+    return Child("router", ("router", "--listen", ep), up_plan.ROUTER_ALIVE)
 
 
 def group_alive(pgid: int) -> bool:
@@ -81,7 +83,7 @@ def group_alive(pgid: int) -> bool:
 
 
 def test_plan_is_a_valid_start_order_with_real_option_names() -> None:
-    children = up_mod.plan(UpOptions(robots=3, delay_ms=800, port=8123, radio_port=47999))
+    children = up_plan.plan(UpOptions(robots=3, delay_ms=800, port=8123, radio_port=47999))
     names = [c.name for c in children]
     assert names[0] == "router"
     assert set(names) == {"router", "simbot", "radio", "vision", "control", "web"}
@@ -96,15 +98,15 @@ def test_plan_is_a_valid_start_order_with_real_option_names() -> None:
     assert env["control"]["SOCCER_ROBOTS"] == "0-2" and env["web"]["SOCCER_PORT"] == "8123"
     assert all(by[n] == (n,) for n in names if n != "router")
     assert all("SOCCER_CONNECT" in c.env for c in children if c.name != "router")
-    no_cam = [c.name for c in up_mod.plan(UpOptions(camera=False))]
+    no_cam = [c.name for c in up_plan.plan(UpOptions(camera=False))]
     assert "vision" not in no_cam
     with pytest.raises(ValueError):
-        up_mod.plan(UpOptions(robots=0))
+        up_plan.plan(UpOptions(robots=0))
 
 
 def test_connect_endpoint_for_wildcard_listen() -> None:
-    assert up_mod.connect_endpoint("tcp/0.0.0.0:7447") == "tcp/127.0.0.1:7447"
-    assert up_mod.connect_endpoint("tcp/10.0.0.2:7000") == "tcp/10.0.0.2:7000"
+    assert up_plan.connect_endpoint("tcp/0.0.0.0:7447") == "tcp/127.0.0.1:7447"
+    assert up_plan.connect_endpoint("tcp/10.0.0.2:7000") == "tcp/10.0.0.2:7000"
 
 
 def test_bad_child_lists_are_refused() -> None:
@@ -293,11 +295,11 @@ def test_busy_ports_names_each_one() -> None:
         udp.bind(("127.0.0.1", 0))
         opts = UpOptions(listen=f"tcp/127.0.0.1:{free_port()}", port=web.getsockname()[1],
                          radio_port=udp.getsockname()[1])
-        problems = up_mod.busy_ports(opts)
+        problems = up_plan.busy_ports(opts)
     assert len(problems) == 2
     assert "web port" in problems[0] and "--port" in problems[0]
     assert "simbot radio port" in problems[1] and "--radio-port" in problems[1]
-    assert up_mod.busy_ports(UpOptions(listen=f"tcp/127.0.0.1:{free_port()}",
+    assert up_plan.busy_ports(UpOptions(listen=f"tcp/127.0.0.1:{free_port()}",
                                        port=free_port(), radio_port=free_port())) == []
 
 
@@ -375,7 +377,7 @@ def settings_fields(service: str) -> set[str]:
 def test_every_soccer_variable_is_a_real_setting_of_its_service() -> None:
     """The children are configured by env: a renamed setting must fail here, not silently."""
     opts = UpOptions(env={"control": {"SOCCER_GOAL_TOL_M": "0.01"}})
-    for c in up_mod.plan(opts):
+    for c in up_plan.plan(opts):
         if c.name not in SETTINGS:
             continue
         fields = settings_fields(c.name)

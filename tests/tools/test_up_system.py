@@ -23,7 +23,7 @@ import zenoh
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
 from soccer.kernel.messages import Cmd, Telemetry, Truth, decode
-from soccer.tools import record
+from soccer.tools import record, up_plan
 from soccer.tools import up as up_mod
 from tests.conftest import REPO, child_pids, free_port, wait_until
 
@@ -195,12 +195,12 @@ def check_recording(path: Path, printed: str) -> None:
 @pytest.fixture
 def system(tmp_path: Path) -> Iterator[tuple[up_mod.Up, int, str]]:
     port, zport, rport = free_port(), free_port(), free_port()
-    opts = up_mod.UpOptions(
+    opts = up_plan.UpOptions(
         robots=3, port=port, listen=f"tcp/127.0.0.1:{zport}", radio_port=rport,
         data_dir=str(tmp_path / "data"), extra=LIGHT,
     )
     out = io.StringIO()
-    up = up_mod.Up(up_mod.plan(opts), connect=f"tcp/127.0.0.1:{zport}", out=out,
+    up = up_mod.Up(up_plan.plan(opts), connect=f"tcp/127.0.0.1:{zport}", out=out,
                    log_dir=tmp_path / "logs")
     try:
         up.start()

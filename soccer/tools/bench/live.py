@@ -161,12 +161,12 @@ def live(
     from soccer.fabric import bus
     from soccer.fabric.bus import keys
     from soccer.kernel.messages import Pose, Telemetry, Truth, decode
-    from soccer.tools import up
+    from soccer.tools import up, up_plan
 
     port, zport, rport = bus.free_port(), bus.free_port(), bus.free_port(socket.SOCK_DGRAM)
     ep = f"tcp/127.0.0.1:{zport}"
     data = tempfile.mkdtemp(prefix="soccer-live-")
-    opts = up.UpOptions(
+    opts = up_plan.UpOptions(
         robots=1, delay_ms=delay_ms, port=port, listen=ep, radio_port=rport, data_dir=data,
         extra={
             "simbot": ["--start", f"{start[0]},{start[1]},{start[2]}", "--ball", "",
@@ -180,7 +180,7 @@ def live(
             **({"radio": {"SOCCER_TICK_MS": f"{radio_tick_ms:g}"}} if radio_tick_ms else {}),
         },
     )
-    runner = up.Up(up.plan(opts), connect=ep, out=out or io.StringIO(), log_dir=Path(data))
+    runner = up.Up(up_plan.plan(opts), connect=ep, out=out or io.StringIO(), log_dir=Path(data))
     lock = threading.Lock()
     tel: list[tuple[float, float, float]] = []
     ref_end: list[float | None] = [None]  # wall time the reference reached the goal

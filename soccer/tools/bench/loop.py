@@ -218,7 +218,7 @@ def tick_cost(n: int, ticks: int = 200) -> dict[str, float]:
     for _ in range(ticks):
         svc.board.t_capture[:] = time.time() - 0.15
         a, b = time.perf_counter(), time.thread_time()
-        svc.tick(time.monotonic())
+        svc.tick()
         costs.append(time.perf_counter() - a)
         cpu.append(time.thread_time() - b)
     c, u = np.asarray(costs[20:]) * 1e3, np.asarray(cpu[20:]) * 1e3

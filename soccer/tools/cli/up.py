@@ -72,26 +72,27 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
     ) -> None:
         """Run the whole system on this machine: router, simbot, radio, vision, control, web."""
         from soccer.tools import up as up_mod
+        from soccer.tools import up_plan
 
-        opts = up_mod.UpOptions(
+        opts = up_plan.UpOptions(
             robots=robots, delay_ms=delay_ms, port=port, host=host, listen=listen,
             radio_port=radio_port, camera=camera, data_dir=str(data_dir),
             extra=_parse_child_args(child_args), record=str(record) if record else None,
         )
-        children = up_mod.plan(opts)
+        children = up_plan.plan(opts)
         if dry_run:
             for c in children:
                 deps = f"  (after {', '.join(c.depends_on)})" if c.depends_on else ""
-                typer.echo(f"{c.name}: {up_mod.describe(c)}{deps}")
+                typer.echo(f"{c.name}: {up_plan.describe(c)}{deps}")
             return
-        problems = up_mod.busy_ports(opts)
+        problems = up_plan.busy_ports(opts)
         if problems:
             for p in problems:
                 typer.echo(f"[up] cannot start: {p}", err=True)
             raise typer.Exit(1)
         stop = _stop_on_signals()
         runner = up_mod.Up(
-            children, connect=up_mod.connect_endpoint(listen), log_dir=log_dir,
+            children, connect=up_plan.connect_endpoint(listen), log_dir=log_dir,
             start_timeout_s=start_timeout,
         )
         url = f"http://{'127.0.0.1' if host in ('0.0.0.0', '::') else host}:{port}/"
