@@ -15,7 +15,8 @@ from pydantic import field_validator
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
-from soccer.fabric.config import ServiceSettings, stop_event
+from soccer.fabric.config import ServiceSettings
+from soccer.fabric.runner import Run, serve
 from soccer.kernel.messages import Cmd, Estop, Feedback, RadioStats
 from soccer.radio.faults import FaultConfig, FaultyTransport
 from soccer.radio.link import RadioCore
@@ -61,92 +62,108 @@ def make_transport(url: str, role: str, faults: str, seed: int) -> Transport:
     return t
 
 
-def main(
-    settings: RadioSettings,
-    *,
-    stop: threading.Event | None = None,
-    ready: threading.Event | None = None,
-    duration_s: float | None = None,
-    transport: Transport | None = None,
-) -> RadioCore:
-    stop = stop_event(stop)
-    ids = bus.parse_ids(settings.robots)
-    link = transport or make_transport(settings.link, "host", settings.faults, settings.fault_seed)
-    # auth links use a wall-clock start so a restarted host is ahead of what robots saw
-    first = int(time.time() * 1000) & 0xFFFFFFFF if settings.key else 0
-    core = RadioCore(ids, key=settings.key, stale_s=settings.stale_ms / 1000,
-                     ack_timeout_s=settings.ack_timeout_ms / 1000, first_seq=first,
-                     link_name=settings.link)
-    lock = threading.Lock()
-    latest: dict[int, tuple[Cmd, float]] = {}
-    estop = {"active": False}
-    idset = set(ids)
-    on_burst = settings.send == "cmd"
-    trigger = BurstTrigger(coalesce_s=settings.coalesce_ms / 1000.0)
-    wake = threading.Event()
+class RadioService:
+    """Everything the radio's `main` runs: cmd/e-stop intake, the link's receive thread
+    and the send loop, around the pure `RadioCore`."""
 
-    def on_cmd(key: str, cmd: Cmd) -> None:
-        if cmd.robot_id in idset:
+    def __init__(self, settings: RadioSettings, transport: Transport | None = None) -> None:
+        self.settings = settings
+        self.ids = bus.parse_ids(settings.robots)
+        self.link = transport or make_transport(
+            settings.link, "host", settings.faults, settings.fault_seed
+        )
+        # auth links use a wall-clock start so a restarted host is ahead of what robots saw
+        first = int(time.time() * 1000) & 0xFFFFFFFF if settings.key else 0
+        self.core = RadioCore(self.ids, key=settings.key, stale_s=settings.stale_ms / 1000,
+                              ack_timeout_s=settings.ack_timeout_ms / 1000, first_seq=first,
+                              link_name=settings.link)
+        self.lock = threading.Lock()
+        self.latest: dict[int, tuple[Cmd, float]] = {}
+        self.estop_active = False
+        self._idset = set(self.ids)
+        self._on_burst = settings.send == "cmd"
+        self.trigger = BurstTrigger(coalesce_s=settings.coalesce_ms / 1000.0)
+        self.wake = threading.Event()
+        self.closing = threading.Event()  # ends the receive thread
+        self.fb_pubs: dict[int, bus.Publisher[Feedback]] = {}
+
+    # -- intake (zenoh callbacks) ---------------------------------------------------------
+    def on_cmd(self, key: str, cmd: Cmd) -> None:
+        if cmd.robot_id in self._idset:
             now = time.monotonic()
-            with lock:
-                latest[cmd.robot_id] = (cmd, now)
-                if not on_burst:
+            with self.lock:
+                self.latest[cmd.robot_id] = (cmd, now)
+                if not self._on_burst:
                     return
-                wake_loop = trigger.on_cmd(cmd.robot_id, cmd.t_issue, now)
+                wake_loop = self.trigger.on_cmd(cmd.robot_id, cmd.t_issue, now)
             if wake_loop:  # send now, or re-arm the wait for the coalescing deadline
-                wake.set()
+                self.wake.set()
 
-    def on_estop(key: str, msg: Estop) -> None:
-        with lock:
-            changed = msg.active != estop["active"]
-            estop["active"] = msg.active
+    def on_estop(self, key: str, msg: Estop) -> None:
+        with self.lock:
+            changed = msg.active != self.estop_active
+            self.estop_active = msg.active
             if changed:  # in either send mode: an e-stop change goes out at once
-                trigger.urgent()
+                self.trigger.urgent()
         if changed:
-            wake.set()
+            self.wake.set()
 
-    with bus.open_session(settings.connect) as session:
-        subs = [bus.subscribe(session, keys.ALL_CMDS, Cmd, on_cmd),
-                bus.subscribe(session, keys.ESTOP, Estop, on_estop)]
-        fb_pubs: dict[int, bus.Publisher[Feedback]] = {
-            i: bus.Publisher(session, keys.feedback(i)) for i in ids
-        }
-        stats_pub: bus.Publisher[RadioStats] = bus.Publisher(session, keys.RADIO_STATS)
+    # -- the link's receive side ----------------------------------------------------------
+    def receive(self) -> None:
+        while not self.closing.is_set():
+            try:
+                data = self.link.recv(0.05)
+            except Exception:  # noqa: BLE001 - a broken link must not kill the service
+                log.exception("link receive failed")
+                self.closing.wait(0.1)
+                continue
+            if data is None:
+                continue
+            with self.lock:
+                fb = self.core.on_packet(data, time.monotonic(), time.time())
+            if fb is not None:
+                self.fb_pubs[fb.robot_id].put(fb)
 
-        def receiver() -> None:
-            while not stop.is_set():
-                try:
-                    data = link.recv(0.05)
-                except Exception:  # noqa: BLE001 - a broken link must not kill the service
-                    log.exception("link receive failed")
-                    time.sleep(0.1)
-                    continue
-                if data is None:
-                    continue
-                with lock:
-                    fb = core.on_packet(data, time.monotonic(), time.time())
-                if fb is not None:
-                    fb_pubs[fb.robot_id].put(fb)
-
-        rx = threading.Thread(target=receiver, name="radio-rx", daemon=True)
+    # -- the run --------------------------------------------------------------------------
+    def run(self, run: Run) -> RadioCore:
+        s, session = self.settings, run.session
+        run.keep(bus.subscribe(session, keys.ALL_CMDS, Cmd, self.on_cmd))
+        run.keep(bus.subscribe(session, keys.ESTOP, Estop, self.on_estop))
+        self.fb_pubs = {i: run.keep(bus.Publisher(session, keys.feedback(i))) for i in self.ids}
+        self.stats_pub: bus.Publisher[RadioStats] = run.keep(
+            bus.Publisher(session, keys.RADIO_STATS)
+        )
+        rx = threading.Thread(target=self.receive, name="radio-rx", daemon=True)
         rx.start()
-        token = session.liveliness().declare_token(keys.alive("radio", settings.instance))
-        log.info("radio ready: link %s, robots %s", settings.link, settings.robots)
-        print(f"radio ready on {settings.link}", flush=True)
-        if ready is not None:
-            ready.set()
-        tick = settings.tick_ms / 1000.0
-        t_end = None if duration_s is None else time.monotonic() + duration_s
+        log.info("radio: link %s, robots %s", s.link, s.robots)
+        run.announce(f"radio ready on {s.link}")
+        try:
+            self.send_loop(run)
+            with self.lock:
+                final = self.core.stats(time.time(), extra_corrupt=self.link.bad_frames)
+            self.stats_pub.put(final)
+        finally:
+            self.closing.set()
+            rx.join(2)
+            self.link.close()
+        log.info("radio stopped; malformed %s", self.core.malformed)
+        print(f"radio final stats: {final.model_dump_json()}", flush=True)
+        print(f"radio malformed: {json.dumps(self.core.malformed)} replays: "
+              f"{self.core.replays}", flush=True)
+        return self.core
+
+    def send_loop(self, run: Run) -> None:
+        """Send each burst of commands (or on the keep-alive tick) until the run ends."""
+        core, trigger, link = self.core, self.trigger, self.link
+        tick = self.settings.tick_ms / 1000.0
         next_t = time.monotonic()
         next_stats = next_t
-        while not stop.is_set():
+        while not run.done():
             now = time.monotonic()
-            if t_end is not None and now >= t_end:
-                break
-            with lock:
+            with self.lock:
                 burst = trigger.due(now)  # send=tick: only an e-stop change makes it due
                 if burst or now >= next_t:
-                    pkts = core.tick(now, dict(latest), estop["active"])
+                    pkts = core.tick(now, dict(self.latest), self.estop_active)
                     trigger.sent()
                 else:
                     pkts = []
@@ -156,10 +173,10 @@ def main(
                 except Exception:  # noqa: BLE001
                     log.exception("link send failed")
             if now >= next_stats:
-                with lock:
+                with self.lock:
                     st = core.stats(time.time(), extra_corrupt=link.bad_frames)
-                stats_pub.put(st)
-                next_stats = now + settings.stats_period_s
+                self.stats_pub.put(st)
+                next_stats = now + self.settings.stats_period_s
             if burst:
                 # commands are flowing: the keep-alive tick waits until they stop
                 next_t = now + 1.5 * tick
@@ -167,20 +184,22 @@ def main(
                 next_t += tick
                 if next_t < now - tick:
                     next_t = now  # fell behind (loaded machine): skip, do not burst
-            with lock:
-                until = min(next_t, trigger.deadline())
+            with self.lock:
+                until = min(next_t, trigger.deadline(), run.end)
             if until > time.monotonic():
-                wake.wait(until - time.monotonic())
-            wake.clear()
-        with lock:
-            final = core.stats(time.time(), extra_corrupt=link.bad_frames)
-        stats_pub.put(final)
-        stop.set()
-        rx.join(2)
-        token.undeclare()
-        bus.close_quietly(subs)
-        link.close()
-        log.info("radio stopped; malformed %s", core.malformed)
-        print(f"radio final stats: {final.model_dump_json()}", flush=True)
-        print(f"radio malformed: {json.dumps(core.malformed)} replays: {core.replays}", flush=True)
-    return core
+                self.wake.wait(until - time.monotonic())
+            self.wake.clear()
+
+
+def main(
+    settings: RadioSettings,
+    *,
+    stop: threading.Event | None = None,
+    ready: threading.Event | None = None,
+    duration_s: float | None = None,
+    transport: Transport | None = None,
+) -> RadioCore:
+    """Run the radio adapter until `stop`, SIGINT/SIGTERM or `duration_s`."""
+    svc = RadioService(settings, transport)
+    return serve(settings.connect, "radio", settings.instance, svc.run, stop=stop, ready=ready,
+                 duration_s=duration_s)
