@@ -34,7 +34,8 @@ from soccer.control.schedule import PhaseAligner, Schedule
 from soccer.control.supervisor import STATE_NAMES, SupervisorParams
 from soccer.fabric import bus
 from soccer.fabric.bus import fetch_goals, keys
-from soccer.fabric.config import ServiceSettings, stop_event
+from soccer.fabric.config import ServiceSettings
+from soccer.fabric.runner import Run, serve
 from soccer.kernel.messages import (
     Command,
     Estop,
@@ -208,7 +209,6 @@ class ControlService:
             for r in self.robot_ids
         ]
         self._decls.extend(self.cmd_pubs + self.tel_pubs)
-        self._decls.append(s.liveliness().declare_token(keys.alive("control", self.instance)))
 
     def _resolve_simultaneous_claims(self) -> None:
         """Two instances that passed `check_claims` at the same moment both hold tokens now;
@@ -360,31 +360,29 @@ def main(
 
     Raises ClaimError (before declaring anything) if one of the robots is already claimed.
     """
-    stop = stop_event(stop)
-    with zenoh.open(bus.make_config(settings.connect)) as session:
-        svc = ControlService(session, settings)
-        svc.loop.warm_up(time.time())
-        svc.declare()
-        gc.freeze()  # start-up objects out of the collector's way: shorter GC pauses in ticks
+    serve(settings.connect, "control", settings.instance_name(),
+          functools.partial(_run, settings), stop=stop, ready=ready, duration_s=duration_s)
+
+
+def _run(settings: ControlSettings, run: Run) -> None:
+    svc = ControlService(run.session, settings)
+    svc.loop.warm_up(time.time())
+    svc.declare()
+    run.keep(svc)
+    gc.freeze()  # start-up objects out of the collector's way: shorter GC pauses in ticks
+    log.info("control %s: period %.2f ms", svc.instance, settings.period_ms)
+    run.announce(f"control {svc.instance} ready robots={svc.robot_ids}")
+    try:
+        svc.run(run.stop, run.remaining() if math.isfinite(run.end) else None)
+    finally:
+        cd, sd = (np.asarray(x) * 1e3 for x in (svc.cmd_done_s, svc.step_done_s))
         log.info(
-            "control %s ready: robots %s, period %.2f ms", svc.instance, svc.robot_ids,
-            settings.period_ms,
+            "control %s stopped: %d ticks (%d frame-triggered), %d skipped, max tick %.2f ms, "
+            "tick -> step done "
+            "p50 %.2f p99 %.2f ms, -> last cmd put p50 %.2f p99 %.2f ms, poses %d (%d bad)",
+            svc.instance, svc.ticks, svc.frame_ticks, svc.schedule.skipped,
+            svc.max_tick_s * 1e3,
+            *(np.percentile(sd, [50, 99]) if sd.size else (np.nan, np.nan)),
+            *(np.percentile(cd, [50, 99]) if cd.size else (np.nan, np.nan)),
+            svc.board.received, svc.board.rejected,
         )
-        print(f"control {svc.instance} ready robots={svc.robot_ids}", flush=True)
-        if ready is not None:
-            ready.set()
-        try:
-            svc.run(stop, duration_s)
-        finally:
-            svc.undeclare()
-            cd, sd = (np.asarray(x) * 1e3 for x in (svc.cmd_done_s, svc.step_done_s))
-            log.info(
-                "control %s stopped: %d ticks (%d frame-triggered), %d skipped, max tick %.2f ms, "
-                "tick -> step done "
-                "p50 %.2f p99 %.2f ms, -> last cmd put p50 %.2f p99 %.2f ms, poses %d (%d bad)",
-                svc.instance, svc.ticks, svc.frame_ticks, svc.schedule.skipped,
-                svc.max_tick_s * 1e3,
-                *(np.percentile(sd, [50, 99]) if sd.size else (np.nan, np.nan)),
-                *(np.percentile(cd, [50, 99]) if cd.size else (np.nan, np.nan)),
-                svc.board.received, svc.board.rejected,
-            )

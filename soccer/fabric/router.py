@@ -6,8 +6,7 @@ import logging
 import threading
 from collections.abc import Sequence
 
-from soccer.fabric.bus import DEFAULT_ENDPOINT, keys, make_config
-from soccer.fabric.config import stop_event
+from soccer.fabric.bus import DEFAULT_ENDPOINT, make_config
 
 log = logging.getLogger(__name__)
 
@@ -41,14 +40,12 @@ def main(
     duration_s: float | None = None,
 ) -> None:
     """Run a router until `stop` is set, SIGINT/SIGTERM, or `duration_s` passes."""
-    import zenoh
+    from soccer.fabric.runner import Run, serve
 
-    stop = stop_event(stop)
-    with zenoh.open(make_config(connect=(), listen=listen, mode="router")) as session:
-        token = session.liveliness().declare_token(keys.alive("router", "0"))
-        log.info("router listening on %s", ", ".join(listen))
-        print(f"router ready on {', '.join(listen)}", flush=True)
-        if ready is not None:
-            ready.set()
-        stop.wait(duration_s)
-        token.undeclare()
+    def body(run: Run) -> None:
+        run.announce(f"router ready on {', '.join(listen)}")
+        while not run.wait(3600.0):
+            pass
+
+    serve(make_config(connect=(), listen=listen, mode="router"), "router", "0", body,
+          stop=stop, ready=ready, duration_s=duration_s)

@@ -20,7 +20,8 @@ from pydantic import field_validator
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
-from soccer.fabric.config import ServiceSettings, stop_event
+from soccer.fabric.config import ServiceSettings
+from soccer.fabric.runner import Run, serve
 from soccer.kernel.field import FIELD
 from soccer.kernel.messages import FrameHeader, Truth, TruthBall, TruthRobot
 from soccer.kernel.robot import RobotParams
@@ -107,6 +108,134 @@ def _truth(world: World, wall: float) -> Truth:
     )
 
 
+class SimbotService:
+    """Everything simbot's `main` runs: the world (physics on the main loop), the robot end
+    of the radio link (firmware + feedback replies, a thread) and the camera (a thread)."""
+
+    def __init__(self, settings: SimbotSettings, transport: Transport | None = None) -> None:
+        self.settings = settings
+        ids = list(range(settings.robots))
+        key = bytes.fromhex(settings.key_hex) if settings.key_hex else None
+        fw_params = FirmwareParams(watchdog_s=settings.watchdog_ms / 1000.0, key=key)
+        fb_start = int(time.time() * 1000) & 0xFFFFFFFF if key else 0
+        self.bank = FirmwareBank(ids, fw_params, fb_seq_start=fb_start)
+        ball = [float(v) for v in settings.ball.split(",")] if settings.ball.strip() else None
+        self.world = World(ids, parse_poses(settings.start, settings.robots), ball,
+                           WorldParams(robot=RobotParams(slip=settings.slip)))
+        self.rng = np.random.default_rng(settings.seed)
+        link = transport or open_link(settings.radio, role="robot")
+        if settings.faults and transport is None:
+            cfg = FaultConfig.parse(settings.faults)
+            link = FaultyTransport(link, tx=cfg, rx=cfg, seed=settings.fault_seed)
+        self.link = link
+        self.udp = link if isinstance(link, UdpTransport) else getattr(link, "inner", None)
+        self.lock = threading.Lock()
+        # (wall time, poses, ball) at every physics step and command arrival, for the
+        # camera's exposure times: 2.5 s of it at the step rate plus one entry per packet
+        self.history: collections.deque[tuple[float, np.ndarray, np.ndarray | None]] = (
+            collections.deque(maxlen=int((settings.physics_hz + 120.0) * 2.5))
+        )
+        self.max_dt = 1.0 / settings.physics_hz
+        self.world.t = time.monotonic()  # the world's clock is the monotonic clock
+        self.steps = 0
+        self.camera_stats = {"frames": 0, "late": 0, "render_s": 0.0, "shm": 0}
+        self.closing = threading.Event()  # ends the radio and camera threads
+
+    def advance(self, to: float) -> None:
+        """Integrate the world up to monotonic `to` (caller holds `lock`) and stamp the state
+        with the wall time it belongs to: commands act from their arrival, and a late loop
+        integrates the real elapsed time instead of running behind the wall clock."""
+        world, bank = self.world, self.bank
+        n = world.advance_to(to, bank.setpoints, self.max_dt, self.rng,
+                             lambda dt: bank.step_battery(world.wheels, dt))
+        if n:
+            self.steps += n
+            wall = to + (time.time() - time.monotonic())
+            ball = None if world.ball is None else world.ball.copy()
+            self.history.append((wall, world.poses.copy(), ball))
+
+    def receive(self) -> None:
+        """The robots' radio: firmware on every packet, feedback replies."""
+        link, bank = self.link, self.bank
+        while not self.closing.is_set():
+            try:
+                data = link.recv(0.05)
+            except Exception:  # noqa: BLE001 - keep the robots' radio alive
+                log.exception("radio receive failed")
+                self.closing.wait(0.05)
+                continue
+            if data is None:
+                continue
+            with self.lock:
+                now = time.monotonic()
+                self.advance(now)  # the old setpoints drove the wheels until this packet came
+                applied = bank.on_packet(data, now)
+                replies = [bank.robots[k].feedback(self.world.wheels[k]) for k in applied]
+            if replies and isinstance(self.udp, UdpTransport):
+                self.udp.reply_to_last_peer()
+            for r in replies:
+                try:
+                    link.send(r)
+                except Exception:  # noqa: BLE001
+                    log.exception("radio send failed")
+
+    def run(self, run: Run) -> FirmwareBank:
+        s = self.settings
+        truth_pub: bus.Publisher[Truth] = run.keep(bus.Publisher(run.session, keys.TRUTH))
+        threads = [threading.Thread(target=self.receive, name="simbot-rx", daemon=True)]
+        if s.camera:
+            threads.append(threading.Thread(
+                target=_camera_loop, name="simbot-camera", daemon=True,
+                args=(s, run.session, self.world.ids.copy(), self.history, self.lock,
+                      self.closing, self.camera_stats)))
+        for t in threads:
+            t.start()
+        run.announce(f"simbot ready: {s.robots} robots, radio {s.radio}")
+        t_start = time.monotonic()
+        try:
+            self.physics(run, truth_pub)
+        finally:
+            self.closing.set()
+            for t in threads:
+                t.join(3)
+            self.link.close()
+        cs = self.camera_stats
+        summary = {
+            "packets": self.bank.packets, "applied": self.bank.applied,
+            "rx_bad": self.bank.rx_bad,
+            "applied_per_robot": {r.robot_id: r.applied for r in self.bank.robots},
+            "malformed": dict(sorted(self.bank.malformed.items())), "steps": self.steps,
+            "physics_hz_achieved": self.steps / max(1e-9, time.monotonic() - t_start),
+            "frames": cs["frames"], "late_frames": cs["late"], "shm_frames": cs["shm"],
+            "render_ms_mean": 1000 * cs["render_s"] / max(1, cs["frames"]),
+        }
+        print(f"simbot final stats: {json.dumps(summary)}", flush=True)
+        return self.bank
+
+    def physics(self, run: Run, truth_pub: bus.Publisher[Truth]) -> None:
+        """Step the world at `physics_hz` on a drift-free grid, truth every few steps."""
+        s = self.settings
+        dt = 1.0 / s.physics_hz
+        truth_every = max(1, round(s.physics_hz / s.truth_hz))
+        with self.lock:
+            self.world.t = max(self.world.t, time.monotonic())  # the world starts now
+        t0 = time.monotonic()
+        k = 0
+        while not run.done():
+            with self.lock:
+                self.advance(time.monotonic())
+                truth = (_truth(self.world, self.history[-1][0])
+                         if k % truth_every == 0 and self.history else None)
+            if truth is not None:
+                truth_pub.put(truth)
+            k += 1
+            next_t = t0 + k * dt
+            if time.monotonic() - next_t > 0.5:  # far behind (overloaded): re-anchor the grid
+                t0 = time.monotonic() - k * dt
+                next_t = t0 + k * dt
+            run.wait(next_t - time.monotonic())
+
+
 def main(
     settings: SimbotSettings,
     *,
@@ -115,116 +244,10 @@ def main(
     duration_s: float | None = None,
     transport: Transport | None = None,
 ) -> FirmwareBank:
-    stop = stop_event(stop)
-    ids = list(range(settings.robots))
-    key = bytes.fromhex(settings.key_hex) if settings.key_hex else None
-    fw_params = FirmwareParams(watchdog_s=settings.watchdog_ms / 1000.0, key=key)
-    fb_start = int(time.time() * 1000) & 0xFFFFFFFF if key else 0
-    bank = FirmwareBank(ids, fw_params, fb_seq_start=fb_start)
-    ball = [float(v) for v in settings.ball.split(",")] if settings.ball.strip() else None
-    world = World(ids, parse_poses(settings.start, settings.robots), ball,
-                  WorldParams(robot=RobotParams(slip=settings.slip)))
-    rng = np.random.default_rng(settings.seed)
-    link = transport or open_link(settings.radio, role="robot")
-    if settings.faults and transport is None:
-        cfg = FaultConfig.parse(settings.faults)
-        link = FaultyTransport(link, tx=cfg, rx=cfg, seed=settings.fault_seed)
-    udp = link if isinstance(link, UdpTransport) else getattr(link, "inner", None)
-    lock = threading.Lock()
-    # (wall time, poses, ball) at every physics step and command arrival, for the camera's
-    # exposure times: 2.5 s of it at the step rate plus one entry per command packet
-    history: collections.deque[tuple[float, np.ndarray, np.ndarray | None]] = collections.deque(
-        maxlen=int((settings.physics_hz + 120.0) * 2.5)
-    )
-    max_dt = 1.0 / settings.physics_hz
-    world.t = time.monotonic()  # the world's clock is the monotonic clock
-    steps = [0]
-
-    def advance(to: float) -> None:
-        """Integrate the world up to monotonic `to` (caller holds `lock`) and stamp the state
-        with the wall time it belongs to: commands act from their arrival, and a late loop
-        integrates the real elapsed time instead of running behind the wall clock."""
-        n = world.advance_to(to, bank.setpoints, max_dt, rng,
-                             lambda dt: bank.step_battery(world.wheels, dt))
-        if n:
-            steps[0] += n
-            wall = to + (time.time() - time.monotonic())
-            ball = None if world.ball is None else world.ball.copy()
-            history.append((wall, world.poses.copy(), ball))
-
-    def receiver() -> None:
-        while not stop.is_set():
-            try:
-                data = link.recv(0.05)
-            except Exception:  # noqa: BLE001 - keep the robots' radio alive
-                log.exception("radio receive failed")
-                time.sleep(0.05)
-                continue
-            if data is None:
-                continue
-            with lock:
-                now = time.monotonic()
-                advance(now)  # the old setpoints drove the wheels until this packet came
-                applied = bank.on_packet(data, now)
-                replies = [bank.robots[k].feedback(world.wheels[k]) for k in applied]
-            if replies and isinstance(udp, UdpTransport):
-                udp.reply_to_last_peer()
-            for r in replies:
-                try:
-                    link.send(r)
-                except Exception:  # noqa: BLE001
-                    log.exception("radio send failed")
-
-    with bus.open_session(settings.connect) as session:
-        truth_pub: bus.Publisher[Truth] = bus.Publisher(session, keys.TRUTH)
-        threads = [threading.Thread(target=receiver, name="simbot-rx", daemon=True)]
-        camera_stats = {"frames": 0, "late": 0, "render_s": 0.0, "shm": 0}
-        if settings.camera:
-            threads.append(threading.Thread(
-                target=_camera_loop, name="simbot-camera", daemon=True,
-                args=(settings, session, world.ids.copy(), history, lock, stop, camera_stats)))
-        for t in threads:
-            t.start()
-        token = session.liveliness().declare_token(keys.alive("simbot", settings.instance))
-        print(f"simbot ready: {settings.robots} robots, radio {settings.radio}", flush=True)
-        if ready is not None:
-            ready.set()
-        dt = 1.0 / settings.physics_hz
-        truth_every = max(1, round(settings.physics_hz / settings.truth_hz))
-        with lock:
-            world.t = max(world.t, time.monotonic())  # the world starts now (not at set-up)
-        t0 = t_start = time.monotonic()
-        k = 0
-        while not stop.is_set():
-            if duration_s is not None and time.monotonic() - t0 >= duration_s:
-                break
-            with lock:
-                advance(time.monotonic())
-                truth = _truth(world, history[-1][0]) if k % truth_every == 0 and history else None
-            if truth is not None:
-                truth_pub.put(truth)
-            k += 1
-            next_t = t0 + k * dt
-            if time.monotonic() - next_t > 0.5:  # far behind (overloaded): re-anchor the grid
-                t0 = time.monotonic() - k * dt
-                next_t = t0 + k * dt
-            stop.wait(max(0.0, next_t - time.monotonic()))
-        stop.set()
-        for t in threads:
-            t.join(3)
-        token.undeclare()
-        link.close()
-        summary = {
-            "packets": bank.packets, "applied": bank.applied, "rx_bad": bank.rx_bad,
-            "applied_per_robot": {r.robot_id: r.applied for r in bank.robots},
-            "malformed": dict(sorted(bank.malformed.items())), "steps": steps[0],
-            "physics_hz_achieved": steps[0] / max(1e-9, time.monotonic() - t_start),
-            "frames": camera_stats["frames"], "late_frames": camera_stats["late"],
-            "shm_frames": camera_stats["shm"],
-            "render_ms_mean": 1000 * camera_stats["render_s"] / max(1, camera_stats["frames"]),
-        }
-        print(f"simbot final stats: {json.dumps(summary)}", flush=True)
-    return bank
+    """Run the simulated robots and camera until `stop`, SIGINT/SIGTERM or `duration_s`."""
+    svc = SimbotService(settings, transport)
+    return serve(settings.connect, "simbot", settings.instance, svc.run, stop=stop,
+                 ready=ready, duration_s=duration_s)
 
 
 def _pose_at(history: collections.deque, t: float) -> tuple[np.ndarray, np.ndarray | None] | None:

@@ -8,8 +8,8 @@ the service at start with a clear message.
 
 from __future__ import annotations
 
+import functools
 import logging
-import signal
 import threading
 import time
 from collections import deque
@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from soccer.fabric.config import ConfigError, ServiceSettings
+from soccer.fabric.runner import Run
 from soccer.kernel.messages import Ball, Pose
 from soccer.vision.detect import Detections
 from soccer.vision.geometry import CalibrationError, CameraModel
@@ -143,95 +144,82 @@ def main(
     ready: threading.Event | None = None,
     duration_s: float | None = None,
 ) -> ServiceStats:
+    """Run the vision service until `stop`, SIGINT/SIGTERM, `duration_s` or the source ends."""
+    from soccer.fabric.runner import serve
+
     try:
         factory = DetectorFactory(settings)
     except (CalibrationError, LutError) as exc:
         raise ConfigError(str(exc)) from None
-    stop = stop or threading.Event()
-    previous = {}
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, lambda *_: stop.set())
-    try:
-        return _run(settings, factory, stop, ready, duration_s)
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    return serve(settings.connect, "vision", str(settings.camera),
+                 functools.partial(_run, settings, factory), stop=stop, ready=ready,
+                 duration_s=duration_s)
 
 
-def _run(
-    settings: VisionSettings, factory: DetectorFactory, stop: threading.Event,
-    ready: threading.Event | None, duration_s: float | None,
-) -> ServiceStats:
-    import zenoh
-
+def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> ServiceStats:
     from soccer.fabric import bus
     from soccer.fabric.bus import keys
     from soccer.vision.sources import SourceError, open_source
 
     stats = ServiceStats()
     cam = settings.camera
-    with zenoh.open(bus.make_config(settings.connect)) as session:
-        try:
-            source = open_source(settings.source, session, cam, settings.fps, settings.loop)
-        except SourceError as exc:
-            raise ConfigError(str(exc)) from None
-        pubs: dict[int, bus.Publisher[Pose]] = {}
-        ball_pub: bus.Publisher[Ball] = bus.Publisher(session, keys.BALL)
-        token = session.liveliness().declare_token(keys.alive("vision", str(cam)))
-        log.info("vision camera %d ready: source %s, marker %s", cam, settings.source,
-                 settings.marker)
-        if ready is not None:
-            ready.set()
-        own: deque[float] = deque(maxlen=5000)
-        total: deque[float] = deque(maxlen=5000)
-        t_end = None if duration_s is None else time.monotonic() + duration_s
-        next_stats = time.monotonic() + settings.stats_period_s
-        try:
-            while not stop.is_set() and (t_end is None or time.monotonic() < t_end):
-                if time.monotonic() >= next_stats:
-                    next_stats += settings.stats_period_s
-                    stats.latency_ms = _percentiles(own, total)
-                    log.info("vision camera %d: %s, source %s", cam, stats, source.stats)
-                frame = source.read(0.1)
-                if frame is None:
-                    if source.ended:
-                        log.info("source %s ended", settings.source)
-                        break
-                    continue
-                h, w = frame.image.shape[:2]
-                try:
-                    det = factory.for_frame(w, h).detect(frame.image)
-                except ValueError as exc:
-                    stats.bad_frames += 1
-                    if stats.bad_frames <= 5 or stats.bad_frames % 100 == 0:
-                        log.warning("dropped frame %d: %s (bad frames so far: %d)",
-                                    frame.frame, exc, stats.bad_frames)
-                    continue
-                stats.frames += 1
-                t_sent = time.time()
-                for msg in pose_messages(det, frame.t_capture, t_sent, cam, frame.frame,
-                                         settings.min_confidence):
-                    pub = pubs.get(msg.robot_id)
-                    if pub is None:
-                        pub = pubs[msg.robot_id] = bus.Publisher(
-                            session, keys.pose(msg.robot_id)
-                        )
-                    pub.put(msg)
-                    stats.poses += 1
-                own.append(t_sent - frame.t_received)
-                total.append(t_sent - frame.t_capture)
-                if det.ball is not None:
-                    ball_pub.put(Ball(x=float(det.ball[0]), y=float(det.ball[1]),
-                                      t_capture=frame.t_capture, t_sent=t_sent, camera=cam,
-                                      frame=frame.frame))
-                    stats.balls += 1
-        finally:
-            stats.latency_ms = _percentiles(own, total)
-            source.close()
-            token.undeclare()
-            bus.close_quietly([*pubs.values(), ball_pub])
-            log.info("vision camera %d stopped: %s, source %s", cam, stats, source.stats)
+    session = run.session
+    try:
+        source = open_source(settings.source, session, cam, settings.fps, settings.loop)
+    except SourceError as exc:
+        raise ConfigError(str(exc)) from None
+    pubs: dict[int, bus.Publisher[Pose]] = {}
+    ball_pub: bus.Publisher[Ball] = bus.Publisher(session, keys.BALL)
+    run.announce(f"vision camera {cam} ready: source {settings.source}, "
+                 f"marker {settings.marker}")
+    own: deque[float] = deque(maxlen=5000)
+    total: deque[float] = deque(maxlen=5000)
+    next_stats = time.monotonic() + settings.stats_period_s
+    try:
+        while not run.done():
+            if time.monotonic() >= next_stats:
+                next_stats += settings.stats_period_s
+                stats.latency_ms = _percentiles(own, total)
+                log.info("vision camera %d: %s, source %s", cam, stats, source.stats)
+            frame = source.read(0.1)
+            if frame is None:
+                if source.ended:
+                    log.info("source %s ended", settings.source)
+                    break
+                continue
+            h, w = frame.image.shape[:2]
+            try:
+                det = factory.for_frame(w, h).detect(frame.image)
+            except ValueError as exc:
+                stats.bad_frames += 1
+                if stats.bad_frames <= 5 or stats.bad_frames % 100 == 0:
+                    log.warning("dropped frame %d: %s (bad frames so far: %d)",
+                                frame.frame, exc, stats.bad_frames)
+                continue
+            stats.frames += 1
+            t_sent = time.time()
+            for msg in pose_messages(det, frame.t_capture, t_sent, cam, frame.frame,
+                                     settings.min_confidence):
+                pub = pubs.get(msg.robot_id)
+                if pub is None:
+                    pub = pubs[msg.robot_id] = bus.Publisher(
+                        session, keys.pose(msg.robot_id)
+                    )
+                pub.put(msg)
+                stats.poses += 1
+            own.append(t_sent - frame.t_received)
+            total.append(t_sent - frame.t_capture)
+            if det.ball is not None:
+                ball_pub.put(Ball(x=float(det.ball[0]), y=float(det.ball[1]),
+                                  t_capture=frame.t_capture, t_sent=t_sent, camera=cam,
+                                  frame=frame.frame))
+                stats.balls += 1
+    finally:
+        stats.latency_ms = _percentiles(own, total)
+        source.close()
+        run.close()
+        bus.close_quietly([*pubs.values(), ball_pub])
+        log.info("vision camera %d stopped: %s, source %s", cam, stats, source.stats)
     stats.bad_frames += source.stats.bad
     return stats
 

@@ -10,6 +10,7 @@ HTTP socket is listening.
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 import time
@@ -20,7 +21,8 @@ from pydantic import Field, SecretStr, field_validator
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
-from soccer.fabric.config import ConfigError, ServiceSettings, stop_event
+from soccer.fabric.config import ConfigError, ServiceSettings
+from soccer.fabric.runner import Run, serve
 from soccer.kernel.messages import (
     MAX_ROBOTS,
     Ball,
@@ -149,41 +151,37 @@ def main(
     duration_s: float | None = None,
 ) -> None:
     """Serve until `stop`, SIGINT/SIGTERM or `duration_s`."""
+    check_bind(settings)
+    serve(settings.connect, "web", settings.instance, functools.partial(_run, settings),
+          stop=stop, ready=ready, duration_s=duration_s)
+
+
+def _run(settings: WebSettings, run: Run) -> None:
     import uvicorn
 
-    check_bind(settings)
-    stop = stop_event(stop)
-    with zenoh.open(bus.make_config(settings.connect)) as session:
-        backend = ZenohBackend(session, settings)
-        token = settings.api_token.get_secret_value() if settings.api_token else None
-        app = create_app(backend, AppConfig(api_token=token, history_s=settings.history_s,
-                                            ws_rate_hz=settings.ws_rate_hz,
-                                            cors_origins=settings.cors_origins))  # fmt: skip
-        server = uvicorn.Server(uvicorn.Config(
-            app, host=settings.host, port=settings.port, log_level="warning",
-            lifespan="on", ws="websockets", ws_ping_interval=20.0))  # fmt: skip
-        thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
-        thread.start()
-        t_end = None if duration_s is None else time.monotonic() + duration_s
-        alive = None
-        try:
-            while not stop.is_set() and thread.is_alive():
-                if alive is None and server.started:
-                    alive = session.liveliness().declare_token(keys.alive("web", settings.instance))
-                    port = server.servers[0].sockets[0].getsockname()[1] if server.servers else 0
-                    log.info("web ready on http://%s:%s", settings.host, port)
-                    print(f"web ready on http://{settings.host}:{port}", flush=True)
-                    if ready is not None:
-                        ready.set()
-                if t_end is not None and time.monotonic() >= t_end:
-                    break
-                backend.repeat_estop()
-                stop.wait(settings.estop_repeat_s if alive else 0.05)
-        finally:
-            server.should_exit = True
-            thread.join(10)
-            if alive is not None:
-                alive.undeclare()
-            backend.close()
-        if alive is None and not stop.is_set():
-            raise ConfigError(f"web server failed to start on {settings.host}:{settings.port}")
+    backend = ZenohBackend(run.session, settings)
+    token = settings.api_token.get_secret_value() if settings.api_token else None
+    app = create_app(backend, AppConfig(api_token=token, history_s=settings.history_s,
+                                        ws_rate_hz=settings.ws_rate_hz,
+                                        cors_origins=settings.cors_origins))  # fmt: skip
+    server = uvicorn.Server(uvicorn.Config(
+        app, host=settings.host, port=settings.port, log_level="warning",
+        lifespan="on", ws="websockets", ws_ping_interval=20.0))  # fmt: skip
+    thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
+    thread.start()
+    try:
+        while thread.is_alive():
+            if not run.announced and server.started:
+                port = server.servers[0].sockets[0].getsockname()[1] if server.servers else 0
+                run.announce(f"web ready on http://{settings.host}:{port}")
+            if run.wait(settings.estop_repeat_s if run.announced else 0.05):
+                break
+            backend.repeat_estop()
+    finally:
+        announced = run.announced
+        run.close()  # the token goes before the HTTP socket does
+        server.should_exit = True
+        thread.join(10)
+        backend.close()
+    if not announced and not run.stop.is_set():
+        raise ConfigError(f"web server failed to start on {settings.host}:{settings.port}")
