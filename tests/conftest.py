@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -12,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from soccer.fabric.bus import free_port  # noqa: F401 - tests import it from here
+from soccer.tools.launch import Launched
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
@@ -60,39 +59,16 @@ def session(router_endpoint: str) -> Iterator[object]:
     s.close()
 
 
-class Proc:
-    """A `soccer-host ...` subprocess with its output captured to a file."""
+class Proc(Launched):
+    """A `soccer-host ...` subprocess with its output captured to a file (the one
+    launcher, soccer/tools/launch.py); `.p` is its Popen."""
 
     def __init__(self, args: list[str], log_path: Path, env: dict[str, str] | None = None):
-        self.args = args
-        self.log_path = log_path
-        self._log = open(log_path, "wb")  # noqa: SIM115 - closed in stop()
-        full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
-        self.p = subprocess.Popen(
-            [sys.executable, "-m", "soccer.tools.cli", *args],
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-            env=full_env,
-            cwd=REPO,
-        )
+        super().__init__(args, env=env, log_path=log_path)
 
-    def output(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors="replace")
-
-    def alive(self) -> bool:
-        return self.p.poll() is None
-
-    def stop(self, timeout_s: float = 10.0) -> int:
-        if self.p.poll() is None:
-            self.p.terminate()
-            try:
-                self.p.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait(5)
-        self._log.close()
-        return int(self.p.returncode)
+    @property
+    def p(self) -> subprocess.Popen[bytes]:
+        return self.proc
 
 
 @pytest.fixture
@@ -108,25 +84,3 @@ def procs(tmp_path: Path) -> Iterator[Callable[..., Proc]]:
     yield start
     for p in reversed(started):
         p.stop()
-
-
-MULTI_PROCESS_MODULES = {
-    "test_up.py", "test_up_system.py", "test_compose.py", "test_browser.py", "test_e2e.py",
-    "test_service.py", "test_bench.py", "test_live_bench.py", "test_cli.py", "test_live.py",
-}
-"""Test modules whose tests start service processes or a browser themselves."""
-
-
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Tests that run real service processes get one rerun (pytest-rerunfailures).
-
-    They assert on outcomes of several real-time processes sharing two cores with whatever
-    else runs; one retry keeps a scheduling hiccup from failing CI, and the rerun is
-    reported in the summary ("R"), so a test that needs it is visible, not hidden.
-    """
-    for item in items:
-        fixtures = getattr(item, "fixturenames", ())
-        multi_process = item.path.name in MULTI_PROCESS_MODULES
-        if item.get_closest_marker("slow") or "procs" in fixtures or multi_process:
-            if item.get_closest_marker("flaky") is None:
-                item.add_marker(pytest.mark.flaky(reruns=1, reruns_delay=1))

@@ -13,19 +13,20 @@ SIGKILL after a timeout, process group and all, so nothing is left behind.
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import subprocess
 import sys
 import threading
 import time
-from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
 from soccer.fabric.bus import DEFAULT_ENDPOINT, keys
+from soccer.tools.launch import Launched
 from soccer.tools.up_plan import Child, describe
 
 # The guardian: a tiny process that outlives `up` only to clean up after it. `up` tells
@@ -74,10 +75,11 @@ class StartError(RuntimeError):
 @dataclass
 class Running:
     child: Child
-    proc: subprocess.Popen[bytes]
-    tail: deque[str]
-    reader: threading.Thread
-    t_start: float
+    launched: Launched
+
+    @property
+    def proc(self) -> subprocess.Popen[bytes]:
+        return self.launched.proc
 
 
 class Up:
@@ -138,21 +140,6 @@ class Up:
             self.out.write(f"[{name}]{' ' * max(0, self._width - len(name))} {text}\n")
             self.out.flush()
 
-    def _pump(self, name: str, stream: IO[bytes], tail: deque[str]) -> None:
-        log = open(self.log_dir / f"{name}.log", "ab") if self.log_dir else None  # noqa: SIM115
-        try:
-            for raw in iter(stream.readline, b""):
-                if log:
-                    log.write(raw)
-                    log.flush()
-                line = raw.decode(errors="replace").rstrip("\n")
-                tail.append(line)
-                self.say(line, name)
-        finally:
-            stream.close()
-            if log:
-                log.close()
-
     # ---- liveliness ----------------------------------------------------------------
     def _on_token(self, sample: Any) -> None:
         import zenoh
@@ -201,26 +188,17 @@ class Up:
             raise RuntimeError(f"{name} is already running")
         if self.log_dir:
             self.log_dir.mkdir(parents=True, exist_ok=True)
-        proc = subprocess.Popen(
-            c.argv(),
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            env={**self.env, **c.env},
-            start_new_session=True,  # own process group: Ctrl-C goes to `up` only
+        launched = Launched(
+            c.args, argv=c.argv(), env={**self.env, **c.env}, cwd=None,
+            log_path=self.log_dir / f"{name}.log" if self.log_dir else None,
+            on_line=functools.partial(self.say, name=name),
         )
-        self._guard(f"+{proc.pid}")
-        tail: deque[str] = deque(maxlen=25)
-        assert proc.stdout is not None
-        reader = threading.Thread(
-            target=self._pump, args=(name, proc.stdout, tail), daemon=True, name=f"log-{name}"
-        )
-        reader.start()
-        self.running[name] = Running(c, proc, tail, reader, time.monotonic())
+        self._guard(f"+{launched.pid}")
+        self.running[name] = Running(c, launched)
         if name in self.order:
             self.order.remove(name)
         self.order.append(name)
-        self.say(f"started {name} (pid {proc.pid}): {describe(c)}")
+        self.say(f"started {name} (pid {launched.pid}): {describe(c)}")
         return self.running[name]
 
     def wait_ready(self, names: Sequence[str], timeout_s: float, stop: threading.Event) -> None:
@@ -240,12 +218,13 @@ class Up:
                     raise StartError(n, "was never started")
                 code = r.proc.poll()
                 if code is not None:
-                    r.reader.join(2)
-                    last = "\n    ".join(list(r.tail)[-8:]) or "(no output)"
+                    if r.launched.reader is not None:
+                        r.launched.reader.join(2)
+                    last = "\n    ".join(list(r.launched.tail)[-8:]) or "(no output)"
                     raise StartError(n, f"exited with code {code} during start-up:\n    {last}")
                 if self.is_ready(n, query=query):
                     pending.remove(n)
-                    self.say(f"{n} ready ({time.monotonic() - r.t_start:.1f} s)")
+                    self.say(f"{n} ready ({time.monotonic() - r.launched.t_start:.1f} s)")
             if not pending:
                 return
             if time.monotonic() > deadline:
@@ -285,18 +264,11 @@ class Up:
         r = self.running.get(name)
         if r is None:
             return None
-        if r.proc.poll() is None:
-            _killpg(r.proc.pid, sig)
-            try:
-                r.proc.wait(self.stop_timeout_s)
-            except subprocess.TimeoutExpired:
-                self.say(f"{name} did not stop in {self.stop_timeout_s:.0f} s; killing it")
-                _killpg(r.proc.pid, signal.SIGKILL)
-                r.proc.wait(5)
-        _killpg(r.proc.pid, signal.SIGKILL)  # anything left in its group
+        code = r.launched.stop(self.stop_timeout_s, sig)
+        if r.launched.killed:
+            self.say(f"{name} did not stop in {self.stop_timeout_s:.0f} s; killing it")
         self._guard(f"-{r.proc.pid}")
-        r.reader.join(2)
-        return r.proc.returncode
+        return code
 
     def exited(self) -> list[tuple[str, int]]:
         return [
@@ -367,13 +339,6 @@ def _reachable(endpoint: str) -> bool:
             return True
     except OSError:
         return False
-
-
-def _killpg(pgid: int, sig: int) -> None:
-    try:
-        os.killpg(pgid, sig)
-    except (ProcessLookupError, PermissionError):
-        pass
 
 
 def run(

@@ -12,7 +12,7 @@ import pytest
 
 from soccer.tools.bench.loop import run_bench
 
-pytestmark = [pytest.mark.timeout(120), pytest.mark.flaky]
+pytestmark = pytest.mark.timeout(120)
 
 
 def test_bench_loop_reports_floor_and_pipeline(tmp_path: Path) -> None:
