@@ -15,7 +15,6 @@ from __future__ import annotations
 import functools
 import json
 import os
-import subprocess
 import sys
 import threading
 import time
@@ -27,10 +26,7 @@ import numpy as np
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
 from soccer.kernel.messages import Goal
-
-REPO = Path(__file__).resolve().parents[3]
-
-
+from soccer.tools.launch import Launched
 
 NICE = 0  # niceness increment for the bench's own processes (set by run_bench)
 RT = 0  # SCHED_FIFO priority for the bench's own processes, 0 = normal scheduling
@@ -65,34 +61,23 @@ def _renice(control: bool = False) -> None:
     if RT:
         _set_rt(RT)
     if NICE:
-        os.setsid()  # a group of its own, so its priority does not lift the caller's shell
+        if os.getsid(0) != os.getpid():  # the launcher already gave it a session of its own
+            os.setsid()  # a group of its own, so its priority does not lift the caller's shell
         _set_autogroup_nice(NICE)
         os.nice(NICE)
 
 
-def _spawn(args: list[str], log_path: Path) -> subprocess.Popen[bytes]:
+def _spawn(args: list[str], log_path: Path) -> Launched:
     """`soccer-host ARGS` (or `python ARGS` when ARGS start with -m) as a child; with PIN,
     everything but the router (control, or the floor's echo) runs on the control CPU."""
     control = args[0] != "router"
-    cli = [sys.executable, "-m", "soccer.tools.cli"]
-    cmd = [sys.executable, *args] if args[0] == "-m" else [*cli, *args]
-    return subprocess.Popen(
-        cmd,
-        stdout=open(log_path, "wb"),  # noqa: SIM115 - child owns it
-        stderr=subprocess.STDOUT,
-        cwd=REPO,
-        preexec_fn=functools.partial(_renice, control),
-    )
+    argv = [sys.executable, *args] if args[0] == "-m" else None
+    return Launched(args, argv=argv, log_path=log_path,
+                    preexec_fn=functools.partial(_renice, control))
 
 
-def _stop(p: subprocess.Popen[bytes]) -> None:
-    if p.poll() is None:
-        p.terminate()
-        try:
-            p.wait(10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(5)
+def _stop(p: Launched) -> None:
+    p.stop()
 
 
 def _pct(a: np.ndarray, q: float) -> float:

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import socket
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -149,6 +147,7 @@ def latency(robots: int, rate_hz: float, seconds: float,
     from soccer.fabric import bus, router
     from soccer.fabric.bus import keys
     from soccer.kernel.messages import Cmd
+    from soccer.tools.launch import Launched
 
     tick = tick_ms if tick_ms is not None else 1000.0 / rate_hz
     rt = router.BackgroundRouter()
@@ -157,11 +156,9 @@ def latency(robots: int, rate_hz: float, seconds: float,
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(0.05)
     port = sock.getsockname()[1]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "soccer.tools.cli", "--log-level", "WARNING", "radio", "--link",
-         f"udp://127.0.0.1:{port}", "--connect", endpoint, "--tick-ms", f"{tick:g}",
-         "--robots", f"0-{robots - 1}"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    proc = Launched(
+        ["--log-level", "WARNING", "radio", "--link", f"udp://127.0.0.1:{port}",
+         "--connect", endpoint, "--tick-ms", f"{tick:g}", "--robots", f"0-{robots - 1}"],
     )
     published: dict[tuple[int, int], float] = {}
     lat: list[float] = []
@@ -188,7 +185,7 @@ def latency(robots: int, rate_hz: float, seconds: float,
 
     try:
         with bus.open_session([endpoint]) as s:
-            if not bus.wait_alive(s, keys.alive("radio", "0"), 30):
+            if not proc.wait_alive(s, keys.alive("radio", "0"), 30):
                 raise RuntimeError("radio did not start")
             th = threading.Thread(target=rx, daemon=True)
             th.start()
@@ -212,8 +209,7 @@ def latency(robots: int, rate_hz: float, seconds: float,
             done.set()
             th.join(2)
     finally:
-        proc.terminate()
-        proc.wait(10)
+        proc.stop()
         rt.stop()
         sock.close()
     arr = np.array(lat) * 1000.0

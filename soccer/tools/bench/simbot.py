@@ -93,24 +93,25 @@ def live(robots: int, width: int, height: int, fps: float, seconds: float, delay
     """A real `soccer-host simbot` process: frames received per second by a subscriber and
     the age of each frame on arrival (should be the configured sensor delay)."""
     import socket
-    import subprocess
-    import sys
 
     import zenoh
 
     from soccer.fabric import bus, router
     from soccer.fabric.bus import keys
     from soccer.kernel.messages import FrameHeader, decode
+    from soccer.tools.launch import Launched
+
     rt = router.BackgroundRouter()
     ep = rt.endpoint
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "soccer.tools.cli", "--log-level", "WARNING", "simbot", "--robots",
+    out: list[str] = []
+    proc = Launched(
+        ["--log-level", "WARNING", "simbot", "--robots",
          str(robots), "--radio", f"udp://127.0.0.1:{bus.free_port(socket.SOCK_DGRAM)}",
          "--connect", ep,
          "--camera-fps", f"{fps:g}", "--width", str(width), "--height", str(height),
          "--delay-ms", f"{delay_ms:g}", "--duration", f"{seconds + 4:g}",
          "--noise-mode", noise_mode, "--shm" if shm else "--no-shm"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        on_line=out.append,
     )
     arrivals: list[tuple[float, float, int, int]] = []
     try:
@@ -124,7 +125,7 @@ def live(robots: int, width: int, height: int, fps: float, seconds: float, delay
                 arrivals.append((now, now - h.t_capture, h.frame, len(sample.payload)))
 
             sub = s.declare_subscriber(keys.frame(0), on)
-            if not bus.wait_alive(s, keys.alive("simbot", "0"), 60):
+            if not proc.wait_alive(s, keys.alive("simbot", "0"), 60):
                 raise RuntimeError("simbot did not start")
             time.sleep(1.5 + delay_ms / 1000)  # warm-up
             n0 = len(arrivals)
@@ -133,16 +134,15 @@ def live(robots: int, width: int, height: int, fps: float, seconds: float, delay
             n1 = len(arrivals)
             t1 = time.time()
             sub.undeclare()
-        out, _ = proc.communicate(timeout=30)
+        proc.proc.wait(30)  # it ends by itself (--duration): its final stats line
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        proc.stop()
         rt.stop()
     win = arrivals[n0:n1]
     ages = np.array([a[1] for a in win]) * 1000 if win else np.zeros(1)
     frames = [a[2] for a in win]
     gaps = int(sum(max(0, b - a - 1) for a, b in zip(frames, frames[1:], strict=False)))
-    summary = next((ln for ln in out.splitlines() if ln.startswith("simbot final stats:")), "")
+    summary = next((ln for ln in out if ln.startswith("simbot final stats:")), "")
     res = {
         "robots": robots, "width": width, "height": height, "target_fps": fps,
         "noise_mode": noise_mode, "shm": shm, "seconds": seconds,

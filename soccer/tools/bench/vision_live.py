@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import os
 import socket
-import subprocess
-import sys
 import threading
 import time
 from bisect import bisect_left
@@ -27,6 +25,7 @@ import numpy as np
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
 from soccer.kernel.messages import Pose, Truth
+from soccer.tools.launch import Launched
 
 
 def spread_poses(n: int) -> str:
@@ -50,10 +49,7 @@ def run_live(
     rt = router.BackgroundRouter()
     endpoint = rt.endpoint
     log_dir = log_dir or Path(os.environ.get("TMPDIR", "/tmp"))
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    repo = Path(__file__).resolve().parents[3]
-    procs: list[subprocess.Popen[bytes]] = []
-    logs = []
+    procs: list[Launched] = []
     truth_t: list[float] = []
     truth_p: list[dict[int, tuple[float, float, float]]] = []
     poses: list[Pose] = []
@@ -68,18 +64,17 @@ def run_live(
         with lock:
             poses.append(m)
 
-    def spawn(name: str, *args: str) -> None:
-        f = open(log_dir / f"vision-live-{name}.log", "wb")  # noqa: SIM115 - closed below
-        logs.append(f)
-        procs.append(subprocess.Popen([sys.executable, "-m", "soccer.tools.cli", *args], stdout=f,
-                                      stderr=subprocess.STDOUT, env=env, cwd=repo))
+    def spawn(name: str, *args: str) -> Launched:
+        procs.append(Launched(args, log_path=log_dir / f"vision-live-{name}.log"))
+        return procs[-1]
 
     session = bus.open_session([endpoint])
     try:
         subs = [bus.subscribe(session, keys.TRUTH, Truth, on_truth),
                 bus.subscribe(session, keys.ALL_POSES, Pose, on_pose)]
-        spawn("vision", "vision", "--camera", "0", "--source", "zenoh", "--connect", endpoint)
-        if not bus.wait_alive(session, keys.alive("vision", "0"), 60):
+        vision = spawn("vision", "vision", "--camera", "0", "--source", "zenoh",
+                       "--connect", endpoint)
+        if not vision.wait_alive(session, keys.alive("vision", "0"), 60):
             raise RuntimeError(f"vision did not become ready (log in {log_dir})")
         spawn("simbot", "simbot", "--robots", str(robots), "--connect", endpoint,
               "--radio", f"udp://127.0.0.1:{bus.free_port(socket.SOCK_DGRAM)}",
@@ -99,14 +94,7 @@ def run_live(
         bus.close_quietly(subs)
     finally:
         for p in reversed(procs):
-            p.terminate()
-        for p in reversed(procs):
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        for f in logs:
-            f.close()
+            p.stop()
         session.close()
         rt.stop()
     res = score(got, tt, tp, robots, delay_ms / 1000.0, seconds, fps)

@@ -16,8 +16,6 @@ from __future__ import annotations
 import asyncio
 import json
 import os
-import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -28,6 +26,7 @@ import numpy as np
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
+from soccer.tools.launch import Launched
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -117,19 +116,16 @@ def run(*, json_path: Path | None = None, clients: int = 10, robots: int = 22,
     endpoint = rt.endpoint
     port = bus.free_port()
     tmp = tempfile.TemporaryDirectory()
-    log = open(Path(tmp.name) / "web.log", "wb")  # noqa: SIM115 - closed below
-    env = {**os.environ, "SOCCER_API_TOKEN": ""}
-    web = subprocess.Popen(
-        [sys.executable, "-m", "soccer.tools.cli", "web", "--port", str(port),
-         "--connect", endpoint,
+    web = Launched(
+        ["web", "--port", str(port), "--connect", endpoint,
          "--db", str(Path(tmp.name) / "goals.sqlite"), "--robots", str(robots)],
-        stdout=log, stderr=subprocess.STDOUT, env=env,
+        env={"SOCCER_API_TOKEN": ""}, log_path=Path(tmp.name) / "web.log",
     )  # fmt: skip
     session = bus.open_session([endpoint])
     pstop = threading.Event()
     try:
-        if not bus.wait_alive(session, keys.alive("web", "0"), timeout_s=60):
-            raise RuntimeError("web did not start: " + (Path(tmp.name) / "web.log").read_text())
+        if not web.wait_alive(session, keys.alive("web", "0"), timeout_s=60):
+            raise RuntimeError("web did not start: " + web.output())
         pt = threading.Thread(target=_publish, args=(session, robots, rate_hz, pstop), daemon=True)
         pt.start()
         # baseline: telemetry coming in, nobody watching (ingest + ring buffers only)
@@ -186,12 +182,7 @@ def run(*, json_path: Path | None = None, clients: int = 10, robots: int = 22,
         if "pt" in locals():
             pt.join(5)
         session.close()
-        web.terminate()
-        try:
-            web.wait(10)
-        except subprocess.TimeoutExpired:
-            web.kill()
-        log.close()
+        web.stop()
         tmp.cleanup()
         rt.stop()
 
