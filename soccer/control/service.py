@@ -26,6 +26,7 @@ from typing import Any, Literal
 
 import numpy as np
 import zenoh
+from pydantic import model_validator
 
 from soccer.control.controllers import ControlParams
 from soccer.control.inbox import EstopFlag, GoalInbox, PoseBoard
@@ -53,16 +54,22 @@ class ControlSettings(ServiceSettings):
     """`soccer-host control` settings (env `SOCCER_...`, TOML table `[control]`)."""
 
     robots: str = "0-10"
+    """Robot ids: '0-10', '0,3,5-7'."""
     period_ms: float = 1000.0 / 60.0
+    """Control period, ms."""
     stale_ms: float = 250.0
+    """A pose is stale after the expected delay + this, ms."""
     delay_ms: float = 150.0
-    """Expected sensor delay; a pose older than delay_ms + stale_ms is stale."""
+    """Expected sensor delay, ms; a pose older than delay_ms + stale_ms is stale."""
     controller: str = "pfc-delay"
+    """Default controller (pid, fuzzy, pfc, pfc-delay, kanayama)."""
     actuation_delay_ms: float = 0.0
     """Command issue -> the robot's wheels get it (radio hop, firmware step); the
     delay-aware predictors model it. Measure it on your link (docs/control.md)."""
     goal_tol_m: float = 0.03
+    """A robot within this distance of its goal (and heading tolerance) holds, m."""
     goal_tol_deg: float = 10.0
+    """Heading tolerance at the goal, degrees."""
     align: bool = True
     """Phase-align ticks to pose arrivals (period unchanged)."""
     trigger: Literal["grid", "frame"] = "frame"
@@ -72,13 +79,23 @@ class ControlSettings(ServiceSettings):
     frames (several cameras, lost poses) it runs as `grid`. `grid`: ticks on the (aligned)
     grid only."""
     align_margin_ms: float = 0.5
+    """Phase alignment: the target wait of a frame's last pose before the tick, ms."""
     goal_fetch_s: float = 1.0
+    """At start, wait this long for the current goals and e-stop state, s."""
     claim_check_s: float = 0.5
+    """At start, look this long for live claims on our robots, s."""
     telemetry: bool = True
+    """Publish soccer/robot/{id}/telemetry every tick."""
     cmd_express: bool = False
     """Send each cmd at once instead of letting zenoh batch them (see docs/topics.md)."""
     instance: str = ""
     """Instance name; empty -> `<host>-<pid>`."""
+
+    @model_validator(mode="after")
+    def _check(self) -> ControlSettings:
+        self.robot_ids()
+        self.loop_params()
+        return self
 
     def robot_ids(self) -> list[int]:
         return bus.parse_ids(self.robots)

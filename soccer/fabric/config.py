@@ -36,11 +36,14 @@ class ServiceSettings(BaseSettings):
     """Fields every service has."""
 
     model_config = SettingsConfigDict(
-        env_prefix="SOCCER_", extra="forbid", env_nested_delimiter="__"
+        env_prefix="SOCCER_", extra="forbid", env_nested_delimiter="__",
+        use_attribute_docstrings=True,  # a field's docstring is its --help text
     )
 
     connect: list[str] = [DEFAULT_ENDPOINT]
+    """Zenoh endpoint to connect to (repeatable)."""
     instance: str = "0"
+    """Instance name (liveliness key soccer/alive/{service}/{instance})."""
     log_level: str = "INFO"
 
 

@@ -11,7 +11,7 @@ import threading
 import time
 from typing import Literal
 
-from pydantic import field_validator
+from pydantic import field_validator, model_validator
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
@@ -27,20 +27,31 @@ log = logging.getLogger(__name__)
 
 
 class RadioSettings(ServiceSettings):
+    """`soccer-host radio` settings (env `SOCCER_...`, TOML table `[radio]`)."""
+
     link: str = "udp://127.0.0.1:9750"
+    """The radio link: udp://HOST:PORT or serial:///dev/ttyUSB0?baud=N."""
     robots: str = "0-31"
+    """Robot ids: '0-10', '0,3,5-7'."""
     tick_ms: float = 1000.0 / 60.0
-    """Fixed send period (with `send=cmd`: the keep-alive when no commands come)."""
+    """Fixed send period, ms (with `send=cmd`: the keep-alive when no commands come)."""
     send: Literal["cmd", "tick"] = "cmd"
     """`cmd`: send as soon as a control tick's commands are in (or `coalesce_ms` after the
     first of them), and on the tick when none came; `tick`: on the fixed tick only."""
     coalesce_ms: float = 2.0
+    """Send at most this long after the first new command of a tick, ms."""
     stale_ms: float = 200.0
+    """A command older than this is replaced by STOP, ms."""
     ack_timeout_ms: float = 250.0
+    """A packet not acknowledged within this long counts as lost (link stats), ms."""
     key_hex: str | None = None
-    faults: str = ""  # e.g. "loss=0.3,corrupt=0.1,duplicate=0.1" on both directions (testing)
+    """HMAC key (hex) to sign packets with."""
+    faults: str = ""
+    """Inject link faults on both directions (testing), e.g. 'loss=0.3,corrupt=0.1'."""
     fault_seed: int = 0
+    """Seed of the injected faults."""
     stats_period_s: float = 0.5
+    """Publish soccer/radio/stats this often, s."""
 
     @field_validator("key_hex")
     @classmethod
@@ -48,6 +59,13 @@ class RadioSettings(ServiceSettings):
         if v:
             bytes.fromhex(v)
         return v or None
+
+    @model_validator(mode="after")
+    def _check(self) -> RadioSettings:
+        bus.parse_ids(self.robots)
+        if self.faults:
+            FaultConfig.parse(self.faults)
+        return self
 
     @property
     def key(self) -> bytes | None:

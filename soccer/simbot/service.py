@@ -16,7 +16,7 @@ import threading
 import time
 
 import numpy as np
-from pydantic import field_validator
+from pydantic import field_validator, model_validator
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
@@ -34,32 +34,57 @@ log = logging.getLogger(__name__)
 
 
 class SimbotSettings(ServiceSettings):
+    """`soccer-host simbot` settings (env `SOCCER_...`, TOML table `[simbot]`)."""
+
     robots: int = 1
+    """Number of robots (ids 0..N-1), 1..32."""
     radio: str = "udp://127.0.0.1:9750"
-    start: str = ""  # "x,y,deg;x,y,deg" (m, m, degrees); default: a grid
-    ball: str = "1.0,1.0"  # "x,y" m, or "" for no ball
+    """The robots' radio end: udp://127.0.0.1:PORT (listens there) or serial:///dev/pts/N."""
+    start: str = ""
+    """Start poses 'x,y,deg;x,y,deg' (m, m, degrees); default: a grid."""
+    ball: str = "1.0,1.0"
+    """Ball start 'x,y' (m), or '' for no ball."""
     physics_hz: float = 200.0
+    """Physics step rate (>= 200 Hz)."""
     slip: float = 0.03
     """Wheel slip noise (relative std per 1 ms, `soccer.kernel.robot`); the offline default."""
     truth_hz: float = 100.0
+    """Publish soccer/sim/truth this often, Hz."""
     watchdog_ms: float = 100.0
+    """A robot stops by itself when no valid command came for this long, ms."""
     key_hex: str | None = None
-    faults: str = ""  # robot-side link faults (testing)
+    """HMAC key (hex) of the radio link."""
+    faults: str = ""
+    """Robot-side link faults (testing), e.g. 'loss=0.3'."""
     fault_seed: int = 1
+    """Seed of the injected faults."""
     camera: bool = True
+    """Run the virtual camera."""
     camera_id: int = 0
+    """Camera id of the published frames (soccer/vision/{id}/frame)."""
     camera_fps: float = 60.0
+    """Camera frame rate, Hz."""
     width: int = 1280
+    """Frame width, px."""
     height: int = 1024
+    """Frame height, px."""
     delay_ms: float = 150.0
+    """Sensor delay: a frame is published this long after its exposure, ms."""
     noise_mm: float = 2.0
+    """Drawn pose noise, mm."""
     noise_deg: float = 0.57
+    """Drawn heading noise, degrees."""
     blur: float = 0.8
+    """Blur sigma, px."""
     pixel_noise: float = 3.0
-    noise_mode: str = "static"  # "static": baked into the background once (cheap); "frame"
-    shm: bool = True  # publish frames from Zenoh shared memory (same-host subscribers: no copy
-    # through the TCP transport); falls back to plain bytes if SHM is unavailable
+    """Sensor noise, grey-level std."""
+    noise_mode: str = "static"
+    """static: sensor noise baked into the background once (fast); frame: fresh every frame."""
+    shm: bool = True
+    """Publish frames from Zenoh shared memory (same-host subscribers: no copy through the
+    TCP transport); falls back to plain bytes if SHM is unavailable."""
     seed: int = 0
+    """Seed of the simulated noise."""
 
     @field_validator("noise_mode")
     @classmethod
@@ -74,6 +99,13 @@ class SimbotSettings(ServiceSettings):
         if not 1 <= v <= 32:
             raise ValueError("robots must be 1..32")
         return v
+
+    @model_validator(mode="after")
+    def _check(self) -> SimbotSettings:
+        parse_poses(self.start, self.robots)
+        if self.physics_hz < 200:
+            raise ValueError("physics must step at >= 200 Hz")
+        return self
 
 
 def parse_poses(spec: str, n: int) -> np.ndarray:

@@ -31,22 +31,29 @@ log = logging.getLogger(__name__)
 
 
 class VisionSettings(ServiceSettings):
+    """`soccer-host vision` settings (env `SOCCER_...`, TOML table `[vision]`)."""
+
     camera: int = 0
+    """Camera id (topic and liveliness)."""
     source: str = "zenoh"
-    """zenoh | device:N | file:PATH | dir:PATH"""
+    """Frame source: zenoh | device:N | file:PATH | dir:PATH."""
     calibration: Path | None = None
     """Camera JSON (soccer/vision/geometry.py); default: the ideal virtual camera for the frame
     size."""
     colors: Path | None = None
     """Colour table .npz (calibrate-colors); default: derived from the marker definition."""
     marker: Literal["color", "aruco"] = "color"
+    """Marker type."""
     aruco_dict: str = "DICT_4X4_50"
+    """ArUco dictionary, e.g. DICT_4X4_50."""
     fps: float = 0.0
     """Pacing for dir: replay (0 = as fast as possible)."""
     loop: bool = False
+    """Replay a dir: source forever."""
     min_confidence: float = 0.0
     """Detections below this confidence are not published."""
     stats_period_s: float = 10.0
+    """Log the service's statistics this often, s."""
 
 
 class Detector(Protocol):

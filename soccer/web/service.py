@@ -34,7 +34,6 @@ from soccer.kernel.messages import (
     Truth,
     encode,
 )
-from soccer.web.app import AppConfig, create_app
 from soccer.web.goals import GoalServer, GoalStore
 from soccer.web.state import WebState, is_loopback
 
@@ -42,15 +41,25 @@ log = logging.getLogger(__name__)
 
 
 class WebSettings(ServiceSettings):
+    """`soccer-host web` settings (env `SOCCER_...`, TOML table `[web]`)."""
+
     host: str = "127.0.0.1"
+    """Bind address (anything but loopback needs SOCCER_API_TOKEN)."""
     port: int = Field(default=8000, ge=0, le=65535)
+    """HTTP port."""
     db: Path = Path("data/goals.sqlite3")
+    """SQLite goal store."""
     robots: int = Field(default=22, ge=0, le=MAX_ROBOTS, description="ids 0..N-1 are known")
     history_s: float = Field(default=30.0, gt=0.0, le=600.0)
+    """Telemetry history kept per robot, s."""
     ws_rate_hz: float = Field(default=30.0, gt=0.0, le=60.0)
+    """WebSocket telemetry rate per client, Hz."""
     estop_repeat_s: float = Field(default=0.5, gt=0.0)
+    """Re-publish an active e-stop this often, s."""
     cors_origins: list[str] = []
-    api_token: SecretStr | None = None  # env SOCCER_API_TOKEN; empty means unset
+    """Allow this browser origin (repeatable)."""
+    api_token: SecretStr | None = None
+    """Env SOCCER_API_TOKEN only (not an option: it would show in `ps`); empty means unset."""
 
     @field_validator("robots", mode="before")
     @classmethod
@@ -158,6 +167,8 @@ def main(
 
 def _run(settings: WebSettings, run: Run) -> None:
     import uvicorn
+
+    from soccer.web.app import AppConfig, create_app  # fastapi: only when serving
 
     backend = ZenohBackend(run.session, settings)
     token = settings.api_token.get_secret_value() if settings.api_token else None

@@ -102,3 +102,70 @@ def test_every_command_and_flag_is_still_there() -> None:
     assert not missing_cmds, f"commands lost: {missing_cmds}"
     lost = {c: sorted(set(f.split()) - now[c]) for c, f in BEFORE.items()}
     assert not {c: f for c, f in lost.items() if f}, lost
+
+
+SERVICES = {  # command -> (settings class path, fields that are not options of it)
+    "control": ("soccer.control.service:ControlSettings", ()),
+    "radio": ("soccer.radio.service:RadioSettings", ()),
+    "simbot": ("soccer.simbot.service:SimbotSettings", ()),
+    "vision": ("soccer.vision.service:VisionSettings", ("instance",)),
+    "web": ("soccer.web.service:WebSettings", ("api_token",)),
+}
+
+
+def _cls(path: str) -> Any:
+    import importlib
+
+    mod, name = path.split(":")
+    return getattr(importlib.import_module(mod), name)
+
+
+def test_every_setting_has_its_option() -> None:
+    from soccer.tools.cli.options import NOT_OPTIONS, flag_of
+
+    now = cli_flags()
+    renamed = {"web": {"cors_origins": "--cors-origin"}}
+    for command, (path, skipped) in SERVICES.items():
+        cls = _cls(path)
+        want = {
+            flag_of(f, renamed.get(command))
+            for f in cls.model_fields
+            if f not in NOT_OPTIONS and f not in skipped
+        }
+        assert want <= now[command], (command, sorted(want - now[command]))
+    assert "--goal-tol-m" in now["control"]
+
+
+def test_generated_options_reach_the_settings_with_env_and_file_below_them(
+    tmp_path: Any, monkeypatch: Any
+) -> None:
+    from typer.testing import CliRunner
+
+    from soccer.control.service import ControlSettings
+    from soccer.tools.cli.options import duration_option, service_command
+
+    got: dict[str, Any] = {}
+    probe = typer.Typer()
+
+    @service_command(probe.command("control"), ControlSettings, "control",
+                     extra=[duration_option()])
+    def control(settings: ControlSettings, duration: float | None) -> None:
+        got["settings"], got["duration"] = settings, duration
+
+    cfg = tmp_path / "s.toml"
+    cfg.write_text('stale_ms = 111.0\n[control]\ncontroller = "pid"\ndelay_ms = 900.0\n')
+    monkeypatch.setenv("SOCCER_DELAY_MS", "300")
+    monkeypatch.setenv("SOCCER_PERIOD_MS", "20")
+    r = CliRunner().invoke(probe, [
+        "--goal-tol-m", "0.05", "--no-align", "--connect", "tcp/a:1", "--connect", "tcp/b:2",
+        "--period-ms", "10", "--config", str(cfg), "--duration", "2.5",
+    ])
+    assert r.exit_code == 0, r.output
+    s = got["settings"]
+    assert (s.goal_tol_m, s.align, s.connect) == (0.05, False, ["tcp/a:1", "tcp/b:2"])
+    assert s.period_ms == 10.0  # option over env
+    assert s.delay_ms == 300.0  # env over file
+    assert (s.controller, s.stale_ms) == ("pid", 111.0)  # file over defaults
+    assert got["duration"] == 2.5
+    bad = CliRunner().invoke(probe, ["--robots", "0-99"])
+    assert bad.exit_code == 2 and "robot ids must be 0..31" in bad.output, bad.output

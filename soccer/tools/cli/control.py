@@ -6,66 +6,18 @@ from pathlib import Path
 
 import typer
 
+from soccer.tools.cli.options import duration_option, service_command
+
 
 def register(app: typer.Typer, bench: typer.Typer) -> None:
-    @app.command("control")
-    def control(
-        robots: str | None = typer.Option(None, "--robots", help="ids: '0-10', '0,3,5-7'"),
-        connect: list[str] = typer.Option([], "--connect", help="zenoh endpoint (repeatable)"),
-        config: Path | None = typer.Option(
-            None, "--config", help="TOML file (a \\[control] table)"
-        ),
-        period_ms: float | None = typer.Option(None, "--period-ms", help="control period"),
-        stale_ms: float | None = typer.Option(
-            None, "--stale-ms", help="pose stale after expected delay + this"
-        ),
-        delay_ms: float | None = typer.Option(None, "--delay-ms", help="expected sensor delay"),
-        controller: str | None = typer.Option(
-            None, "--controller", help="default controller (pid, fuzzy, pfc, pfc-delay, kanayama)"
-        ),
-        instance: str | None = typer.Option(None, "--instance", help="instance name"),
-        actuation_delay_ms: float | None = typer.Option(
-            None, "--actuation-delay-ms", help="cmd issue -> wheels, modelled by the predictor"
-        ),
-        align: bool | None = typer.Option(
-            None, "--align/--no-align", help="phase-align ticks to pose arrivals"
-        ),
-        telemetry: bool | None = typer.Option(None, "--telemetry/--no-telemetry"),
-        trigger: str | None = typer.Option(
-            None, "--trigger", help="frame (default): tick when a frame's poses are in; or grid"
-        ),
-        cmd_express: bool | None = typer.Option(
-            None, "--cmd-express/--no-cmd-express", help="send each cmd at once (no batching)"
-        ),
-        duration: float | None = typer.Option(None, "--duration", help="stop after N seconds"),
-    ) -> None:
+    from soccer.control.service import ControlSettings
+
+    @service_command(app.command("control"), ControlSettings, "control",
+                     extra=[duration_option("stop after N seconds")])
+    def control(settings: ControlSettings, duration: float | None) -> None:
         """Run the per-robot control loops (poses/goals/e-stop in, cmd/telemetry out)."""
         from soccer.control import service
-        from soccer.fabric.bus import parse_ids
-        from soccer.fabric.config import ConfigError, load_settings
 
-        settings = load_settings(
-            service.ControlSettings,
-            config,
-            section="control",
-            robots=robots,
-            connect=connect,
-            period_ms=period_ms,
-            stale_ms=stale_ms,
-            delay_ms=delay_ms,
-            controller=controller,
-            instance=instance,
-            actuation_delay_ms=actuation_delay_ms,
-            align=align,
-            telemetry=telemetry,
-            trigger=trigger,
-            cmd_express=cmd_express,
-        )
-        try:
-            parse_ids(settings.robots)
-            settings.loop_params()
-        except ValueError as exc:
-            raise ConfigError(str(exc)) from None
         try:
             service.main(settings, duration_s=duration)
         except service.ClaimError as exc:

@@ -8,6 +8,8 @@ from typing import NoReturn
 
 import typer
 
+from soccer.tools.cli.options import duration_option, service_command
+
 
 def _fail(msg: str) -> NoReturn:
     typer.echo(f"error: {msg}", err=True)
@@ -21,33 +23,15 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
     )
     app.add_typer(vision, name="vision")
 
-    @vision.callback(invoke_without_command=True)
-    def service(
-        ctx: typer.Context,
-        camera: int | None = typer.Option(None, help="camera id (topic and liveliness)"),
-        source: str | None = typer.Option(None, help="zenoh | device:N | file:PATH | dir:PATH"),
-        connect: list[str] = typer.Option([], "--connect", help="Zenoh endpoint (repeatable)"),
-        calibration: Path | None = typer.Option(None, help="camera calibration JSON"),
-        colors: Path | None = typer.Option(None, help="colour table .npz (calibrate-colors)"),
-        marker: str | None = typer.Option(None, help="color | aruco"),
-        aruco_dict: str | None = typer.Option(None, help="ArUco dictionary, e.g. DICT_4X4_50"),
-        fps: float | None = typer.Option(None, help="pacing of dir: replay"),
-        loop: bool | None = typer.Option(None, "--loop/--no-loop", help="replay dir: forever"),
-        min_confidence: float | None = typer.Option(None, help="drop weaker detections"),
-        duration: float | None = typer.Option(None, help="stop after this many seconds"),
-        config: Path | None = typer.Option(None, "--config", help="TOML settings file"),
-    ) -> None:
+    from soccer.vision.service import VisionSettings
+
+    @service_command(vision.callback(invoke_without_command=True), VisionSettings, "vision",
+                     skip=("instance",),  # the camera id is its instance
+                     extra=[duration_option()], subcommands=True)
+    def service(settings: VisionSettings, duration: float | None) -> None:
         """Run the vision service (when no subcommand is given)."""
-        if ctx.invoked_subcommand is not None:
-            return
-        from soccer.fabric.config import load_settings
         from soccer.vision import service as svc
 
-        settings = load_settings(
-            svc.VisionSettings, config, "vision", camera=camera, source=source, connect=connect,
-            calibration=calibration, colors=colors, marker=marker, aruco_dict=aruco_dict,
-            fps=fps, loop=loop, min_confidence=min_confidence,
-        )
         svc.main(settings, duration_s=duration)
 
     @vision.command("calibrate-intrinsics")

@@ -6,28 +6,18 @@ from pathlib import Path
 
 import typer
 
+from soccer.tools.cli.options import duration_option, service_command
+
 
 def register(app: typer.Typer, bench: typer.Typer) -> None:
-    @app.command()
-    def web(
-        host: str | None = typer.Option(None, "--host", help="bind address [127.0.0.1]"),
-        port: int | None = typer.Option(None, "--port", help="HTTP port [8000]"),
-        connect: list[str] = typer.Option([], "--connect", help="Zenoh endpoint (repeatable)"),
-        db: Path | None = typer.Option(None, "--db", help="SQLite goal store [data/goals.sqlite3]"),
-        robots: int | None = typer.Option(None, "--robots", help="ids 0..N-1 are known [22]"),
-        instance: str | None = typer.Option(None, "--instance", help="liveliness instance [0]"),
-        cors_origin: list[str] = typer.Option([], "--cors-origin", help="allow this origin"),
-        config: Path | None = typer.Option(None, "--config", help="TOML file ([web] table)"),
-        duration: float | None = typer.Option(None, help="stop after this many seconds"),
-    ) -> None:
-        """Serve the REST API, WebSocket telemetry and the dashboard (SOCCER_API_TOKEN: auth)."""
-        from soccer.fabric.config import load_settings
-        from soccer.web.service import WebSettings, main
+    from soccer.web.service import WebSettings
 
-        settings = load_settings(
-            WebSettings, config, "web", host=host, port=port, connect=connect, db=db,
-            robots=robots, instance=instance, cors_origins=cors_origin,
-        )  # fmt: skip
+    @service_command(app.command("web"), WebSettings, "web",
+                     flags={"cors_origins": "--cors-origin"}, extra=[duration_option()])
+    def web(settings: WebSettings, duration: float | None) -> None:
+        """Serve the REST API, WebSocket telemetry and the dashboard (SOCCER_API_TOKEN: auth)."""
+        from soccer.web.service import main
+
         main(settings, duration_s=duration)
 
     @bench.command("web")
