@@ -7,11 +7,13 @@ Invalid values fail fast with a message naming the field.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sys
 import threading
 import tomllib
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -76,6 +78,27 @@ def load_settings(
             f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()
         )
         raise ConfigError(f"{cls.__name__}: {errs}") from None
+
+
+def settings_env(settings: ServiceSettings, fields: Iterable[str]) -> dict[str, str]:
+    """The `SOCCER_*` variables that make a child process read `fields` of `settings` as
+    they are here: strings as they are, numbers exactly (800.0 -> "800"), everything else
+    (bools, lists) as JSON, which pydantic-settings parses back (`up` hands settings to
+    its children this way)."""
+    prefix = str(settings.model_config.get("env_prefix", "SOCCER_")).upper()
+    data = settings.model_dump(mode="json", include=set(fields))
+    out = {}
+    for name, value in data.items():
+        if isinstance(value, str):
+            text = value
+        elif isinstance(value, float) and value.is_integer():
+            text = str(int(value))
+        elif isinstance(value, int | float) and not isinstance(value, bool):
+            text = repr(value)
+        else:
+            text = json.dumps(value)
+        out[f"{prefix}{name.upper()}"] = text
+    return out
 
 
 def _env_keys(cls: type[ServiceSettings]) -> set[str]:

@@ -40,13 +40,15 @@ def killpg(pgid: int, sig: int) -> None:
 
 
 class Launched:
-    """One child process (by default `soccer-host ARGS`)."""
+    """One child process (by default `soccer-host ARGS`), with this process's environment
+    (or `base_env`) and `env` on top."""
 
     def __init__(
         self,
         args: Sequence[str],
         *,
         env: Mapping[str, str] | None = None,
+        base_env: Mapping[str, str] | None = None,
         log_path: Path | None = None,
         on_line: Callable[[str], None] | None = None,
         argv: Sequence[str] | None = None,
@@ -62,7 +64,8 @@ class Launched:
         self._log: IO[bytes] | None = None
         self.reader: threading.Thread | None = None
         self.killed = False  # it did not stop in time and got SIGKILL
-        full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        base = os.environ if base_env is None else base_env
+        full_env = {**base, "PYTHONUNBUFFERED": "1", **(env or {})}
         if on_line is None and log_path is not None:
             self._log = open(log_path, "wb")  # noqa: SIM115 - closed in stop()
             out: Any = self._log

@@ -2,19 +2,21 @@
 
 `Child` is one service process (soccer-host arguments, environment, dependencies, the
 liveliness key that says it is ready); `plan()` builds the whole set from `UpOptions` with
-the same command lines and `SOCCER_*` variables docker-compose.yml uses. `busy_ports`
+the same command lines and `SOCCER_*` variables docker-compose.yml uses, derived from the
+services' settings classes. `busy_ports`
 checks the ports first; `describe` prints a child as a shell line (`up --dry-run`).
 """
 
 from __future__ import annotations
 
-import json
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from soccer.fabric.bus import DEFAULT_ENDPOINT, keys
+from soccer.fabric.config import ServiceSettings, settings_env
 
 ROUTER_ALIVE = keys.alive("router", "0")
 
@@ -53,7 +55,10 @@ class UpOptions:
     data_dir: str = ".soccer"  # web's goal database lives here
     log_level: str = "INFO"
     extra: Mapping[str, Sequence[str]] = field(default_factory=dict)  # per-child extra args
-    env: Mapping[str, Mapping[str, str]] = field(default_factory=dict)  # per-child SOCCER_*
+    # per-child setting values, e.g. {"control": {"goal_tol_m": 0.01}}: validated by the
+    # child's settings class and passed as its SOCCER_* variables
+    settings: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    env: Mapping[str, Mapping[str, str]] = field(default_factory=dict)  # per-child raw env
     record: str | None = None  # also record every topic to this MCAP file
 
 
@@ -69,70 +74,73 @@ def connect_endpoint(listen: str) -> str:
 def plan(opts: UpOptions) -> list[Child]:
     """The process set of `up`, in a valid start order.
 
-    Services are configured through their `SOCCER_*` environment variables (each
-    service's settings class reads them), so the command lines are exactly the ones
-    docker-compose.yml runs; only the router differs (compose uses the official image).
+    Services are configured through their `SOCCER_*` environment variables, derived from
+    each service's settings class after validating the values there (`settings_env`), so
+    the command lines are exactly the ones docker-compose.yml runs and a bad value fails
+    before anything starts; only the router differs (compose uses the official image).
     """
+    from soccer.control.service import ControlSettings
+    from soccer.radio.service import RadioSettings
+    from soccer.simbot.service import SimbotSettings
+    from soccer.vision.service import VisionSettings
+    from soccer.web.service import WebSettings
+
     if not 1 <= opts.robots <= 32:
         raise ValueError(f"--robots must be 1..32, got {opts.robots}")
-    common = {
-        "SOCCER_CONNECT": json.dumps([connect_endpoint(opts.listen)]),
-        "SOCCER_LOG_LEVEL": opts.log_level,
+    common: dict[str, Any] = {
+        "connect": [connect_endpoint(opts.listen)], "log_level": opts.log_level,
     }
     radio = f"udp://127.0.0.1:{opts.radio_port}"
-    delay = f"{opts.delay_ms:g}"
     x = opts.extra
 
-    def child(name: str, env: dict[str, str], deps: tuple[str, ...]) -> Child:
+    def env(cls: type[ServiceSettings], values: Mapping[str, Any]) -> dict[str, str]:
+        given = {**common, **values}
+        return settings_env(cls.model_validate(given), given)
+
+    def child(
+        name: str, cls: type[ServiceSettings], values: dict[str, Any], deps: tuple[str, ...]
+    ) -> Child:
         return Child(
             name, (name, *x.get(name, ())), keys.alive(name, "0"), deps,
-            {**common, **env, **opts.env.get(name, {})},
+            {**env(cls, {**values, **opts.settings.get(name, {})}), **opts.env.get(name, {})},
         )
 
     children = [
         Child("router", ("router", "--listen", opts.listen, *x.get("router", ())), ROUTER_ALIVE),
         child(
-            "simbot",
-            {
-                "SOCCER_ROBOTS": str(opts.robots),
-                "SOCCER_RADIO": radio,
-                "SOCCER_DELAY_MS": delay,
-                "SOCCER_CAMERA": "true" if opts.camera else "false",
-            },
+            "simbot", SimbotSettings,
+            {"robots": opts.robots, "radio": radio, "delay_ms": opts.delay_ms,
+             "camera": opts.camera},
             ("router",),
         ),
         child(
-            "radio",
-            {"SOCCER_LINK": radio, "SOCCER_TICK_MS": f"{opts.radio_tick_ms:.3f}"},
+            "radio", RadioSettings, {"link": radio, "tick_ms": opts.radio_tick_ms},
             ("router", "simbot"),
         ),
     ]
     if opts.camera:
-        children.append(
-            child("vision", {"SOCCER_CAMERA": "0", "SOCCER_SOURCE": "zenoh"}, ("router", "simbot"))
-        )
+        children.append(child(
+            "vision", VisionSettings, {"camera": 0, "source": "zenoh"}, ("router", "simbot")
+        ))
     ids = f"0-{opts.robots - 1}" if opts.robots > 1 else "0"
     children += [
         child(
-            "control",
-            {"SOCCER_ROBOTS": ids, "SOCCER_DELAY_MS": delay, "SOCCER_INSTANCE": "0"},
+            "control", ControlSettings,
+            {"robots": ids, "delay_ms": opts.delay_ms, "instance": "0"},
             ("router", "radio", *(("vision",) if opts.camera else ())),
         ),
         child(
-            "web",
-            {
-                "SOCCER_HOST": opts.host,
-                "SOCCER_PORT": str(opts.port),
-                "SOCCER_ROBOTS": str(opts.robots),
-                "SOCCER_DB": str(Path(opts.data_dir) / "goals.sqlite3"),
-            },
+            "web", WebSettings,
+            {"host": opts.host, "port": opts.port, "robots": opts.robots,
+             "db": Path(opts.data_dir) / "goals.sqlite3"},
             ("router",),
         ),
     ]
     if opts.record:
-        children.append(
-            Child("record", ("record", opts.record), "soccer/alive/record/0", ("router",), common)
-        )
+        children.append(Child(
+            "record", ("record", opts.record), "soccer/alive/record/0", ("router",),
+            env(ServiceSettings, {}),
+        ))
     return children
 
 

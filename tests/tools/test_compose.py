@@ -23,6 +23,7 @@ import pytest
 import yaml
 
 from soccer.tools import up_plan
+from soccer.tools.launch import Launched
 from tests.conftest import REPO, Proc, free_port, wait_until
 
 COMPOSE = REPO / "docker-compose.yml"
@@ -276,11 +277,4 @@ class _Proc(Proc):
     """A Proc with an exact environment (the compose service's, not ours)."""
 
     def __init__(self, args: list[str], log_path: Path, env: dict[str, str]) -> None:
-        self.args = args
-        self.log_path = log_path
-        self._log = open(log_path, "wb")  # noqa: SIM115 - closed in stop()
-        self.p = subprocess.Popen(
-            [sys.executable, "-m", "soccer.tools.cli", *args],
-            stdout=self._log, stderr=subprocess.STDOUT,
-            env={**env, "PYTHONUNBUFFERED": "1"}, cwd=REPO,
-        )
+        Launched.__init__(self, args, env=env, base_env={}, log_path=log_path)

@@ -384,3 +384,32 @@ def test_every_soccer_variable_is_a_real_setting_of_its_service() -> None:
         for var in c.env:
             assert var.startswith("SOCCER_")
             assert var[len("SOCCER_"):].lower() in fields, f"{c.name} has no setting for {var}"
+
+
+def test_children_read_back_exactly_the_settings_up_validated(monkeypatch) -> None:  # noqa: ANN001
+    """`up` passes settings as SOCCER_* derived from the settings classes: each child,
+    reading only its environment, gets the values plan() was given (floats exactly)."""
+    import importlib
+
+    from pydantic import ValidationError
+
+    opts = UpOptions(robots=4, delay_ms=812.5, radio_tick_ms=1000.0 / 60.0,
+                     settings={"control": {"goal_tol_m": 0.0125, "align": False}})
+    for c in up_plan.plan(opts):
+        if c.name not in SETTINGS:
+            continue
+        for var in [v for v in os.environ if v.startswith("SOCCER_")]:
+            monkeypatch.delenv(var)
+        for var, value in c.env.items():
+            monkeypatch.setenv(var, value)
+        mod, cls = SETTINGS[c.name]
+        s = getattr(importlib.import_module(mod), cls)()
+        assert s.connect == [up_plan.connect_endpoint(opts.listen)]
+        if c.name in ("simbot", "control"):
+            assert s.delay_ms == 812.5
+        if c.name == "radio":
+            assert s.tick_ms == 1000.0 / 60.0
+        if c.name == "control":
+            assert (s.goal_tol_m, s.align, s.robots) == (0.0125, False, "0-3")
+    with pytest.raises(ValidationError, match="robot ids"):
+        up_plan.plan(UpOptions(settings={"control": {"robots": "0-99"}}))

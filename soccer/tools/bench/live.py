@@ -175,9 +175,9 @@ def live(
         },
         # the offline run keeps controlling while it settles; control would stop at its
         # 3 cm holding tolerance, so tighten that (settle phase only; see tracking_*)
-        env={
-            "control": {"SOCCER_GOAL_TOL_M": f"{goal_tol_m:g}"},
-            **({"radio": {"SOCCER_TICK_MS": f"{radio_tick_ms:g}"}} if radio_tick_ms else {}),
+        settings={
+            "control": {"goal_tol_m": goal_tol_m},
+            **({"radio": {"tick_ms": radio_tick_ms}} if radio_tick_ms else {}),
         },
     )
     runner = up.Up(up_plan.plan(opts), connect=ep, out=out or io.StringIO(), log_dir=Path(data))
