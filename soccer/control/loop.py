@@ -29,6 +29,7 @@ from soccer.control.supervisor import (
     SupervisorParams,
     goal_errors,
 )
+from soccer.kernel.kinematics import wrap_angle
 
 FloatArray = NDArray[np.float64]
 DEFAULT_CONTROLLER = "pfc-delay"
@@ -133,7 +134,7 @@ class RefBank:
         a = self._off + i0
         pose = self._pose[a] + f * (self._pose[a + 1] - self._pose[a])
         vel = self._vel[a] + f * (self._vel[a + 1] - self._vel[a])
-        pose[:, 2] = np.angle(np.exp(1j * pose[:, 2]))
+        pose[:, 2] = wrap_angle(pose[:, 2])
         pose[~self._valid] = np.nan
         vel[~self._valid] = 0.0
         return pose, vel

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from soccer.kernel.kinematics import wrap_angle
+from soccer.kernel.kinematics import WHEEL_BASE_M, wrap_angle
 
 FloatArray = NDArray[np.float64]
 
@@ -145,7 +145,7 @@ def plan_reference(
     max_omega: float = DEFAULT_MAX_OMEGA,
     max_alpha: float = DEFAULT_MAX_ALPHA,
     wheel_rim_speed: float = 2.0,
-    wheel_base: float = 0.065,
+    wheel_base: float = WHEEL_BASE_M,
     _split: bool = True,
 ) -> Trajectory:
     """Plan the reference from `start` to `goal` ((3,) poses) starting at time t0 (s)."""

@@ -37,10 +37,10 @@ from soccer.fabric import bus
 from soccer.fabric.bus import fetch_goals, keys
 from soccer.fabric.config import ServiceSettings
 from soccer.fabric.runner import Run, serve
+from soccer.kernel.convert import finite_or_none, pose2d
 from soccer.kernel.messages import (
     Command,
     Estop,
-    Pose2D,
     PoseError,
     Telemetry,
     cmd_json,
@@ -126,17 +126,6 @@ class ControlSettings(ServiceSettings):
 
 class ClaimError(RuntimeError):
     """Another live control instance already drives one of our robots."""
-
-
-def _p2(row: list[float]) -> Pose2D | None:
-    x, y, th = row
-    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
-        return None
-    return Pose2D(x=x, y=y, theta=th)
-
-
-def _f(x: float) -> float | None:
-    return x if math.isfinite(x) else None
 
 
 def check_claims(session: zenoh.Session, robot_ids: list[int], timeout_s: float) -> None:
@@ -317,16 +306,16 @@ class ControlService:
                         t=res.t,
                         state=STATE_NAMES[states[i]],  # type: ignore[arg-type]
                         controller=res.controller[i],  # type: ignore[arg-type]
-                        measured=_p2(meas[i]),
-                        predicted=_p2(pred[i]),
-                        compensated=_p2(comp[i]),
-                        reference=_p2(ref[i]),
-                        goal=_p2(goal[i]),
+                        measured=pose2d(meas[i]),
+                        predicted=pose2d(pred[i]),
+                        compensated=pose2d(comp[i]),
+                        reference=pose2d(ref[i]),
+                        goal=pose2d(goal[i]),
                         error=PoseError(x=e[0], y=e[1], theta=e[2], d=e[3])
                         if all(map(math.isfinite, e))
                         else None,
-                        delay=_f(delay[i]),
-                        tracking_error=_f(terr[i]),
+                        delay=finite_or_none(delay[i]),
+                        tracking_error=finite_or_none(terr[i]),
                         command=Command(v=v[i], omega=w[i], omega_left=wl[i], omega_right=wr[i]),
                         instance=self.instance,
                     )

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.kernel.kinematics import wrap_angle
+
 IDLE, TRACKING, HOLDING, STALE, ESTOP = 0, 1, 2, 3, 4
 STATE_NAMES: tuple[str, ...] = ("idle", "tracking", "holding", "stale", "estop")
 
@@ -88,7 +90,7 @@ def goal_errors(pose: FloatArray, goal: FloatArray) -> tuple[FloatArray, FloatAr
     g = np.asarray(goal, dtype=float).reshape(-1, 3)
     dist = np.hypot(g[:, 0] - p[:, 0], g[:, 1] - p[:, 1])
     d = g[:, 2] - p[:, 2]
-    dth = np.abs(np.arctan2(np.sin(d), np.cos(d)))
+    dth = np.abs(wrap_angle(d))
     return dist, dth
 
 

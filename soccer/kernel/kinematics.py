@@ -12,6 +12,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 WHEEL_RADIUS_M = 0.02
+"""The wheel geometry of the simulated robot (docs/architecture.md §6): the defaults of
+`soccer.kernel.robot.RobotParams` and of eq. (5)/(3) here."""
 WHEEL_BASE_M = 0.065
 
 FloatArray = NDArray[np.float64]
@@ -20,6 +22,17 @@ FloatArray = NDArray[np.float64]
 def wrap_angle(a: ArrayLike) -> FloatArray:
     """Wrap angles (rad) to the half-open interval (-pi, pi]."""
     return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
+
+
+def interpolate_poses(p0: ArrayLike, p1: ArrayLike, a: ArrayLike) -> FloatArray:
+    """Poses (..., 3) a fraction `a` (broadcast against p0[..., 0]) of the way from p0 to
+    p1: x, y linearly, theta along the shorter arc, wrapped to (-pi, pi]."""
+    p0 = np.asarray(p0, dtype=float)
+    p1 = np.asarray(p1, dtype=float)
+    a = np.asarray(a, dtype=float)
+    out = p0 + a[..., None] * (p1 - p0)
+    out[..., 2] = wrap_angle(p0[..., 2] + a * wrap_angle(p1[..., 2] - p0[..., 2]))
+    return out
 
 
 def body_to_wheels(

@@ -23,15 +23,20 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from soccer.kernel.kinematics import unicycle_step, wheels_to_body
+from soccer.kernel.kinematics import (
+    WHEEL_BASE_M,
+    WHEEL_RADIUS_M,
+    unicycle_step,
+    wheels_to_body,
+)
 
 SLIP_REF_DT_S = 0.001
 
 
 @dataclass(frozen=True)
 class RobotParams:
-    wheel_radius: float = 0.02  # m
-    wheel_base: float = 0.065  # m, distance between the wheels
+    wheel_radius: float = WHEEL_RADIUS_M  # m
+    wheel_base: float = WHEEL_BASE_M  # m, distance between the wheels
     max_wheel_speed: float = 100.0  # rad/s (2 m/s at the rim)
     max_accel: float = 3.0  # m/s^2 at the wheel rim
     motor_tau: float = 0.03  # s, first-order motor lag

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from soccer.kernel.kinematics import wrap_angle
+from soccer.kernel.kinematics import interpolate_poses, wrap_angle
 
 FloatArray = NDArray[np.float64]
 
@@ -56,9 +56,7 @@ class SensorModel:
         p1 = self._pose[idx[k1], rows]
         span = ts[k1] - ts[k]
         a = np.where(span > 0, np.clip((tq - ts[k]) / np.where(span > 0, span, 1.0), 0, 1), 0.0)
-        out = p0 + a[:, None] * (p1 - p0)
-        out[:, 2] = wrap_angle(p0[:, 2] + a * wrap_angle(p1[:, 2] - p0[:, 2]))
-        return out
+        return interpolate_poses(p0, p1, a)
 
     def _frame_noise(self, frames: NDArray[np.int64]) -> FloatArray:
         out = np.empty((self.n, 3))

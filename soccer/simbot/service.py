@@ -22,8 +22,10 @@ from soccer.fabric import bus
 from soccer.fabric.bus import keys
 from soccer.fabric.config import ServiceSettings
 from soccer.fabric.runner import Run, serve
+from soccer.kernel.convert import truth_message
 from soccer.kernel.field import FIELD
-from soccer.kernel.messages import FrameHeader, Truth, TruthBall, TruthRobot
+from soccer.kernel.kinematics import interpolate_poses
+from soccer.kernel.messages import FrameHeader, Truth
 from soccer.kernel.robot import RobotParams
 from soccer.radio.faults import FaultConfig, FaultyTransport
 from soccer.radio.transport import Transport, UdpTransport, open_link
@@ -129,15 +131,7 @@ def parse_poses(spec: str, n: int) -> np.ndarray:
 
 def _truth(world: World, wall: float) -> Truth:
     v, w = world.velocity()
-    p = world.poses
-    return Truth(
-        t=wall,
-        robots=[TruthRobot(robot_id=int(i), x=float(p[k, 0]), y=float(p[k, 1]),
-                           theta=float(p[k, 2]), v=float(v[k]), omega=float(w[k]))
-                for k, i in enumerate(world.ids)],
-        ball=None if world.ball is None else TruthBall(x=float(world.ball[0]),
-                                                       y=float(world.ball[1])),
-    )
+    return truth_message(wall, world.ids, world.poses, v, w, world.ball)
 
 
 class SimbotService:
@@ -292,8 +286,7 @@ def _pose_at(history: collections.deque, t: float) -> tuple[np.ndarray, np.ndarr
             if i + 1 < len(history):
                 t1, p1, b1 = history[i + 1]
                 a = (t - t0) / (t1 - t0) if t1 > t0 else 0.0
-                p = p0 + a * (p1 - p0)
-                p[:, 2] = p0[:, 2] + a * np.angle(np.exp(1j * (p1[:, 2] - p0[:, 2])))
+                p = interpolate_poses(p0, p1, np.full(len(p0), a))
                 return p, b0 if b0 is None or b1 is None else b0 + a * (b1 - b0)
             return p0.copy(), b0
     return history[0][1].copy(), history[0][2]

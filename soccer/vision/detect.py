@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.kernel.kinematics import wrap_angle
 from soccer.vision import marker
 from soccer.vision.geometry import CameraModel
 from soccer.vision.lut import ColorLut
@@ -69,11 +70,6 @@ class Blobs:
     """(K, 2) pixel centroids."""
 
 
-def _wrap(a: NDArray[np.float64] | float) -> NDArray[np.float64]:
-    w = np.mod(np.asarray(a, float) + np.pi, 2 * np.pi) - np.pi
-    return np.asarray(np.where(w == -np.pi, np.pi, w))
-
-
 def fit_template(points: NDArray[np.float64]) -> NDArray[np.float64]:
     """Rigid 2-D fits of marker.template_points() to `points` (K, 5, 2), same order.
 
@@ -92,7 +88,7 @@ def fit_template(points: NDArray[np.float64]) -> NDArray[np.float64]:
     trans = pm - np.einsum("kij,j->ki", rot, t.mean(0))
     model = np.einsum("kij,nj->kni", rot, t) + trans[:, None]
     rms = np.sqrt(np.mean(np.sum((pts - model) ** 2, axis=2), axis=1))
-    return np.column_stack([trans, _wrap(th), rms])
+    return np.column_stack([trans, wrap_angle(th), rms])
 
 
 def match_markers(

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from soccer.fabric.config import ConfigError, ServiceSettings
 from soccer.fabric.runner import Run
+from soccer.kernel import convert
 from soccer.kernel.messages import Ball, Pose
 from soccer.vision.detect import Detections
 from soccer.vision.geometry import CalibrationError, CameraModel
@@ -74,15 +75,10 @@ def pose_messages(
     det: Detections, t_capture: float, t_sent: float, camera: int, frame: int,
     min_confidence: float = 0.0,
 ) -> list[Pose]:
-    """Pose messages for one frame's detections (pure)."""
-    out = []
-    for rid, (x, y, th), conf in zip(det.ids, det.poses, det.confidence, strict=True):
-        if conf < min_confidence:
-            continue
-        out.append(Pose(robot_id=int(rid), x=float(x), y=float(y), theta=float(th),
-                        t_capture=t_capture, t_sent=t_sent, camera=camera, frame=frame,
-                        confidence=float(np.clip(conf, 0.0, 1.0))))
-    return out
+    """Pose messages for one frame's detections (pure; soccer/kernel/convert.py)."""
+    return convert.pose_messages(det.ids, det.poses, det.confidence, t_capture=t_capture,
+                                 t_sent=t_sent, camera=camera, frame=frame,
+                                 min_confidence=min_confidence)
 
 
 class DetectorFactory:

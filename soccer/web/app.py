@@ -38,6 +38,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from soccer.fabric.bus import parse_ids
 from soccer.kernel.field import FIELD, ROBOT_RADIUS_M
+from soccer.kernel.kinematics import wrap_angle
 from soccer.kernel.messages import CONTROLLERS, Estop, Goal, Pose2D
 from soccer.web.models import (
     EstopIn,
@@ -51,7 +52,7 @@ from soccer.web.models import (
     RobotOut,
     RobotsOut,
 )
-from soccer.web.state import WebState, wrap_angle
+from soccer.web.state import WebState
 
 STATIC = Path(__file__).resolve().parent / "static"
 
@@ -256,7 +257,7 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
     def put_goal(robot_id: Known, body: GoalIn) -> dict[str, Any]:
         """Set the goal pose; stored (survives restarts) and published on Zenoh."""
         t0 = time.perf_counter()
-        goal = Goal(robot_id=robot_id, x=body.x, y=body.y, theta=wrap_angle(body.theta),
+        goal = Goal(robot_id=robot_id, x=body.x, y=body.y, theta=float(wrap_angle(body.theta)),
                     max_speed=body.max_speed, controller=body.controller,
                     t_set=time.time())  # fmt: skip
         backend.set_goal(goal)

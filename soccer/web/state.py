@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.kernel.convert import none_as_nan, pose_list, pose_row
 from soccer.kernel.messages import (
     MAX_ROBOTS,
     ROBOT_STATES,
@@ -44,12 +45,6 @@ _COL = {name: i for i, name in enumerate(HISTORY_COLUMNS)}
 _NAN = float("nan")
 
 
-def wrap_angle(a: float) -> float:
-    """Wrap to (-pi, pi]."""
-    w = math.remainder(a, 2.0 * math.pi)
-    return math.pi if w <= -math.pi else w
-
-
 def is_loopback(host: str) -> bool:
     """True for hosts that only accept local connections (127.0.0.0/8, ::1, localhost)."""
     import ipaddress
@@ -62,25 +57,17 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-def _xyz(p: Pose2D | None) -> tuple[float, float, float]:
-    return (p.x, p.y, p.theta) if p is not None else (_NAN, _NAN, _NAN)
-
-
-def _opt(v: float | None) -> float:
-    return _NAN if v is None else float(v)
-
-
 def telemetry_row(msg: Telemetry) -> NDArray[np.float64]:
     """One history row (HISTORY_COLUMNS order) from a telemetry message; NaN where absent."""
     err = (msg.error.x, msg.error.y, msg.error.theta, msg.error.d) if msg.error else (_NAN,) * 4
     return np.array(
         (
             msg.t,
-            *_xyz(msg.measured),
-            *_xyz(msg.reference),
+            *pose_row(msg.measured),
+            *pose_row(msg.reference),
             *err,
-            _opt(msg.delay),
-            _opt(msg.tracking_error),
+            none_as_nan(msg.delay),
+            none_as_nan(msg.tracking_error),
             msg.command.v,
             msg.command.omega,
             float(ROBOT_STATES.index(msg.state)),
@@ -119,10 +106,7 @@ class History:
 
 def compact_telemetry(msg: Telemetry) -> dict[str, Any]:
     """The WebSocket form of one telemetry message: poses as [x, y, theta] lists."""
-
-    def p(v: Pose2D | None) -> list[float] | None:
-        return None if v is None else [v.x, v.y, v.theta]
-
+    p = pose_list
     return {
         "id": msg.robot_id,
         "t": msg.t,

@@ -8,13 +8,13 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
+from soccer.kernel.kinematics import wrap_angle
 from soccer.web.state import (
     HISTORY_COLUMNS,
     History,
     WebState,
     is_loopback,
     telemetry_row,
-    wrap_angle,
 )
 from tests.web.helpers import telemetry
 

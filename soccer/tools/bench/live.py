@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from soccer.kernel.kinematics import wrap_angle
+
 
 def tracking_errors(
     tel: np.ndarray, truth: np.ndarray, period_s: float
@@ -63,7 +65,7 @@ def vision_noise(poses: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     dx = p[:, 1] - np.interp(p[:, 0], truth[:, 0], truth[:, 1])
     dy = p[:, 2] - np.interp(p[:, 0], truth[:, 0], truth[:, 2])
     th = np.interp(p[:, 0], truth[:, 0], np.unwrap(truth[:, 3]))
-    dth = np.angle(np.exp(1j * (p[:, 3] - th)))
+    dth = wrap_angle(p[:, 3] - th)
     r = np.hypot(dx, dy)
 
     def autocorr(e: np.ndarray, lag: int) -> float:

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from soccer.kernel.field import FIELD, Field
+from soccer.kernel.kinematics import wrap_angle
 from soccer.simbot.camera import Renderer, RenderParams, visible
 from soccer.tools.bench.naive_vision import NaiveDetector
 from soccer.vision.detect import ColorDetector, Detections
@@ -53,10 +54,6 @@ def make_scene(
             return Scene(poses, ids, ball)
 
 
-def _wrap(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.asarray((a + np.pi) % (2 * np.pi) - np.pi)
-
-
 @dataclass
 class Score:
     visible: int = 0
@@ -83,7 +80,7 @@ class Score:
                 self.wrong_id += 1
                 continue
             self.pos_err_m.append(float(np.hypot(*(pose[:2] - truth.poses[k[0], :2]))))
-            self.head_err_rad.append(float(abs(_wrap(pose[2] - truth.poses[k[0], 2]))))
+            self.head_err_rad.append(float(abs(wrap_angle(pose[2] - truth.poses[k[0], 2]))))
         for i, rid in enumerate(truth.ids):
             if vis[i]:
                 if rid in det.ids:

@@ -24,6 +24,8 @@ import numpy as np
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
+from soccer.kernel.convert import truth_poses
+from soccer.kernel.kinematics import wrap_angle
 from soccer.kernel.messages import Pose, Truth
 from soccer.tools.launch import Launched
 
@@ -58,7 +60,7 @@ def run_live(
     def on_truth(_k: str, m: Truth) -> None:
         with lock:
             truth_t.append(m.t)
-            truth_p.append({r.robot_id: (r.x, r.y, r.theta) for r in m.robots})
+            truth_p.append(truth_poses(m))
 
     def on_pose(_k: str, m: Pose) -> None:
         with lock:
@@ -128,7 +130,7 @@ def score(poses: list[Pose], truth_t: list[float],
             wrong += 1
             continue
         pos_err.append(e)
-        head_err.append(abs((p.theta - tr[2] + np.pi) % (2 * np.pi) - np.pi))
+        head_err.append(abs(float(wrap_angle(p.theta - tr[2]))))
     la = np.array(lat or [np.nan]) * 1e3
     pe = np.array(pos_err or [np.nan]) * 1e3
     he = np.degrees(np.array(head_err or [np.nan]))
