@@ -20,8 +20,12 @@ FloatArray = NDArray[np.float64]
 
 
 def wrap_angle(a: ArrayLike) -> FloatArray:
-    """Wrap angles (rad) to the half-open interval (-pi, pi]."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
+    """Wrap angles (rad) to the half-open interval (-pi, pi]; an angle already in it comes
+    back bit for bit (fmod is exact, and so are the one-turn corrections: Sterbenz)."""
+    w = np.fmod(np.asarray(a, dtype=float), 2.0 * np.pi)
+    w -= (2.0 * np.pi) * (w > np.pi)
+    w += (2.0 * np.pi) * (w <= -np.pi)
+    return w
 
 
 def interpolate_poses(p0: ArrayLike, p1: ArrayLike, a: ArrayLike) -> FloatArray:

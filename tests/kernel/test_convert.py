@@ -96,3 +96,14 @@ def test_interpolated_poses_take_the_shorter_arc(p0, p1, a: float) -> None:  # n
     assert abs(float(wrap_angle(p[2] - p0[2]))) <= abs(arc) + 1e-9
     if a == 0.0:
         assert math.isclose(float(wrap_angle(p[2] - p0[2])), 0.0, abs_tol=1e-9)
+
+
+@given(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False))
+def test_wrap_angle_is_exact_inside_its_range_and_lands_in_it(a: float) -> None:
+    w = float(wrap_angle(a))
+    assert -math.pi < w <= math.pi
+    assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-6)
+    assert math.isclose(math.sin(w), math.sin(a), abs_tol=1e-6)
+    if -math.pi < a <= math.pi:
+        assert w == a  # a goal's 0.3 rad stays 0.3 (tests/web/test_service.py)
+    assert float(wrap_angle(-math.pi)) == math.pi
