@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import sys
-import threading
 import tomllib
 from collections.abc import Iterable
 from pathlib import Path
@@ -106,17 +104,3 @@ def _env_keys(cls: type[ServiceSettings]) -> set[str]:
     prefix = str(cls.model_config.get("env_prefix", "SOCCER_")).upper()
     present = {k.upper() for k in os.environ}
     return {name for name in cls.model_fields if f"{prefix}{name.upper()}" in present}
-
-
-def stop_event(
-    stop: threading.Event | None = None,
-    signals: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM),
-) -> threading.Event:
-    """The event a service's `main` runs until: `stop`, or a new one. In the main thread,
-    `signals` set it (a clean exit on Ctrl-C / SIGTERM); elsewhere (tests, benches running
-    a service in a thread) the caller's event is the only way to stop."""
-    stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in signals:
-            signal.signal(sig, lambda *_: stop.set())
-    return stop

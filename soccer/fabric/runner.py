@@ -53,6 +53,16 @@ def signals_set(
             signal.signal(sig, handler)
 
 
+def stop_on_signals(signals: Sequence[signal.Signals] = SIGNALS) -> threading.Event:
+    """A new event that `signals` set from now on (a command that runs until Ctrl-C and
+    then exits); in the main thread only, like `signals_set`."""
+    stop = threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for sig in signals:
+            signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
 class Run:
     """What a service body gets from `serve`: the session, the stop event, the deadline."""
 

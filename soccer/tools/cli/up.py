@@ -13,11 +13,11 @@ from pathlib import Path
 import typer
 
 from soccer.fabric.bus import DEFAULT_ENDPOINT
-from soccer.fabric.config import stop_event
+from soccer.fabric.runner import SIGNALS, stop_on_signals
 
 
 def _stop_on_signals() -> threading.Event:
-    return stop_event(signals=(signal.SIGINT, signal.SIGTERM, signal.SIGHUP))
+    return stop_on_signals((*SIGNALS, signal.SIGHUP))
 
 
 def env_connect() -> list[str]:
