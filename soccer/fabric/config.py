@@ -73,7 +73,9 @@ def load_settings(
         return cls(**merged)
     except ValidationError as exc:
         errs = "; ".join(
-            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()
+            ".".join(str(p) for p in e["loc"]) + ": " * bool(e["loc"])
+            + e["msg"].removeprefix("Value error, ")
+            for e in exc.errors()
         )
         raise ConfigError(f"{cls.__name__}: {errs}") from None
 
