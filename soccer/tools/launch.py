@@ -111,7 +111,7 @@ class Launched:
 
     def output(self) -> str:
         """What the child wrote: its log file, or the last lines kept."""
-        if self._log is not None:
+        if self._log is not None and not self._log.closed:
             self._log.flush()
         if self.log_path is not None and self.log_path.exists():
             return self.log_path.read_text(errors="replace")
