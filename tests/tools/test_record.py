@@ -32,6 +32,21 @@ from tests.conftest import wait_until
 BLOCK = zenoh.CongestionControl.BLOCK
 
 
+class _Seen:
+    """A subscriber callback that counts samples; set once `n` have arrived."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.count, self._done = n, 0, threading.Event()
+
+    def __call__(self, _sample: object) -> None:
+        self.count += 1
+        if self.count >= self.n:
+            self._done.set()
+
+    def is_set(self) -> bool:
+        return self._done.is_set()
+
+
 def _pose(i: int, k: int, t: float) -> Pose:
     return Pose(
         robot_id=i, x=0.1 * k, y=0.0, theta=0.0, t_capture=t - 0.15, t_sent=t,
@@ -144,9 +159,11 @@ def test_record_then_read_back_counts_and_schemas(
     session.put("soccer/custom/thing", b"\x00\x01binary")
     session.put(keys.frame(0), b"\x00" * 12, attachment=b"{}")  # frames: off by default
     session.delete(keys.goal(0))  # deletes are not recorded
-    # the last sample: once the recorder's session has it, it has all the earlier ones
-    got = threading.Event()
-    probe = rec_session.declare_subscriber(keys.TRUTH, lambda _s: got.set())
+    # the last samples: the recorder's session dispatches a link's samples in order, to
+    # every matching subscriber, so once the probe has the second truth the recorder's
+    # callback has run for the first one and for everything before it
+    got = _Seen(2)
+    probe = rec_session.declare_subscriber(keys.TRUTH, got)
     truth = Truth(t=now, robots=[TruthRobot(robot_id=0, x=0, y=0, theta=0, v=0, omega=0)])
     assert wait_until(lambda: bus.put(session, keys.TRUTH, truth) or got.is_set(), 10, 0.1)
     probe.undeclare()
@@ -246,8 +263,8 @@ def test_record_frames_when_asked(
     header = FrameHeader(camera=2, frame=3, t_capture=time.time(), width=2, height=2)
     session.put(keys.frame(2), bytes(12), attachment=header.model_dump_json().encode())
     session.put(keys.frame(2), bytes(12), attachment=b"garbage")  # dropped, logged
-    got = threading.Event()
-    probe = rec_session.declare_subscriber(keys.ESTOP, lambda _s: got.set())
+    got = _Seen(2)
+    probe = rec_session.declare_subscriber(keys.ESTOP, got)
     from soccer.kernel.messages import Estop
 
     assert wait_until(
