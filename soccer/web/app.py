@@ -37,6 +37,7 @@ from starlette.middleware.body_limit import RequestBodyLimitMiddleware
 
 from soccer.fabric.bus import parse_ids
 from soccer.kernel.field import FIELD, ROBOT_RADIUS_M
+from soccer.kernel.kinematics import wrap_angle
 from soccer.kernel.messages import CONTROLLERS, Estop, Goal, Pose2D
 from soccer.web.errors import bad_robot_id, on_validation_error
 from soccer.web.guard import Guard, GuardConfig
@@ -53,7 +54,7 @@ from soccer.web.models import (
     RobotOut,
     RobotsOut,
 )
-from soccer.web.state import WebState, wrap_angle
+from soccer.web.state import WebState
 from soccer.web.stream import Broadcaster, Metrics, stream, until_disconnect
 
 STATIC = Path(__file__).resolve().parent / "static"
@@ -216,7 +217,7 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
     def put_goal(robot_id: Known, body: GoalIn) -> dict[str, Any]:
         """Set the goal pose; stored (survives restarts) and published on Zenoh."""
         t0 = time.perf_counter()
-        goal = Goal(robot_id=robot_id, x=body.x, y=body.y, theta=wrap_angle(body.theta),
+        goal = Goal(robot_id=robot_id, x=body.x, y=body.y, theta=float(wrap_angle(body.theta)),
                     max_speed=body.max_speed, controller=body.controller,
                     t_set=time.time())  # fmt: skip
         backend.set_goal(goal)

@@ -10,17 +10,20 @@ HTTP socket is listening.
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import zenoh
 from pydantic import Field, SecretStr, field_validator
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
-from soccer.fabric.config import ConfigError, ServiceSettings, stop_event
+from soccer.fabric.config import ConfigError, ServiceSettings
+from soccer.fabric.runner import Run, serve
 from soccer.kernel.messages import (
     MAX_ROBOTS,
     Ball,
@@ -32,34 +35,45 @@ from soccer.kernel.messages import (
     Truth,
     encode,
 )
-from soccer.web.app import AppConfig, create_app
 from soccer.web.goals import GoalServer, GoalStore
 from soccer.web.state import WebState, is_loopback
+
+if TYPE_CHECKING:
+    from soccer.web.app import AppConfig
 
 log = logging.getLogger(__name__)
 
 
 class WebSettings(ServiceSettings):
+    """`soccer-host web` settings (env `SOCCER_...`, TOML table `[web]`)."""
+
     host: str = "127.0.0.1"
+    """Bind address (anything but loopback needs SOCCER_API_TOKEN)."""
     port: int = Field(default=8000, ge=0, le=65535)
+    """HTTP port."""
     db: Path = Path("data/goals.sqlite3")
+    """SQLite goal store."""
     robots: int = Field(default=22, ge=0, le=MAX_ROBOTS, description="ids 0..N-1 are known")
     history_s: float = Field(default=30.0, gt=0.0, le=600.0)
+    """Telemetry history kept per robot, s."""
     ws_rate_hz: float = Field(default=30.0, gt=0.0, le=60.0)
+    """WebSocket telemetry rate per client, Hz."""
     estop_repeat_s: float = Field(default=0.5, gt=0.0)
+    """Re-publish an active e-stop this often, s."""
     cors_origins: list[str] = []
-    api_token: SecretStr | None = None  # env SOCCER_API_TOKEN; empty means unset
-    allowed_hosts: list[str] = Field(
-        default=[], description="Host names served besides loopback (and a non-wildcard "
-        "--host); '*' serves any (DNS rebinding protection off)")
-    max_body_bytes: int = Field(default=16 * 1024, ge=256, le=1 << 20,
-                                description="request bodies over this are a 413")  # fmt: skip
-    required_services: list[str] = Field(
-        default=[], description="services (liveliness names, e.g. control, radio) whose "
-        "absence makes /api/health a 503; the zenoh router is always required")
-    resume_goals: bool = Field(
-        default=False, description="drive the goals restored from the store at start "
-        "(default: shown, held until armed)")
+    """Allow this browser origin (repeatable)."""
+    api_token: SecretStr | None = None
+    """Env SOCCER_API_TOKEN only (not an option: it would show in `ps`); empty means unset."""
+    allowed_hosts: list[str] = []
+    """Host names served besides loopback and a named --host; '*' serves any (no DNS
+    rebinding protection)."""
+    max_body_bytes: int = Field(default=16 * 1024, ge=256, le=1 << 20)
+    """Request bodies over this many bytes are a 413."""
+    required_services: list[str] = []
+    """Services (liveliness names: control, radio, ...) whose absence makes /api/health a
+    503; the zenoh router is always required."""
+    resume_goals: bool = False
+    """Drive the goals restored from the store at start (default: shown, held until armed)."""
 
     @field_validator("robots", mode="before")
     @classmethod
@@ -79,6 +93,9 @@ class WebSettings(ServiceSettings):
 
 
 def app_config(settings: WebSettings) -> AppConfig:
+    """The app's settings (soccer.web.app.AppConfig) from the service's."""
+    from soccer.web.app import AppConfig  # fastapi: only when serving
+
     token = settings.api_token.get_secret_value() if settings.api_token else None
     hosts = list(settings.allowed_hosts)
     if settings.host not in ("0.0.0.0", "::", ""):  # a named bind address serves itself
@@ -185,41 +202,39 @@ def main(
     duration_s: float | None = None,
 ) -> None:
     """Serve until `stop`, SIGINT/SIGTERM or `duration_s`."""
+    check_bind(settings)
+    serve(settings.connect, "web", settings.instance, functools.partial(_run, settings),
+          stop=stop, ready=ready, duration_s=duration_s)
+
+
+def _run(settings: WebSettings, run: Run) -> None:
     import uvicorn
 
-    check_bind(settings)
-    stop = stop_event(stop)
-    with zenoh.open(bus.make_config(settings.connect)) as session:
-        backend = ZenohBackend(session, settings)
-        app = create_app(backend, app_config(settings))
-        # timeout_graceful_shutdown: a client that does not answer the close handshake
-        # must not hold up SIGTERM past ~1 s (docker's grace period is 10 s)
-        server = uvicorn.Server(uvicorn.Config(
-            app, host=settings.host, port=settings.port, log_level="warning",
-            lifespan="on", ws="websockets", ws_ping_interval=20.0,
-            timeout_graceful_shutdown=1))  # fmt: skip
-        thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
-        thread.start()
-        t_end = None if duration_s is None else time.monotonic() + duration_s
-        alive = None
-        try:
-            while not stop.is_set() and thread.is_alive():
-                if alive is None and server.started:
-                    alive = session.liveliness().declare_token(keys.alive("web", settings.instance))
-                    port = server.servers[0].sockets[0].getsockname()[1] if server.servers else 0
-                    log.info("web ready on http://%s:%s", settings.host, port)
-                    print(f"web ready on http://{settings.host}:{port}", flush=True)
-                    if ready is not None:
-                        ready.set()
-                if t_end is not None and time.monotonic() >= t_end:
-                    break
-                backend.repeat_estop()
-                stop.wait(settings.estop_repeat_s if alive else 0.05)
-        finally:
-            server.should_exit = True
-            thread.join(10)
-            if alive is not None:
-                alive.undeclare()
-            backend.close()
-        if alive is None and not stop.is_set():
-            raise ConfigError(f"web server failed to start on {settings.host}:{settings.port}")
+    from soccer.web.app import create_app  # fastapi: only when serving
+
+    backend = ZenohBackend(run.session, settings)
+    app = create_app(backend, app_config(settings))
+    # timeout_graceful_shutdown: a client that does not answer the close handshake
+    # must not hold up SIGTERM past ~1 s (docker's grace period is 10 s)
+    server = uvicorn.Server(uvicorn.Config(
+        app, host=settings.host, port=settings.port, log_level="warning",
+        lifespan="on", ws="websockets", ws_ping_interval=20.0,
+        timeout_graceful_shutdown=1))  # fmt: skip
+    thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
+    thread.start()
+    try:
+        while thread.is_alive():
+            if not run.announced and server.started:
+                port = server.servers[0].sockets[0].getsockname()[1] if server.servers else 0
+                run.announce(f"web ready on http://{settings.host}:{port}")
+            if run.wait(settings.estop_repeat_s if run.announced else 0.05):
+                break
+            backend.repeat_estop()
+    finally:
+        announced = run.announced
+        run.close()  # the token goes before the HTTP socket does
+        server.should_exit = True
+        thread.join(10)
+        backend.close()
+    if not announced and not run.stop.is_set():
+        raise ConfigError(f"web server failed to start on {settings.host}:{settings.port}")
