@@ -305,6 +305,8 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
         alive = {s["service"] for s in h["services"] if s["alive"]}
         missing = [] if backend.connected() else ["zenoh router"]
         missing += [f"service {name}" for name in cfg.required_services if name not in alive]
+        if h.get("radio_link") and not h["radio_link"]["up"]:
+            missing.append("radio link")
         body = HealthOut(status="degraded" if missing else "ok", missing=missing,
                          goals_disarmed=backend.disarmed_ids(), **h)  # fmt: skip
         return JSONResponse(body.model_dump(mode="json"), status_code=503 if missing else 200)

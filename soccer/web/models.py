@@ -138,6 +138,16 @@ class ServiceOut(BaseModel):
     lag_s: float | None
 
 
+class RadioLinkOut(BaseModel):
+    """The radio link's state from the latest `soccer/radio/stats`."""
+
+    up: bool
+    link: str
+    send_errors: int
+    error: str | None
+    t: float
+
+
 class HealthOut(BaseModel):
     status: Literal["ok", "degraded"] = Field(
         description="ok (HTTP 200) or degraded (HTTP 503): see `missing`"
@@ -158,6 +168,10 @@ class HealthOut(BaseModel):
     telemetry_received: int
     goals_disarmed: list[int] = Field(
         default_factory=list, description="robots whose restored goal waits to be armed"
+    )
+    radio_link: RadioLinkOut | None = Field(
+        default=None, description="radio link state from soccer/radio/stats (None: no stats "
+        "yet); a link that is down is listed in `missing` (503)"
     )
 
 

@@ -310,7 +310,18 @@ class WebState:
                 "pose_delay_s": max(delays) if delays else None,
                 "estop": self.estop.active if self.estop else False,
                 "telemetry_received": self.telemetry_count,
+                "radio_link": self._radio_link(),
             }
+
+    def _radio_link(self) -> dict[str, Any] | None:
+        """The link state radio reports in its stats (link_up, send_errors, link_error:
+        fields added by radio; absent ones read as a healthy link)."""
+        r = self.radio
+        if r is None:
+            return None
+        return {"up": bool(getattr(r, "link_up", True)), "link": r.link,
+                "send_errors": int(getattr(r, "send_errors", 0)),
+                "error": getattr(r, "link_error", None), "t": r.t}  # fmt: skip
 
     def ball_json(self) -> dict[str, Any] | None:
         with self._lock:

@@ -343,3 +343,39 @@ def test_cors_is_off_by_default(web):
     assert "access-control-allow-origin" not in r.headers
     r = web.client.get("/api/robots", headers={"Origin": "http://evil.example"})
     assert "access-control-allow-origin" not in r.headers
+
+
+@pytest.mark.skipif("link_up" not in __import__("soccer.kernel.messages", fromlist=["x"])
+                    .RadioStats.model_fields, reason="radio's link state not merged yet")
+def test_health_shows_the_radio_link_state_from_radio_stats(web):
+    # issue 13 item 1: a radio whose sends fail says so in soccer/radio/stats; /api/health
+    # (503, `missing: ["radio link"]`) and the dashboard's chip show it
+    from soccer.kernel.messages import RadioStats
+
+    def stats(up: bool) -> RadioStats:
+        return RadioStats(t=time.time(), link="udp://simbot:47300", packets_sent=5,
+                          packets_received=0, corrupt=0, robots=[], link_up=up,
+                          send_errors=0 if up else 5, link_errors={} if up else {"EINVAL": 5},
+                          link_error=None if up else "EINVAL: sendto: [Errno 22] Invalid argument")
+
+    bus.put(web.peer, keys.RADIO_STATS, stats(False))
+    link = lambda: web.client.get("/api/health").json()["radio_link"]  # noqa: E731
+    assert wait_until(lambda: link() is not None and link()["up"] is False, 10)
+    assert link()["send_errors"] == 5 and "EINVAL" in link()["error"]
+    assert link()["link"] == "udp://simbot:47300"
+    r = web.client.get("/api/health")
+    assert r.status_code == 503 and "radio link" in r.json()["missing"]
+    bus.put(web.peer, keys.RADIO_STATS, stats(True))
+    assert wait_until(lambda: link()["up"] is True, 10)
+    assert web.client.get("/api/health").status_code == 200
+
+
+def test_health_shows_radio_stats_link(web):
+    from soccer.kernel.messages import RadioStats
+
+    bus.put(web.peer, keys.RADIO_STATS, RadioStats(
+        t=time.time(), link="udp://127.0.0.1:47300", packets_sent=1, packets_received=1,
+        corrupt=0, robots=[]))  # fmt: skip
+    link = lambda: web.client.get("/api/health").json()["radio_link"]  # noqa: E731
+    assert wait_until(lambda: link() is not None, 10)
+    assert link()["up"] is True and link()["link"] == "udp://127.0.0.1:47300"

@@ -421,7 +421,11 @@ async function pollHealth() {
     const inst = s.instance && s.instance !== "0" ? "/" + s.instance : "";
     return chip(cls, `${s.service}${inst}${lag}`, s.key);
   });
-  for (const m of h.missing || []) chips.push(chip("down", `missing: ${m}`));
+  const rl = h.radio_link;  // text only: the error comes off the bus
+  for (const m of h.missing || []) {
+    if (m === "radio link" && rl) chips.push(chip("down", `radio link down (${rl.send_errors} failed)`, rl.error || ""));
+    else chips.push(chip("down", `missing: ${m}`));
+  }
   if (!chips.length) chips.push(chip("down", "no services"));
   const key = JSON.stringify(chips.map((c) => [c.className, c.textContent, c.title]));
   if ($("services").dataset.key !== key) {
