@@ -1,99 +1,145 @@
-"""What the control service receives between ticks, written by Zenoh's callback threads.
+"""What the control service receives between ticks: decoded messages in, state out (pure).
 
 `PoseBoard` (latest pose per robot, and "this frame is complete" for the frame trigger),
 `GoalInbox` (goal changes since the last tick; a live update wins over the late-join query)
-and `EstopFlag` (fail-safe merge of the e-stop state). Each validates with the schema module
-and counts what it drops; `soccer.control.service` owns the session and reads them once per tick.
+and `EstopFlag` (fail-safe merge of the e-stop state). They take messages already decoded
+by the schema module (`soccer.kernel.messages`: models or their generated structs, which
+have the same attributes) and an explicit monotonic time; they know nothing of Zenoh.
+`soccer.control.service` decodes the samples, feeds these from the bus's threads (hence
+the locks) and reads them once per tick.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-import time
-from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
-import zenoh
 
-from soccer.kernel.messages import Estop, Goal, MessageError, Pose, decode
+from soccer.kernel.messages import Goal
 
 log = logging.getLogger(__name__)
 
-
-M = TypeVar("M", Pose, Goal)
-
-
-def _decode_for(cls: type[M], robot_id: int, sample: zenoh.Sample) -> M | None:
-    """The message of a robot's key, or None (logged) if invalid or for another robot."""
-    try:
-        msg = decode(cls, sample.payload.to_bytes())
-        if msg.robot_id != robot_id:
-            raise MessageError(f"{cls.__name__.lower()} for robot {msg.robot_id} on "
-                               f"{sample.key_expr}")
-    except MessageError as exc:
-        log.warning("dropped %s: %s", cls.__name__.lower(), exc)
-        return None
-    return msg
+IN_VIEW_S = 0.25
+"""A robot whose last pose arrived within this many seconds is in view (frame trigger)."""
 
 
-@dataclass
+class PoseLike(Protocol):
+    robot_id: int
+    x: float
+    y: float
+    theta: float
+    t_capture: float
+    camera: int
+
+
+class RobotLike(Protocol):
+    robot_id: int
+    x: float
+    y: float
+    theta: float
+
+
+class FrameLike(Protocol):
+    camera: int
+    t_capture: float
+
+    @property
+    def robots(self) -> list[RobotLike]: ...
+
+
+class EstopLike(Protocol):
+    active: bool
+    reason: str
+
+
 class PoseBoard:
-    """Latest pose per robot slot (ring of one), written by Zenoh callbacks."""
+    """Latest pose per robot slot (ring of one), from per-robot poses or whole frames."""
 
-    robot_ids: list[int]
-    pose: np.ndarray = field(init=False)
-    t_capture: np.ndarray = field(init=False)
-    arrival: np.ndarray = field(init=False)
-    received: int = 0
-    rejected: int = 0
-    out_of_order: int = 0
-
-    def __post_init__(self) -> None:
+    def __init__(self, robot_ids: list[int]) -> None:
+        self.robot_ids = list(robot_ids)
+        self.slot = {rid: i for i, rid in enumerate(self.robot_ids)}
         n = len(self.robot_ids)
         self.pose = np.full((n, 3), np.nan)
         self.t_capture = np.full(n, np.nan)
         self.arrival = np.full(n, -np.inf)
+        self.camera = np.full(n, -1, dtype=np.int64)
         self.expected = np.zeros(n, dtype=bool)
-        self.on_frame: Any = None
-        """Called (from the Zenoh thread) when every robot in view has this frame's pose."""
+        self.received = 0
+        self.rejected = 0
+        self.out_of_order = 0
+        self.frames = 0
         self._frame_tc = -np.inf
         self._lock = threading.Lock()
 
-    def on_sample(self, slot: int, robot_id: int, sample: zenoh.Sample) -> None:
-        if sample.kind != zenoh.SampleKind.PUT:
-            return
-        now = time.monotonic()
-        msg = _decode_for(Pose, robot_id, sample)
-        if msg is None:
+    def reject(self, reason: str) -> None:
+        """A sample that did not decode (the service logs it, the board counts it)."""
+        with self._lock:
             self.rejected += 1
-            return
+        log.warning("dropped pose: %s", reason)
+
+    def _store(self, i: int, x: float, y: float, th: float, tc: float, cam: int,
+               now: float) -> bool:
+        if tc < self.t_capture[i]:
+            self.out_of_order += 1
+            return False
+        self.pose[i] = (x, y, th)
+        self.t_capture[i] = tc
+        self.arrival[i] = now
+        self.camera[i] = cam
+        return True
+
+    def _complete(self, tc: float, camera: int | None) -> bool:
+        """Every robot in view has this frame's pose (same t_capture); with `camera`, a
+        robot last seen by that camera and missing from its frame does not hold it up."""
+        if tc <= self._frame_tc:
+            return False
+        exp = self.expected
+        ok = self.t_capture[exp] == tc
+        if camera is not None:
+            ok |= self.camera[exp] == camera
+        done = bool(exp.any() and ok.all())
+        if done:
+            self._frame_tc = tc
+        return done
+
+    def on_pose(self, robot_id: int, msg: PoseLike, now: float) -> bool:
+        """A per-robot pose arrived on `robot_id`'s key at monotonic `now`. Returns True
+        when it completes a frame (every robot in view has this frame's pose)."""
+        i = self.slot.get(robot_id)
+        if i is None or msg.robot_id != robot_id:
+            self.reject(f"pose for robot {msg.robot_id} on the key of robot {robot_id}")
+            return False
         with self._lock:
             self.received += 1
-            if msg.t_capture < self.t_capture[slot]:
-                self.out_of_order += 1
-                return
-            self.pose[slot] = (msg.x, msg.y, msg.theta)
-            self.t_capture[slot] = msg.t_capture
-            self.arrival[slot] = now
-            complete = False
-            if self.on_frame is not None and msg.t_capture > self._frame_tc:
-                exp = self.t_capture[self.expected]
-                # every robot in view has a pose from this very frame (same t_capture)
-                complete = exp.size > 0 and bool((exp == msg.t_capture).all())
-                if complete:
-                    self._frame_tc = msg.t_capture
-        if complete:
-            self.on_frame()
+            if not self._store(i, msg.x, msg.y, msg.theta, msg.t_capture, msg.camera, now):
+                return False
+            return self._complete(msg.t_capture, None)
 
-    def snapshot(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-        """(pose, t_capture, arrival, now): `now` (monotonic) is read under the lock, so
-        every arrival in the snapshot is at or before it."""
+    def on_frame(self, frame: FrameLike, now: float) -> bool:
+        """A camera's detection frame arrived at monotonic `now`: store the poses of our
+        robots in it (others are another instance's). Returns True when the frame is
+        complete for this instance: every robot in view is in it or was last seen by this
+        camera (a missed detection does not hold the tick up; another camera's robots do)."""
+        slot, tc, cam = self.slot, frame.t_capture, frame.camera
         with self._lock:
-            now = time.monotonic()
-            self.expected = now - self.arrival < 0.25  # robots currently in view
-            return self.pose.copy(), self.t_capture.copy(), self.arrival.copy(), now
+            self.frames += 1
+            stored = False
+            for r in frame.robots:
+                i = slot.get(r.robot_id)
+                if i is not None:
+                    self.received += 1
+                    stored |= self._store(i, r.x, r.y, r.theta, tc, cam, now)
+            return stored and self._complete(tc, cam)
+
+    def snapshot(self, now: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(pose, t_capture, arrival) copies; the robots that arrived within IN_VIEW_S
+        of `now` are the ones the next frame must hold to be complete."""
+        with self._lock:
+            self.expected = now - self.arrival < IN_VIEW_S
+            return self.pose.copy(), self.t_capture.copy(), self.arrival.copy()
 
 
 class GoalInbox:
@@ -105,19 +151,19 @@ class GoalInbox:
         self._live_seen: set[int] = set()
         self.rejected = 0
 
-    def on_sample(self, robot_id: int, sample: zenoh.Sample) -> None:
-        if sample.kind == zenoh.SampleKind.DELETE:
-            with self._lock:
-                self._pending[robot_id] = None
-                self._live_seen.add(robot_id)
-            return
-        goal = _decode_for(Goal, robot_id, sample)
-        if goal is None:
-            self.rejected += 1
+    def on_goal(self, robot_id: int, goal: Goal | None) -> None:
+        """A live goal (None: cleared, a DELETE) on `robot_id`'s key."""
+        if goal is not None and goal.robot_id != robot_id:
+            self.reject(f"goal for robot {goal.robot_id} on the key of robot {robot_id}")
             return
         with self._lock:
             self._pending[robot_id] = goal
             self._live_seen.add(robot_id)
+
+    def reject(self, reason: str) -> None:
+        with self._lock:
+            self.rejected += 1
+        log.warning("dropped goal: %s", reason)
 
     def offer_fetched(self, goals: dict[int, Goal]) -> None:
         """Goals from the late-join query; a live update received meanwhile wins."""
@@ -133,36 +179,38 @@ class GoalInbox:
 
 
 class EstopFlag:
-    def __init__(self, wake: threading.Event) -> None:
+    """The e-stop state; `on_active` runs (from the caller's thread) when it turns on."""
+
+    def __init__(self, on_active: Callable[[], None] = lambda: None) -> None:
         self.active = False
         self.reason = ""
-        self._wake = wake
+        self._on_active = on_active
+        self._lock = threading.Lock()
         self.changes = 0
         self.live_seen = False
 
-    def on_sample(self, sample: zenoh.Sample) -> None:
-        if sample.kind != zenoh.SampleKind.PUT:
-            return
-        try:
-            msg = decode(Estop, sample.payload.to_bytes())
-        except MessageError as exc:
-            log.warning("dropped estop: %s", exc)
-            return
-        self.live_seen = True
-        self._apply(msg)
+    def on_estop(self, msg: EstopLike) -> None:
+        """A live e-stop message."""
+        with self._lock:
+            self.live_seen = True
+            self._apply(msg)
+        if msg.active:
+            self._on_active()
 
-    def _apply(self, msg: Estop) -> None:
+    def _apply(self, msg: EstopLike) -> None:
         if msg.active != self.active:
             self.changes += 1
             log.warning("e-stop %s %s", "ACTIVE" if msg.active else "released", msg.reason)
         self.active, self.reason = msg.active, msg.reason
-        if msg.active:
-            self._wake.set()
 
-    def offer_fetched(self, msgs: list[Estop]) -> None:
+    def offer_fetched(self, msgs: list[EstopLike]) -> None:
         """The e-stop state from the late-join query; a live message received meanwhile wins.
         Any active answer wins over released ones (fail safe)."""
-        if self.live_seen or not msgs:
-            return
-        active = [m for m in msgs if m.active]
-        self._apply(active[0] if active else msgs[0])
+        with self._lock:
+            if self.live_seen or not msgs:
+                return
+            active = [m for m in msgs if m.active]
+            msg = active[0] if active else msgs[0]
+            self._apply(msg)
+        if msg.active:
+            self._on_active()

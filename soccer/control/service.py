@@ -1,14 +1,18 @@
-"""The control service: poses/goals/e-stop in, `cmd` + `telemetry` out, every period.
+"""The control service: detections/poses/goals/e-stop in, one `CmdBatch` out per tick.
 
-Thin shell around the pure `soccer.control.loop.ControlLoop`: this module owns the Zenoh
-session, the clock and the schedule. Per robot it subscribes to
-`soccer/robot/{id}/pose` (latest value only) and `soccer/robot/{id}/goal` (a DELETE on
-the key clears the goal), plus `soccer/estop`; at start it asks for the current goals
-(`soccer.fabric.bus.fetch_goals`) and the e-stop state (a `get` on `soccer/estop`). It claims
-each robot with a liveliness token (`keys.claim(id)`) and refuses to start when a live
-instance already holds one.
-Ticks follow a drift-free grid (`soccer.control.schedule`), phase-aligned to the pose
-arrivals by default. An e-stop wakes the loop at once and zeroes every robot.
+Thin shell around the pure `soccer.control.loop.ControlLoop`: this module owns the bus
+(`soccer.fabric.port.Bus`: Zenoh in production, in memory in tests), the clock and the
+schedule. It subscribes to every camera's `soccer/vision/{camera}/detections` (the hot
+path: one message per frame) and, for users' own vision, to `soccer/robot/{id}/pose`
+(poses vision derives from its frames carry `keys.DERIVED` and are skipped), to
+`soccer/robot/{id}/goal` (a DELETE clears the goal) and `soccer/estop`; at start it asks
+for the current goals and the e-stop state. It claims each robot with a liveliness token
+(`keys.claim(id)`) and refuses to start when a live instance already holds one.
+Each tick publishes the `CmdBatch` first; the per-robot `cmd` and `telemetry` follow from
+a worker thread (`soccer.control.outbox`). Ticks follow a drift-free grid
+(`soccer.control.schedule`), phase-aligned to the pose arrivals by default; with the frame
+trigger a complete frame is ticked at once in the thread that received it. An e-stop
+wakes the loop at once and zeroes every robot.
 """
 
 from __future__ import annotations
@@ -17,7 +21,6 @@ import collections
 import functools
 import gc
 import logging
-import math
 import os
 import socket
 import threading
@@ -30,19 +33,22 @@ import zenoh
 from soccer.control.controllers import ControlParams
 from soccer.control.inbox import EstopFlag, GoalInbox, PoseBoard
 from soccer.control.loop import ControlLoop, LoopParams, TickResult
+from soccer.control.outbox import BATCH, Outbox, Sent, cmd_batch
 from soccer.control.schedule import PhaseAligner, Schedule
-from soccer.control.supervisor import STATE_NAMES, SupervisorParams
+from soccer.control.supervisor import SupervisorParams
 from soccer.fabric import bus
-from soccer.fabric.bus import fetch_goals, keys
+from soccer.fabric.bus import keys
 from soccer.fabric.config import ServiceSettings, stop_event
+from soccer.fabric.port import Bus, Sample
+from soccer.fabric.zenoh_bus import ZenohBus
 from soccer.kernel.messages import (
-    Command,
+    DetectionFrame,
     Estop,
-    Pose2D,
-    PoseError,
-    Telemetry,
-    cmd_json,
-    encode,
+    Goal,
+    MessageError,
+    Pose,
+    codec,
+    decode,
 )
 
 log = logging.getLogger(__name__)
@@ -110,21 +116,13 @@ class ClaimError(RuntimeError):
     """Another live control instance already drives one of our robots."""
 
 
-def _p2(row: list[float]) -> Pose2D | None:
-    x, y, th = row
-    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
-        return None
-    return Pose2D(x=x, y=y, theta=th)
+FRAME, POSE, ESTOP = codec(DetectionFrame), codec(Pose), codec(Estop)
 
 
-def _f(x: float) -> float | None:
-    return x if math.isfinite(x) else None
-
-
-def check_claims(session: zenoh.Session, robot_ids: list[int], timeout_s: float) -> None:
+def check_claims(port: Bus, robot_ids: list[int], timeout_s: float) -> None:
     """Raise ClaimError if a live control instance already claims one of `robot_ids`."""
     taken: set[int] = set()
-    for key in bus.alive_snapshot(session, "soccer/alive/control-robot/*", settle_s=timeout_s):
+    for key in port.alive("soccer/alive/control-robot/*", timeout_s):
         try:
             taken.add(int(key.rsplit("/", 1)[1]))
         except ValueError:
@@ -138,10 +136,13 @@ def check_claims(session: zenoh.Session, robot_ids: list[int], timeout_s: float)
 
 
 class ControlService:
-    """Everything `main` runs, reachable for the bench and tests."""
+    """Everything `main` runs, reachable for the bench and tests.
 
-    def __init__(self, session: zenoh.Session, settings: ControlSettings) -> None:
-        self.session = session
+    `port` is a `soccer.fabric.port.Bus` (a `zenoh.Session` is wrapped in `ZenohBus`);
+    None for a service that only ticks (the bench's in-process tick cost)."""
+
+    def __init__(self, port: Bus | zenoh.Session | None, settings: ControlSettings) -> None:
+        self.bus: Bus | None = ZenohBus(port) if isinstance(port, zenoh.Session) else port
         self.settings = settings
         self.instance = settings.instance_name()
         self.robot_ids = settings.robot_ids()
@@ -150,18 +151,16 @@ class ControlService:
         self.wake = threading.Event()
         self.board = PoseBoard(self.robot_ids)
         self.goals = GoalInbox()
-        self.estop = EstopFlag(self.wake)
+        self.estop = EstopFlag(self.wake.set)
         self.seq = np.zeros(len(self.robot_ids), dtype=np.int64)
         self.aligner = (
             PhaseAligner(self.period, margin_s=settings.align_margin_ms / 1000.0)
             if settings.align
             else None
         )
-        self.frame_ready = False
+        self.frame_trigger = settings.trigger == "frame"
         self.frame_ticks = 0
         self._last_tick = -np.inf
-        if settings.trigger == "frame":
-            self.board.on_frame = self._on_frame
         self.ticks = 0
         self.estop_ticks = 0
         self.max_tick_s = 0.0
@@ -170,53 +169,69 @@ class ControlService:
         self._decls: list[Any] = []
         self._last_arrival = np.full(len(self.robot_ids), -np.inf)
         self._due = -np.inf  # monotonic grid time of the slot being ticked
+        self._lock = threading.Lock()  # one tick at a time (main loop or a frame's callback)
+        self._slot_ticked = False  # the current grid slot had its (frame-triggered) tick
+        self._handled_estop = False
+        self._running = False
+        self.schedule = Schedule(origin=time.monotonic(), period=self.period)
+        self.batch_pub: Any = None
+        self.outbox: Outbox | None = None
 
     # -- set-up ---------------------------------------------------------------------------
     def declare(self) -> None:
-        s, st = self.session, self.settings
-        check_claims(s, self.robot_ids, st.claim_check_s)
+        b, st = self.bus, self.settings
+        assert b is not None, "declare needs a bus"
+        check_claims(b, self.robot_ids, st.claim_check_s)
         for rid in self.robot_ids:
-            self._decls.append(s.liveliness().declare_token(keys.claim(rid)))
-            self._decls.append(
-                s.liveliness().declare_token(keys.claim_holder(rid, self.instance))
-            )
+            self._decls.append(b.token(keys.claim(rid)))
+            self._decls.append(b.token(keys.claim_holder(rid, self.instance)))
         self._resolve_simultaneous_claims()
-        for slot, rid in enumerate(self.robot_ids):
-            self._decls.append(
-                s.declare_subscriber(
-                    keys.pose(rid), functools.partial(self.board.on_sample, slot, rid)
-                )
-            )
-            self._decls.append(
-                s.declare_subscriber(keys.goal(rid), functools.partial(self.goals.on_sample, rid))
-            )
-        self._decls.append(s.declare_subscriber(keys.ESTOP, self.estop.on_sample))
-        self.goals.offer_fetched(fetch_goals(s, self.robot_ids, timeout_s=st.goal_fetch_s))
+        self._decls.append(b.subscribe(keys.ALL_DETECTIONS, self.on_detections))
+        for rid in self.robot_ids:
+            self._decls.append(b.subscribe(keys.pose(rid), functools.partial(self.on_pose, rid)))
+            self._decls.append(b.subscribe(keys.goal(rid), functools.partial(self.on_goal, rid)))
+        self._decls.append(b.subscribe(keys.ESTOP, self.on_estop))
+        self.goals.offer_fetched(self._fetch(keys.ALL_GOALS, Goal, st.goal_fetch_s))
         # the e-stop state too (the web service answers `get` on soccer/estop)
-        self.estop.offer_fetched(
-            [m for _, m in bus.query(s, keys.ESTOP, Estop, timeout_s=st.goal_fetch_s)]
+        self.estop.offer_fetched(list(self._fetch(keys.ESTOP, Estop, st.goal_fetch_s).values()))
+        self.batch_pub = b.publisher(
+            keys.cmd_batch(self.instance), priority="real_time", express=st.cmd_express
         )
-        self.cmd_pubs = [
-            s.declare_publisher(
-                keys.cmd(r), encoding=bus.JSON, priority=zenoh.Priority.REAL_TIME,
-                express=st.cmd_express,
-            )
-            for r in self.robot_ids
-        ]
-        self.tel_pubs = [
-            s.declare_publisher(keys.telemetry(r), encoding=bus.JSON, priority=zenoh.Priority.DATA)
-            for r in self.robot_ids
-        ]
-        self._decls.extend(self.cmd_pubs + self.tel_pubs)
-        self._decls.append(s.liveliness().declare_token(keys.alive("control", self.instance)))
+        self.cmd_pubs = [b.publisher(keys.cmd(r), priority="real_time") for r in self.robot_ids]
+        self.tel_pubs = [b.publisher(keys.telemetry(r)) for r in self.robot_ids]
+        self._decls.extend([self.batch_pub, *self.cmd_pubs, *self.tel_pubs])
+        self.outbox = Outbox(self.robot_ids, self.instance, self._publish_derived)
+        self._decls.append(b.token(keys.alive("control", self.instance)))
+
+    def _fetch(self, selector: str, cls: type[Any], timeout_s: float) -> dict[Any, Any]:
+        """Late-join answers, valid ones only: robot id -> Goal (ours), or key -> Estop."""
+        assert self.bus is not None
+        out: dict[Any, Any] = {}
+        for key, payload in self.bus.query(selector, timeout_s):
+            try:
+                msg = decode(cls, payload)
+            except MessageError as exc:
+                log.warning("query %s: %s", selector, exc)
+                continue
+            if cls is Estop:
+                out[key] = msg
+            elif msg.robot_id in self.board.slot:
+                out[msg.robot_id] = msg
+        return out
+
+    def _publish_derived(self, slot: int, kind: str, payload: bytes) -> None:
+        """The outbox's put: per-robot `cmd` (marked derived) and `telemetry`."""
+        if kind == "cmd":
+            self.cmd_pubs[slot].put(payload, attachment=keys.DERIVED)
+        else:
+            self.tel_pubs[slot].put(payload)
 
     def _resolve_simultaneous_claims(self) -> None:
         """Two instances that passed `check_claims` at the same moment both hold tokens now;
         the holder tokens name them, and the one with the greater name backs off."""
+        assert self.bus is not None
         rivals: set[tuple[int, str]] = set()
-        for key in bus.alive_snapshot(
-            self.session, "soccer/alive/control-robot/*/*", settle_s=self.settings.claim_check_s
-        ):
+        for key in self.bus.alive("soccer/alive/control-robot/*/*", self.settings.claim_check_s):
             parts = key.split("/")
             try:
                 rid, inst = int(parts[3]), parts[4]
@@ -233,13 +248,55 @@ class ControlService:
                 f"time); pick a disjoint --robots set"
             )
 
-    def _on_frame(self) -> None:
-        self.frame_ready = True
-        self.wake.set()
-
     def undeclare(self) -> None:
+        if self.outbox is not None:
+            self.outbox.flush()
+            self.outbox.close()
+            self.outbox = None
         bus.close_quietly(reversed(self._decls))
         self._decls.clear()
+
+    # -- what arrives (the bus's threads) -------------------------------------------------
+    def on_detections(self, sample: Sample) -> None:
+        if sample.kind != "put":
+            return
+        now = time.monotonic()
+        try:
+            frame = FRAME.decode(sample.payload)
+        except MessageError as exc:
+            self.board.reject(f"{sample.key}: {exc}")
+            return
+        if self.board.on_frame(frame, now) and self.frame_trigger:
+            self.tick_frame()
+
+    def on_pose(self, robot_id: int, sample: Sample) -> None:
+        if sample.kind != "put" or sample.attachment == keys.DERIVED:
+            return  # vision's own per-robot poses: its detection frame already came
+        now = time.monotonic()
+        try:
+            msg = POSE.decode(sample.payload)
+        except MessageError as exc:
+            self.board.reject(f"{sample.key}: {exc}")
+            return
+        if self.board.on_pose(robot_id, msg, now) and self.frame_trigger:
+            self.tick_frame()
+
+    def on_goal(self, robot_id: int, sample: Sample) -> None:
+        if sample.kind == "delete":
+            self.goals.on_goal(robot_id, None)
+            return
+        try:
+            self.goals.on_goal(robot_id, decode(Goal, sample.payload))
+        except MessageError as exc:
+            self.goals.reject(f"{sample.key}: {exc}")
+
+    def on_estop(self, sample: Sample) -> None:
+        if sample.kind != "put":
+            return
+        try:
+            self.estop.on_estop(ESTOP.decode(sample.payload))
+        except MessageError as exc:
+            log.warning("dropped estop: %s", exc)
 
     # -- one tick -------------------------------------------------------------------------
     def apply_goals(self) -> None:
@@ -254,20 +311,19 @@ class ControlService:
             log.info("robot %d: goal %s", rid, goal.model_dump(exclude_none=True))
 
     def tick(self, now_mono: float) -> TickResult:
+        """One tick: the loop step, the `CmdBatch` out, then the rest to the outbox."""
         t = time.time()
         self.apply_goals()
-        pose, t_capture, arrival, t_snap = self.board.snapshot()
+        t_snap = time.monotonic()
+        pose, t_capture, arrival = self.board.snapshot(t_snap)
         res = self.loop.tick(t, pose, t_capture, self.estop.active)
         self.step_done_s.append(time.time() - t)
-        zero = res.decision.zero.tolist()
-        wl, wr = res.omega_left.tolist(), res.omega_right.tolist()
-        v, w, tcs, seq = res.v.tolist(), res.omega.tolist(), t_capture.tolist(), self.seq.tolist()
-        for i, rid in enumerate(self.robot_ids):
-            self.cmd_pubs[i].put(
-                cmd_json(rid, seq[i], wl[i], wr[i], v[i], w[i], t, tcs[i], zero[i])
-            )
-        self.seq += 1
+        batch = cmd_batch(self.instance, t, self.robot_ids, self.seq.tolist(), res, t_capture)
+        self.batch_pub.put(BATCH.encode(batch))
         self.cmd_done_s.append(time.time() - t)
+        self.seq += 1
+        if self.outbox is not None:
+            self.outbox.submit(Sent(batch, res if self.settings.telemetry else None))
         if self.aligner is not None:
             # wait measured against the slot's grid time: a frame-triggered tick comes
             # before it, and the grid (the deadline) must still follow the camera
@@ -278,50 +334,42 @@ class ControlService:
             if shift:
                 self.schedule.shift(shift)
         self._last_arrival = arrival
-        if self.settings.telemetry:
-            self.publish_telemetry(res)
         self.ticks += 1
         return res
 
-    def publish_telemetry(self, res: TickResult) -> None:
-        d = res.decision
-        states = d.state.tolist()
-        meas, pred, comp = res.measured.tolist(), res.predicted.tolist(), res.compensated.tolist()
-        ref, goal, err = res.reference.tolist(), res.goal.tolist(), res.error.tolist()
-        delay, terr = res.delay.tolist(), res.tracking_error.tolist()
-        v, w = res.v.tolist(), res.omega.tolist()
-        wl, wr = res.omega_left.tolist(), res.omega_right.tolist()
-        for i, rid in enumerate(self.robot_ids):
-            e = err[i]
-            self.tel_pubs[i].put(
-                encode(
-                    Telemetry(
-                        robot_id=rid,
-                        t=res.t,
-                        state=STATE_NAMES[states[i]],  # type: ignore[arg-type]
-                        controller=res.controller[i],  # type: ignore[arg-type]
-                        measured=_p2(meas[i]),
-                        predicted=_p2(pred[i]),
-                        compensated=_p2(comp[i]),
-                        reference=_p2(ref[i]),
-                        goal=_p2(goal[i]),
-                        error=PoseError(x=e[0], y=e[1], theta=e[2], d=e[3])
-                        if all(map(math.isfinite, e))
-                        else None,
-                        delay=_f(delay[i]),
-                        tracking_error=_f(terr[i]),
-                        command=Command(v=v[i], omega=w[i], omega_left=wl[i], omega_right=wr[i]),
-                        instance=self.instance,
-                    )
-                )
-            )
+    def tick_frame(self) -> None:
+        """A frame is complete: tick now, in the receiving thread (no hand-off), unless
+        this grid slot already had its tick or the last one was under half a period ago."""
+        with self._lock:
+            now = time.monotonic()
+            if not self._running or self._slot_ticked or now - self._last_tick < self.period / 2:
+                return
+            self._slot_ticked = True
+            self.frame_ticks += 1
+            self._timed_tick(now, self.schedule.next_time)
+        self.wake.set()  # the main loop moves the grid on to the next slot
+
+    def _timed_tick(self, now: float, due: float) -> None:
+        self._handled_estop = self.estop.active
+        self._last_tick = now
+        self._due = due
+        self.tick(now)
+        self.max_tick_s = max(self.max_tick_s, time.monotonic() - now)
 
     # -- the loop -------------------------------------------------------------------------
     def run(self, stop: threading.Event, duration_s: float | None = None) -> None:
         start = time.monotonic()
         end = start + duration_s if duration_s is not None else float("inf")
-        self.schedule = Schedule(origin=start, period=self.period)
-        handled_estop = False
+        with self._lock:
+            self.schedule = Schedule(origin=start, period=self.period)
+            self._running = True
+        try:
+            self._run(stop, end)
+        finally:
+            with self._lock:
+                self._running = False
+
+    def _run(self, stop: threading.Event, end: float) -> None:
         while not stop.is_set():
             now = time.monotonic()
             if now >= end:
@@ -330,24 +378,21 @@ class ControlService:
             if now < due:
                 self.wake.wait(min(due - now, end - now))
                 self.wake.clear()
-                if self.estop.active and not handled_estop:
-                    # e-stop: zero everyone now, do not wait for the grid
-                    handled_estop = True
-                    self.estop_ticks += 1
-                    self.tick(time.monotonic())
-                    continue
-                now = time.monotonic()
-                if not (self.frame_ready and now - self._last_tick >= self.period / 2):
-                    continue
-                self.frame_ticks += 1  # frame trigger: this slot's tick, early
-            self.frame_ready = False
-            handled_estop = self.estop.active
-            self._last_tick = now
-            self._due = due
-            self.tick(now)
-            self.max_tick_s = max(self.max_tick_s, time.monotonic() - now)
-            self.schedule.advance(time.monotonic())
-
+                with self._lock:
+                    if self.estop.active and not self._handled_estop:
+                        # e-stop: zero everyone now, do not wait for the grid
+                        self._handled_estop = True
+                        self.estop_ticks += 1
+                        self.tick(time.monotonic())
+                    elif self._slot_ticked:  # a frame ticked this slot: on to the next
+                        self._slot_ticked = False
+                        self.schedule.advance(time.monotonic())
+                continue
+            with self._lock:  # the grid's tick (the deadline when no frame completed)
+                if not self._slot_ticked:
+                    self._timed_tick(now, due)
+                self._slot_ticked = False
+                self.schedule.advance(time.monotonic())
 
 def main(
     settings: ControlSettings,
@@ -381,10 +426,11 @@ def main(
             log.info(
                 "control %s stopped: %d ticks (%d frame-triggered), %d skipped, max tick %.2f ms, "
                 "tick -> step done "
-                "p50 %.2f p99 %.2f ms, -> last cmd put p50 %.2f p99 %.2f ms, poses %d (%d bad)",
+                "p50 %.2f p99 %.2f ms, -> batch put p50 %.2f p99 %.2f ms, poses %d (%d bad) "
+                "in %d frames",
                 svc.instance, svc.ticks, svc.frame_ticks, svc.schedule.skipped,
                 svc.max_tick_s * 1e3,
                 *(np.percentile(sd, [50, 99]) if sd.size else (np.nan, np.nan)),
                 *(np.percentile(cd, [50, 99]) if cd.size else (np.nan, np.nan)),
-                svc.board.received, svc.board.rejected,
+                svc.board.received, svc.board.rejected, svc.board.frames,
             )

@@ -42,6 +42,21 @@ class keys:  # noqa: N801 - a namespace of key-expression helpers
     ALL_TELEMETRY = "soccer/robot/*/telemetry"
     ALL_FEEDBACK = "soccer/robot/*/feedback"
     ALL_ALIVE = "soccer/alive/**"
+    ALL_DETECTIONS = "soccer/vision/*/detections"
+    ALL_CMD_BATCHES = "soccer/control/*/cmds"
+    DERIVED = b"derived"
+    """Attachment of a per-robot `pose`/`cmd` derived from a `detections`/`cmds` message
+    (published after it, for tools): the hot-path consumers skip these."""
+
+    @staticmethod
+    def detections(camera: int) -> str:
+        """One camera's `DetectionFrame`s."""
+        return f"soccer/vision/{int(camera)}/detections"
+
+    @staticmethod
+    def cmd_batch(instance: str) -> str:
+        """One control instance's `CmdBatch` per tick."""
+        return f"soccer/control/{instance}/cmds"
 
     @staticmethod
     def robot(robot_id: int, topic: str) -> str:

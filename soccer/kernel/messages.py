@@ -8,15 +8,24 @@ seconds (`time.time()`); only differences matter across hosts.
 Every model rejects unknown fields and non-finite numbers. Encoding is JSON
 (`encode`/`decode`), so any Zenoh client in any language can read the payloads.
 Raw camera frames are the one exception (binary, see `FrameHeader`).
+
+The hot path (a camera's `DetectionFrame` in, a tick's `CmdBatch` out, telemetry) uses
+`codec(cls)`: msgspec structs generated from these models at import (same fields, order,
+defaults and bounds), 4-7x faster than pydantic for the same JSON (docs/topics.md, "Codecs").
+The models stay the one definition; `soccer-host schemas` prints theirs.
 """
 
 from __future__ import annotations
 
+import functools
 import json
-import math
-from typing import Annotated, Any, Literal, TypeVar
+import types
+from typing import Annotated, Any, Generic, Literal, TypeVar, Union, get_args, get_origin
 
+import annotated_types as at
+import msgspec
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic.fields import FieldInfo
 
 __all__ = [
     "MAX_ROBOTS",
@@ -28,6 +37,10 @@ __all__ = [
     "Command",
     "Pose",
     "Ball",
+    "DetectedRobot",
+    "DetectedBall",
+    "DetectionFrame",
+    "CmdBatch",
     "Goal",
     "Cmd",
     "Telemetry",
@@ -41,8 +54,10 @@ __all__ = [
     "FrameHeader",
     "MessageError",
     "encode",
-    "cmd_json",
     "decode",
+    "Codec",
+    "codec",
+    "struct_of",
     "MESSAGE_TYPES",
     "json_schemas",
 ]
@@ -140,6 +155,55 @@ class Cmd(Message):
     t_issue: Stamp = Field(description="when control issued the command, s")
     t_capture: Stamp | None = Field(description="t_capture of the pose it used, s")
     stop: bool = Field(default=False, description="a deliberate zero command")
+
+
+class DetectedRobot(Message):
+    """One robot of a `DetectionFrame` (its stamps are the frame's)."""
+
+    robot_id: RobotId
+    x: float = Field(description="m")
+    y: float = Field(description="m")
+    theta: float = Field(description="rad, (-pi, pi]")
+    confidence: float = Field(ge=0.0, le=1.0, description="detection confidence, 0..1")
+
+
+class DetectedBall(Message):
+    x: float = Field(description="m")
+    y: float = Field(description="m")
+
+
+class DetectionFrame(Message):
+    """`soccer/vision/{camera}/detections`: every robot and the ball one camera saw in one
+    frame, with one stamp set (as SSL-Vision's detection frame). Published by vision before
+    the per-robot `pose` and the `ball` it derives from it; control's hot path reads this."""
+
+    camera: int = Field(ge=0, description="camera id")
+    frame: int = Field(ge=0, description="frame sequence number of that camera")
+    t_capture: Stamp = Field(description="when the camera exposed the frame, s")
+    t_sent: Stamp = Field(description="when vision published this frame, s")
+    robots: list[DetectedRobot] = Field(
+        max_length=MAX_ROBOTS, description="at most one entry per robot id"
+    )
+    ball: DetectedBall | None = None
+
+    def poses(self) -> list[Pose]:
+        """The per-robot `Pose` messages this frame stands for."""
+        return [
+            Pose(robot_id=r.robot_id, x=r.x, y=r.y, theta=r.theta, t_capture=self.t_capture,
+                 t_sent=self.t_sent, camera=self.camera, frame=self.frame,
+                 confidence=r.confidence)
+            for r in self.robots
+        ]
+
+
+class CmdBatch(Message):
+    """`soccer/control/{instance}/cmds`: every command of one control tick, published at
+    once; radio's hot path reads this. Each entry is the robot's `Cmd`, byte for byte what
+    control publishes afterwards on `soccer/robot/{id}/cmd` for tools."""
+
+    instance: str = Field(max_length=200, description="control instance name")
+    t_issue: Stamp = Field(description="when control issued the commands, s")
+    cmds: list[Cmd] = Field(max_length=MAX_ROBOTS, description="one per robot of the instance")
 
 
 class Telemetry(Message):
@@ -247,8 +311,10 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
     for cls in (
         Pose,
         Ball,
+        DetectionFrame,
         Goal,
         Cmd,
+        CmdBatch,
         Telemetry,
         Truth,
         Estop,
@@ -278,23 +344,6 @@ def decode(cls: type[M], payload: bytes | bytearray | memoryview | str) -> M:
         raise MessageError(f"invalid {cls.__name__}: {errs}") from None
 
 
-def cmd_json(
-    robot_id: int, seq: int, omega_left: float, omega_right: float, v: float, omega: float,
-    t_issue: float, t_capture: float, stop: bool,
-) -> bytes:
-    """The JSON of `Cmd(...)` (same fields, same order) without building the model: the
-    tick's hot path (about 3 us per command against 4-10 us through pydantic). The inputs
-    come from the control loop (finite speeds, ids of this instance); a non-finite
-    `t_capture` becomes null. `tests/control/test_service_encode.py` checks it decodes to
-    the same `Cmd` as `encode`. Kept here so every wire form lives in this module."""
-    tc = repr(float(t_capture)) if math.isfinite(t_capture) else "null"
-    return (
-        f'{{"robot_id":{int(robot_id)},"seq":{int(seq)},"omega_left":{float(omega_left)!r},'
-        f'"omega_right":{float(omega_right)!r},"v":{float(v)!r},"omega":{float(omega)!r},'
-        f'"t_issue":{float(t_issue)!r},"t_capture":{tc},"stop":{"true" if stop else "false"}}}'
-    ).encode()
-
-
 def json_schemas() -> dict[str, Any]:
     """JSON Schema of every message, for users of other languages."""
     return {name: cls.model_json_schema() for name, cls in MESSAGE_TYPES.items()}
@@ -302,3 +351,90 @@ def json_schemas() -> dict[str, Any]:
 
 def dumps_schemas() -> str:
     return json.dumps(json_schemas(), indent=2, sort_keys=True)
+
+
+# -- fast codecs: msgspec structs derived from the models ---------------------------------
+_BOUNDS = {at.Ge: "ge", at.Gt: "gt", at.Le: "le", at.Lt: "lt",
+           at.MaxLen: "max_length", at.MinLen: "min_length"}
+
+
+def _meta(metadata: list[Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for m in metadata:
+        if isinstance(m, FieldInfo):
+            out.update(_meta(m.metadata))
+        elif type(m) in _BOUNDS:
+            name = _BOUNDS[type(m)]
+            out[name] = getattr(m, name)
+    return out
+
+
+def _struct_type(tp: Any, metadata: list[Any]) -> Any:
+    """The msgspec type of a model field's annotation with its pydantic bounds."""
+    origin = get_origin(tp)
+    if origin is Annotated:
+        base, *extra = get_args(tp)
+        return _struct_type(base, [*extra, *metadata])
+    if origin in (Union, types.UnionType):  # bounds apply to the non-None members
+        args = [a if a is type(None) else _struct_type(a, metadata) for a in get_args(tp)]
+        return functools.reduce(lambda a, b: a | b, args)
+    if origin is list:
+        (item,) = get_args(tp)
+        tp = list[_struct_type(item, [])]  # type: ignore[misc]
+    elif isinstance(tp, type) and issubclass(tp, Message):
+        tp = struct_of(tp)
+    elif origin is not Literal and tp not in (int, float, bool, str, type(None)):
+        raise TypeError(f"no msgspec type for {tp!r}")
+    bounds = _meta(metadata)
+    return Annotated[tp, msgspec.Meta(**bounds)] if bounds else tp
+
+
+@functools.cache
+def struct_of(cls: type[Message]) -> type[msgspec.Struct]:
+    """The msgspec struct of a model: same fields in the same order, same defaults and
+    bounds, unknown fields rejected (generated, so it cannot drift from the model)."""
+    fields: list[tuple[str, Any, Any]] = []
+    for name, f in cls.model_fields.items():
+        tp = _struct_type(f.annotation, list(f.metadata))
+        fields.append((name, tp) if f.is_required() else (name, tp, f.default))  # type: ignore[arg-type]
+    return msgspec.defstruct(
+        cls.__name__, fields, kw_only=True, forbid_unknown_fields=True, module=__name__
+    )
+
+
+S = TypeVar("S", bound=msgspec.Struct)
+
+
+class Codec(Generic[M]):
+    """JSON codec of one message type through its generated struct (`struct_of`).
+
+    `decode` validates like the model (ranges, unknown fields, non-finite numbers are out
+    of range for JSON) and returns the struct; `encode` writes a struct (or a model) as
+    the same JSON the model writes. Structs are built unvalidated: build them from values
+    the caller owns (a loop's finite outputs), decode what comes from outside."""
+
+    def __init__(self, cls: type[M]) -> None:
+        self.cls = cls
+        self.struct: type[msgspec.Struct] = struct_of(cls)
+        self._dec = msgspec.json.Decoder(self.struct, strict=False)
+        self._enc = msgspec.json.Encoder()
+
+    def decode(self, payload: bytes | bytearray | memoryview | str) -> Any:
+        try:
+            return self._dec.decode(payload)
+        except (msgspec.ValidationError, msgspec.DecodeError) as exc:
+            raise MessageError(f"invalid {self.cls.__name__}: {exc}") from None
+
+    def encode(self, obj: msgspec.Struct | Message) -> bytes:
+        if isinstance(obj, Message):
+            return encode(obj)
+        return self._enc.encode(obj)
+
+    def model(self, obj: msgspec.Struct) -> M:
+        """The pydantic model of a decoded struct (validated again; off the hot path)."""
+        return self.cls.model_validate(msgspec.to_builtins(obj))
+
+
+@functools.cache
+def codec(cls: type[M]) -> Codec[M]:
+    return Codec(cls)

@@ -1,5 +1,10 @@
 """The radio service (thin shell): Zenoh cmd/estop in, radio packets out, feedback back.
 
+Commands come as each control instance's `CmdBatch` (`soccer/control/{instance}/cmds`, one
+message per tick: the hot path) or, from a user's own controller, as per-robot
+`soccer/robot/{id}/cmd`; the per-robot copies control derives from its batches carry the
+`keys.DERIVED` attachment and are skipped.
+
 Owns the session, the transport and the clock; all decisions are in `soccer.radio.link.RadioCore`.
 """
 
@@ -16,7 +21,9 @@ from pydantic import field_validator
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
 from soccer.fabric.config import ServiceSettings, stop_event
-from soccer.kernel.messages import Cmd, Estop, Feedback, RadioStats
+from soccer.fabric.port import Sample
+from soccer.fabric.zenoh_bus import ZenohBus
+from soccer.kernel.messages import Cmd, CmdBatch, Estop, Feedback, MessageError, RadioStats, codec
 from soccer.radio.faults import FaultConfig, FaultyTransport
 from soccer.radio.link import RadioCore
 from soccer.radio.transport import Transport, open_link
@@ -85,16 +92,35 @@ def main(
     trigger = BurstTrigger(coalesce_s=settings.coalesce_ms / 1000.0)
     wake = threading.Event()
 
-    def on_cmd(key: str, cmd: Cmd) -> None:
-        if cmd.robot_id in idset:
-            now = time.monotonic()
-            with lock:
-                latest[cmd.robot_id] = (cmd, now)
-                if not on_burst:
-                    return
-                wake_loop = trigger.on_cmd(cmd.robot_id, cmd.t_issue, now)
-            if wake_loop:  # send now, or re-arm the wait for the coalescing deadline
-                wake.set()
+    def take(cmds: list[Cmd]) -> None:
+        now = time.monotonic()
+        wake_loop = False
+        with lock:
+            for cmd in cmds:
+                if cmd.robot_id in idset:
+                    latest[cmd.robot_id] = (cmd, now)
+                    if on_burst:
+                        wake_loop |= trigger.on_cmd(cmd.robot_id, cmd.t_issue, now)
+        if wake_loop:  # send now, or re-arm the wait for the coalescing deadline
+            wake.set()
+
+    batch_codec, cmd_codec = codec(CmdBatch), codec(Cmd)
+
+    def on_batch(sample: Sample) -> None:
+        if sample.kind != "put":
+            return
+        try:
+            take(batch_codec.decode(sample.payload).cmds)
+        except MessageError as exc:
+            log.warning("dropped payload on %s: %s", sample.key, exc)
+
+    def on_cmd(sample: Sample) -> None:
+        if sample.kind != "put" or sample.attachment == keys.DERIVED:
+            return  # control's per-robot copy of a batch we already took
+        try:
+            take([cmd_codec.decode(sample.payload)])
+        except MessageError as exc:
+            log.warning("dropped payload on %s: %s", sample.key, exc)
 
     def on_estop(key: str, msg: Estop) -> None:
         with lock:
@@ -106,7 +132,9 @@ def main(
             wake.set()
 
     with bus.open_session(settings.connect) as session:
-        subs = [bus.subscribe(session, keys.ALL_CMDS, Cmd, on_cmd),
+        port = ZenohBus(session)
+        subs = [port.subscribe(keys.ALL_CMD_BATCHES, on_batch),
+                port.subscribe(keys.ALL_CMDS, on_cmd),
                 bus.subscribe(session, keys.ESTOP, Estop, on_estop)]
         fb_pubs: dict[int, bus.Publisher[Feedback]] = {
             i: bus.Publisher(session, keys.feedback(i)) for i in ids

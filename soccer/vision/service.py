@@ -1,4 +1,6 @@
-"""The vision service: frames in, `soccer/robot/{id}/pose` and `soccer/ball` out.
+"""The vision service: frames in, one `soccer/vision/{camera}/detections` out per frame,
+and the `soccer/robot/{id}/pose` and `soccer/ball` derived from it after
+(`soccer.vision.publish.FramePublisher`).
 
 Thin shell: owns the Zenoh session, the frame source and the clock; detection is
 the pure soccer.vision.detect / soccer.vision.aruco code. A robot not seen in a frame gets no
@@ -21,7 +23,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from soccer.fabric.config import ConfigError, ServiceSettings
-from soccer.kernel.messages import Ball, Pose
 from soccer.vision.detect import Detections
 from soccer.vision.geometry import CalibrationError, CameraModel
 from soccer.vision.lut import ColorLut, LutError
@@ -60,21 +61,6 @@ class ServiceStats:
     bad_frames: int = 0
     latency_ms: dict[str, float] = field(default_factory=dict)
     """p50/p99 of t_sent - t_received (vision's own work) and t_sent - t_capture."""
-
-
-def pose_messages(
-    det: Detections, t_capture: float, t_sent: float, camera: int, frame: int,
-    min_confidence: float = 0.0,
-) -> list[Pose]:
-    """Pose messages for one frame's detections (pure)."""
-    out = []
-    for rid, (x, y, th), conf in zip(det.ids, det.poses, det.confidence, strict=True):
-        if conf < min_confidence:
-            continue
-        out.append(Pose(robot_id=int(rid), x=float(x), y=float(y), theta=float(th),
-                        t_capture=t_capture, t_sent=t_sent, camera=camera, frame=frame,
-                        confidence=float(np.clip(conf, 0.0, 1.0))))
-    return out
 
 
 class DetectorFactory:
@@ -167,6 +153,8 @@ def _run(
 
     from soccer.fabric import bus
     from soccer.fabric.bus import keys
+    from soccer.fabric.zenoh_bus import ZenohBus
+    from soccer.vision.publish import FramePublisher, detection_frame
     from soccer.vision.sources import SourceError, open_source
 
     stats = ServiceStats()
@@ -176,8 +164,7 @@ def _run(
             source = open_source(settings.source, session, cam, settings.fps, settings.loop)
         except SourceError as exc:
             raise ConfigError(str(exc)) from None
-        pubs: dict[int, bus.Publisher[Pose]] = {}
-        ball_pub: bus.Publisher[Ball] = bus.Publisher(session, keys.BALL)
+        out = FramePublisher(ZenohBus(session), cam)
         token = session.liveliness().declare_token(keys.alive("vision", str(cam)))
         log.info("vision camera %d ready: source %s, marker %s", cam, settings.source,
                  settings.marker)
@@ -210,27 +197,18 @@ def _run(
                     continue
                 stats.frames += 1
                 t_sent = time.time()
-                for msg in pose_messages(det, frame.t_capture, t_sent, cam, frame.frame,
-                                         settings.min_confidence):
-                    pub = pubs.get(msg.robot_id)
-                    if pub is None:
-                        pub = pubs[msg.robot_id] = bus.Publisher(
-                            session, keys.pose(msg.robot_id)
-                        )
-                    pub.put(msg)
-                    stats.poses += 1
+                msg = detection_frame(det, frame.t_capture, t_sent, cam, frame.frame,
+                                      settings.min_confidence)
+                out.publish(msg)
+                stats.poses += len(msg.robots)
+                stats.balls += msg.ball is not None
                 own.append(t_sent - frame.t_received)
                 total.append(t_sent - frame.t_capture)
-                if det.ball is not None:
-                    ball_pub.put(Ball(x=float(det.ball[0]), y=float(det.ball[1]),
-                                      t_capture=frame.t_capture, t_sent=t_sent, camera=cam,
-                                      frame=frame.frame))
-                    stats.balls += 1
         finally:
             stats.latency_ms = _percentiles(own, total)
             source.close()
             token.undeclare()
-            bus.close_quietly([*pubs.values(), ball_pub])
+            out.close()
             log.info("vision camera %d stopped: %s, source %s", cam, stats, source.stats)
     stats.bad_frames += source.stats.bad
     return stats

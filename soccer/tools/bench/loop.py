@@ -1,13 +1,16 @@
-"""`soccer-host bench loop`: pose published -> cmd received, across processes.
+"""`soccer-host bench loop`: detection frame published -> command batch received.
 
 A router and a `soccer-host control` process are started as subprocesses; this
-process plays vision (publishes one pose per robot per frame at the camera rate, all
-robots of a frame in one burst, stamped `t_sent`) and the radio (receives every cmd,
-stamped on arrival). A pose's latency is the arrival of the first cmd whose
-`t_capture` is that pose's, minus the pose's `t_sent` (one host: one wall clock).
-Poses that no command ever used (a newer frame replaced them before a tick) are
-counted as superseded. The split `wait` (pose published -> tick) / `tick -> cmd`
-(the cmd's `t_issue` -> received) shows where the time goes.
+process plays vision (one `DetectionFrame` with every robot per frame at the camera
+rate, stamped `t_sent`, then the derived per-robot poses from a worker thread, as
+`soccer.vision.publish.FramePublisher` does) and the radio (receives every `CmdBatch`,
+stamped on arrival). A frame's latency ("pose -> cmd") is the arrival of the first batch
+whose commands used it (their `t_capture` is the frame's) minus the frame's `t_sent`
+(one host: one wall clock). Frames that no batch used (a newer frame replaced them
+before a tick) are counted as superseded. The split `wait` (frame published -> tick) /
+`tick -> cmd` (the batch's `t_issue` -> received) shows where the time goes. The floor
+(`soccer.tools.bench.floor`: one message in, one answer out, same router, same rate)
+is measured in the same run, and each run reports its ratio to it.
 """
 
 from __future__ import annotations
@@ -104,7 +107,10 @@ def measure(
     cmd_express: bool = False, trigger: str = "frame",
 ) -> dict[str, Any]:
     """One run: a control process for robots 0..n-1; returns latency statistics (ms)."""
-    from soccer.tools.bench.floor import pose_bursts
+    from soccer.fabric.zenoh_bus import ZenohBus
+    from soccer.kernel.messages import CmdBatch, codec
+    from soccer.tools.bench.floor import frames
+    from soccer.vision.publish import FramePublisher
     from soccer.web.goals import GoalServer, GoalStore
 
     period = 1.0 / rate_hz
@@ -120,64 +126,53 @@ def measure(
         tmp / f"control-{n}.log",
     )
     server = GoalServer(session, GoalStore())
-    received: dict[tuple[int, float], tuple[float, float]] = {}
+    received: dict[float, tuple[float, float]] = {}  # t_capture -> (t_rx, t_issue)
     lock = threading.Lock()
+    batches = codec(CmdBatch)
 
-    def on_cmd(sample: Any) -> None:
+    def on_batch(sample: Any) -> None:
         t_rx = time.time()
-        d = json.loads(sample.payload.to_bytes())
-        tc = d.get("t_capture")
+        b = batches.decode(sample.payload.to_bytes())
+        tc = b.cmds[0].t_capture if b.cmds else None
         if tc is None:
             return
-        k = (int(d["robot_id"]), float(tc))
         with lock:
-            if k not in received:
-                received[k] = (t_rx, float(d["t_issue"]))
+            if tc not in received:
+                received[tc] = (t_rx, b.t_issue)
 
-    sub = session.declare_subscriber(keys.ALL_CMDS, on_cmd)
-    pubs = [session.declare_publisher(keys.pose(i), encoding=bus.JSON) for i in range(n)]
+    sub = session.declare_subscriber(keys.cmd_batch(instance), on_batch)
+    camera = FramePublisher(ZenohBus(session), 0)
     try:
         for i in range(n):  # far goals, slow: every robot keeps tracking through the run
             server.set(Goal(robot_id=i, x=2.5, y=-0.5 + 0.1 * i, theta=0.0, max_speed=0.05))
         if not bus.wait_alive(session, keys.alive("control", instance), timeout_s=20):
             raise RuntimeError(f"control did not start; see {tmp / f'control-{n}.log'}")
-        sent: list[tuple[int, float, float]] = []  # (robot, t_capture, t_sent)
-        bursts: list[float] = []  # last t_sent - first t_sent of a frame, s
-        spans: list[tuple[float, float]] = []  # (start, end) of each frame's pose burst
+        sent: list[tuple[float, float]] = []  # (t_capture, t_sent)
         warmup = 3.0  # lets the phase aligner settle (it moves at most 3 ms per 0.25 s)
-        frames = int((warmup + seconds) * rate_hz)
-        for k, t_cap, stamps in pose_bursts(pubs, rate_hz, frames, y0=-0.5):
+        count = int((warmup + seconds) * rate_hz)
+        # the frame now, its per-robot poses after it (worker thread), as vision does
+        for k, t_cap, t_sent in frames(camera.publish, n, rate_hz, count, y0=-0.5):
             if k >= warmup * rate_hz:
-                sent.extend((i, t_cap, ts) for i, ts in enumerate(stamps))
-                bursts.append(stamps[-1] - t_cap)
-                spans.append((t_cap, stamps[-1]))
+                sent.append((t_cap, t_sent))
+        camera.flush()
         time.sleep(0.2)  # let the last commands arrive (bounded, measurement only)
         with lock:
             got = dict(received)
     finally:
         sub.undeclare()
-        for p in pubs:
-            p.undeclare()
+        camera.close()
         server.undeclare()
         _stop(ctl)
     lat, wait, proc = [], [], []
-    for rid, tc, ts in sent:
-        r = got.get((rid, tc))
+    for tc, ts in sent:
+        r = got.get(tc)
         if r is None:
             continue
         t_rx, t_issue = r
         lat.append(t_rx - ts)
         wait.append(t_issue - ts)
         proc.append(t_rx - t_issue)
-    la, wa, pa, ba = (np.asarray(x) * 1e3 for x in (lat, wait, proc, bursts))
-    # this process both sends poses and receives cmds: a cmd arriving while the sender
-    # holds the GIL for a burst could be stamped late; count how often that can happen
-    rx = np.sort([r[0] for r in got.values()])
-    if spans and rx.size:
-        s0, s1 = np.asarray(spans).T
-        rx_in_burst = int((np.searchsorted(rx, s1) - np.searchsorted(rx, s0)).sum())
-    else:
-        rx_in_burst = 0
+    la, wa, pa = (np.asarray(x) * 1e3 for x in (lat, wait, proc))
     return {
         "robots": n,
         "rate_hz": rate_hz,
@@ -185,15 +180,13 @@ def measure(
         "cmd_express": cmd_express,
         "trigger": trigger,
         "load_avg_1min": os.getloadavg()[0],
-        "poses_sent": len(sent),
-        "poses_used": int(la.size),
+        "frames_sent": len(sent),
+        "frames_used": int(la.size),
         "superseded": len(sent) - int(la.size),
         "late_fraction": float(np.mean(la > period * 1e3 / 2)) if la.size else float("nan"),
         "latency_ms": {"p50": _pct(la, 50), "p99": _pct(la, 99), "max": float(la.max(initial=0))},
         "wait_ms": {"p50": _pct(wa, 50), "p99": _pct(wa, 99)},
-        "pose_burst_ms": {"p50": _pct(ba, 50), "p99": _pct(ba, 99)},
-        "cmds_received_during_a_pose_burst": rx_in_burst,
-        "cmds_received": int(rx.size),
+        "batches_received": len(got),
         "tick_to_cmd_ms": {
             "p50": _pct(pa, 50), "p99": _pct(pa, 99), "max": float(pa.max(initial=0))
         },
@@ -201,30 +194,39 @@ def measure(
 
 
 def tick_cost(n: int, ticks: int = 200) -> dict[str, float]:
-    """In-process cost of one tick (loop step + encoding 2 messages per robot), ms."""
+    """In-process cost of one tick, ms: the hot path (loop step + the `CmdBatch` encoded)
+    and, apart, what the outbox does after it (n per-robot `cmd` + n `telemetry`)."""
+    from soccer.control.outbox import Outbox, Sent, cmd_batch
     from soccer.control.service import ControlService, ControlSettings
 
     class _Pub:
-        def put(self, _b: bytes) -> None:
+        def put(self, _b: bytes, attachment: bytes | None = None) -> None:
             pass
 
     st = ControlSettings(robots=f"0-{n - 1}", align=False)
-    svc = ControlService(None, st)  # type: ignore[arg-type]  # no session: tick() only
-    svc.cmd_pubs = svc.tel_pubs = [_Pub()] * n  # type: ignore[list-item]
+    svc = ControlService(None, st)  # no bus: tick() only
+    svc.batch_pub = _Pub()
     svc.board.pose[:] = np.c_[np.zeros(n), np.linspace(-0.5, 2.5, n), np.zeros(n)]
     for i in range(n):
         svc.loop.set_goal(i, (2.5, -0.5 + 3.0 * i / max(n, 1), 0.0), 0.05, None)
-    costs, cpu = [], []
+    outbox = Outbox(svc.robot_ids, svc.instance, lambda *_: None)
+    outbox.close()  # its send() is timed here, in this thread
+    costs, cpu, after = [], [], []
     for _ in range(ticks):
         svc.board.t_capture[:] = time.time() - 0.15
         a, b = time.perf_counter(), time.thread_time()
-        svc.tick(time.monotonic())
+        res = svc.tick(time.monotonic())
         costs.append(time.perf_counter() - a)
         cpu.append(time.thread_time() - b)
-    c, u = np.asarray(costs[20:]) * 1e3, np.asarray(cpu[20:]) * 1e3
+        batch = cmd_batch(svc.instance, res.t, svc.robot_ids, [0] * n, res, res.t_capture)
+        a = time.perf_counter()
+        outbox.send(Sent(batch, res))
+        after.append(time.perf_counter() - a)
+    c, u, o = (np.asarray(x[20:]) * 1e3 for x in (costs, cpu, after))
     return {
         "robots": n, "p50_ms": _pct(c, 50), "p99_ms": _pct(c, 99),
         "cpu_p50_ms": _pct(u, 50), "cpu_p99_ms": _pct(u, 99),
+        "after_batch_p50_ms": _pct(o, 50), "after_batch_p99_ms": _pct(o, 99),
     }
 
 
@@ -294,34 +296,42 @@ def _run_bench(
         with bus.open_session([endpoint]) as session:
             if not bus.wait_alive(session, keys.alive("router", "0"), timeout_s=20):
                 raise RuntimeError("router did not start")
-            if floor:
-                f = measure_floor(session, endpoint, robots, rate_hz, seconds, tmp, _spawn, _stop)
-                results["floor"] = f
-                fl = f["latency_ms"]
-                print(
-                    f"{robots:3d} robots @ {rate_hz:g} Hz, transport floor (echo process, same "
-                    f"messages, no control): p50 {fl['p50']:.2f} ms  p99 {fl['p99']:.2f} ms  "
-                    f"max {fl['max']:.2f} ms (answered {f['answered']}/{f['sent']})",
-                    flush=True,
-                )
             counts = [robots] + [s for s in sweep if s != robots]
+            floors: dict[int, Any] = {}
             for n in counts:
+                if floor:
+                    f = measure_floor(session, endpoint, n, rate_hz, seconds, tmp, _spawn, _stop)
+                    floors[n] = f
+                    results.setdefault("floors", []).append(f)
+                    if n == robots:
+                        results["floor"] = f
+                    fl = f["latency_ms"]
+                    print(
+                        f"{n:3d} robots @ {rate_hz:g} Hz, floor (echo process: one "
+                        f"{f['message_bytes']} B message in, one {f['answer_bytes']} B answer "
+                        f"out, no control): p50 {fl['p50']:.2f} ms  p99 {fl['p99']:.2f} ms  "
+                        f"max {fl['max']:.2f} ms (answered {f['answered']}/{f['sent']})",
+                        flush=True,
+                    )
                 r = measure(
                     session, endpoint, n, rate_hz, seconds, align, tmp, cmd_express, trigger
                 )
-                results["runs"].append(r)
                 lat = r["latency_ms"]
+                if n in floors:
+                    fl = floors[n]["latency_ms"]
+                    r["ratio_to_floor"] = {q: lat[q] / fl[q] for q in ("p50", "p99")}
+                results["runs"].append(r)
+                ratio = r.get("ratio_to_floor")
                 print(
                     f"{n:3d} robots @ {rate_hz:g} Hz (trigger={trigger}, align={align}, "
                     f"express={cmd_express}, "
                     f"load {r['load_avg_1min']:.1f}): pose->cmd p50 "
-                    f"{lat['p50']:.2f} ms  p99 {lat['p99']:.2f} ms  max {lat['max']:.2f} ms | "
-                    f"wait p50 {r['wait_ms']['p50']:.2f} (pose burst "
-                    f"{r['pose_burst_ms']['p50']:.2f}) | tick->cmd p50 "
+                    f"{lat['p50']:.2f} ms  p99 {lat['p99']:.2f} ms  max {lat['max']:.2f} ms"
+                    + (f" (x floor: p50 {ratio['p50']:.2f}, p99 {ratio['p99']:.2f})"
+                       if ratio else "")
+                    + f" | wait p50 {r['wait_ms']['p50']:.2f} | tick->cmd p50 "
                     f"{r['tick_to_cmd_ms']['p50']:.2f} p99 {r['tick_to_cmd_ms']['p99']:.2f} | "
-                    f"rx during a burst {r['cmds_received_during_a_pose_burst']}/"
-                    f"{r['cmds_received']} | "
-                    f"used {r['poses_used']}/{r['poses_sent']}, later than T/2 "
+                    f"used {r['frames_used']}/{r['frames_sent']} frames, later than T/2 "
                     f"{100 * r['late_fraction']:.1f}%",
                     flush=True,
                 )
@@ -331,9 +341,10 @@ def _run_bench(
         c = tick_cost(n)
         results["tick_cost"].append(c)
         print(
-            f"in-process tick cost {n:3d} robots (loop + 2 msgs/robot encoded): wall p50 "
+            f"in-process tick cost {n:3d} robots (loop + batch encoded): wall p50 "
             f"{c['p50_ms']:.2f} p99 {c['p99_ms']:.2f} ms, cpu p50 {c['cpu_p50_ms']:.2f} p99 "
-            f"{c['cpu_p99_ms']:.2f} ms",
+            f"{c['cpu_p99_ms']:.2f} ms | after the batch (worker: {n} cmd + {n} telemetry "
+            f"encoded) p50 {c['after_batch_p50_ms']:.2f} p99 {c['after_batch_p99_ms']:.2f} ms",
             flush=True,
         )
     ok = [r["robots"] for r in results["runs"] if r["latency_ms"]["p99"] < period_ms]

@@ -1,0 +1,144 @@
+"""How vision publishes a frame's detections: one `DetectionFrame` now, the rest after.
+
+`detection_frame` (pure) turns one frame's detections into the camera's `DetectionFrame`
+struct (at most one entry per robot id: the most confident). `FramePublisher` puts it on
+`soccer/vision/{camera}/detections` (what control's hot path reads) and hands the
+per-robot `soccer/robot/{id}/pose` and the `soccer/ball` derived from it to a worker
+thread, so users and tools (web, record, plain subscribers) keep their topics without
+delaying the frame. Derived poses carry the `keys.DERIVED` attachment: control skips
+them (it has the frame). See docs/topics.md, "The hot path".
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import threading
+from typing import Any
+
+import numpy as np
+
+from soccer.fabric.bus import keys
+from soccer.fabric.port import Bus, Publisher
+from soccer.kernel.messages import (
+    Ball,
+    DetectedBall,
+    DetectedRobot,
+    DetectionFrame,
+    Pose,
+    codec,
+)
+from soccer.vision.detect import Detections
+
+log = logging.getLogger(__name__)
+
+FRAME, POSE, BALL = codec(DetectionFrame), codec(Pose), codec(Ball)
+_Robot, _Ball = codec(DetectedRobot).struct, codec(DetectedBall).struct
+
+
+def detection_frame(
+    det: Detections, t_capture: float, t_sent: float, camera: int, frame: int,
+    min_confidence: float = 0.0,
+) -> Any:
+    """The `DetectionFrame` struct of one frame's detections (pure). Detections below
+    `min_confidence` are left out; of two with the same id the more confident stays."""
+    best: dict[int, tuple[float, Any]] = {}
+    for rid, (x, y, th), conf in zip(det.ids, det.poses, det.confidence, strict=True):
+        c = float(np.clip(conf, 0.0, 1.0))
+        if conf < min_confidence or (int(rid) in best and best[int(rid)][0] >= c):
+            continue
+        best[int(rid)] = (c, _Robot(robot_id=int(rid), x=float(x), y=float(y),
+                                    theta=float(th), confidence=c))
+    ball = None if det.ball is None else _Ball(x=float(det.ball[0]), y=float(det.ball[1]))
+    return FRAME.struct(camera=camera, frame=frame, t_capture=t_capture, t_sent=t_sent,
+                        robots=[r for _, r in best.values()], ball=ball)
+
+
+def derived(frame: Any) -> tuple[list[Any], Any]:
+    """The per-robot `Pose` structs and the `Ball` struct (or None) a frame stands for."""
+    poses = [
+        POSE.struct(robot_id=r.robot_id, x=r.x, y=r.y, theta=r.theta,
+                    t_capture=frame.t_capture, t_sent=frame.t_sent, camera=frame.camera,
+                    frame=frame.frame, confidence=r.confidence)
+        for r in frame.robots
+    ]
+    b = frame.ball
+    ball = None if b is None else BALL.struct(
+        x=b.x, y=b.y, t_capture=frame.t_capture, t_sent=frame.t_sent, camera=frame.camera,
+        frame=frame.frame,
+    )
+    return poses, ball
+
+
+class FramePublisher:
+    """Publishes one camera's frames: the `DetectionFrame` at once, pose/ball after it.
+
+    At most `depth` frames wait for the worker; when it falls that far behind the
+    oldest is dropped and counted (bounded memory; the frame itself always goes out)."""
+
+    def __init__(self, port: Bus, camera: int, depth: int = 4) -> None:
+        self.bus = port
+        self.frame_pub = port.publisher(keys.detections(camera), priority="real_time")
+        self.ball_pub = port.publisher(keys.BALL)
+        self._pose_pubs: dict[int, Publisher] = {}
+        self._q: collections.deque[Any] = collections.deque(maxlen=depth)
+        self._cv = threading.Condition()
+        self._closed = False
+        self.dropped = 0
+        self._pending = 0
+        self._thread = threading.Thread(target=self._run, name="vision-derived", daemon=True)
+        self._thread.start()
+
+    def publish(self, frame: Any) -> None:
+        """Put the frame (struct or model), then queue its derived pose/ball messages."""
+        self.frame_pub.put(FRAME.encode(frame))
+        with self._cv:
+            if len(self._q) == self._q.maxlen:
+                self.dropped += 1
+                self._pending -= 1
+            self._q.append(frame)
+            self._pending += 1
+            self._cv.notify()
+
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                while not self._q and not self._closed:
+                    self._cv.wait()
+                if not self._q:
+                    return
+                frame = self._q.popleft()
+            try:
+                self._send_derived(frame)
+            except Exception:  # a bad frame must not end the derived topics for good
+                log.exception("vision: could not publish a frame's poses")
+            with self._cv:
+                self._pending -= 1
+                self._cv.notify_all()
+
+    def _send_derived(self, frame: Any) -> None:
+        poses, ball = derived(frame)
+        for p in poses:
+            pub = self._pose_pubs.get(p.robot_id)
+            if pub is None:
+                pub = self._pose_pubs[p.robot_id] = self.bus.publisher(keys.pose(p.robot_id))
+            pub.put(POSE.encode(p), attachment=keys.DERIVED)
+        if ball is not None:
+            self.ball_pub.put(BALL.encode(ball))
+
+    def flush(self, timeout_s: float = 2.0) -> bool:
+        """Wait (bounded) until every queued frame's derived messages are out."""
+        with self._cv:
+            return self._cv.wait_for(lambda: self._pending <= 0, timeout_s)
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        self.flush(timeout_s)
+        with self._cv:
+            self._closed = True
+            self._cv.notify_all()
+        self._thread.join(timeout_s)
+        for p in [self.frame_pub, self.ball_pub, *self._pose_pubs.values()]:
+            try:
+                p.undeclare()
+            except Exception:  # noqa: BLE001 - shutdown path, best effort
+                pass
