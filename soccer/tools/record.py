@@ -17,7 +17,10 @@ recorded schemaless (`json` if it parses as JSON, else raw bytes).
 
 Replay publishes the messages back in log-time order with the original gaps between
 them (divided by `speed`); the payloads are republished byte for byte, so their stamps
-are the recorded ones.
+are the recorded ones. MCAP keeps no Zenoh attachment, so when a recording holds
+detection frames (command batches), replay marks its per-robot `pose` (`cmd`) as derived
+again (`keys.DERIVED`), as vision (control) did: control (radio) then reads each frame
+(batch) once, not twice.
 """
 
 from __future__ import annotations
@@ -52,6 +55,7 @@ RECORD_KEYS = (
     "soccer/control/*/*",
     "soccer/web/*/*",
     "soccer/vision/*/stats",
+    "soccer/vision/*/detections",
 )
 FRAME_KEYS = "soccer/vision/*/frame"
 
@@ -59,6 +63,8 @@ FRAME_KEYS = "soccer/vision/*/frame"
 STAMP_FIELDS: dict[str, str] = {
     "Pose": "t_sent",
     "Ball": "t_sent",
+    "DetectionFrame": "t_sent",
+    "CmdBatch": "t_issue",
     "Goal": "t_set",
     "Cmd": "t_issue",
     "Telemetry": "t",
@@ -98,6 +104,10 @@ def message_type(key: str) -> type[Message] | None:
             "telemetry": MESSAGE_TYPES["telemetry"],
             "feedback": MESSAGE_TYPES["feedback"],
         }.get(parts[3])
+    if len(parts) == 4 and parts[0] == "soccer" and parts[1:4:2] == ["vision", "detections"]:
+        return MESSAGE_TYPES["detectionframe"]
+    if len(parts) == 4 and parts[0] == "soccer" and parts[1:4:2] == ["control", "cmds"]:
+        return MESSAGE_TYPES["cmdbatch"]
     return {
         "soccer/ball": MESSAGE_TYPES["ball"],
         "soccer/estop": MESSAGE_TYPES["estop"],
@@ -337,6 +347,19 @@ def replay_offsets_s(log_times_ns: list[int], speed: float) -> list[float]:
     return [(t - t0) / 1e9 / speed for t in log_times_ns]
 
 
+def derived_topics(topics: set[str] | list[str]) -> set[str]:
+    """The recorded per-robot topics that replay marks derived: `pose` when the recording
+    has detection frames, `cmd` when it has command batches."""
+    kinds = {message_type(t) for t in topics}
+    tails = ({"pose"} if MESSAGE_TYPES["detectionframe"] in kinds else set()) | (
+        {"cmd"} if MESSAGE_TYPES["cmdbatch"] in kinds else set()
+    )
+    return {
+        t for t in topics
+        if len(p := t.split("/")) == 4 and p[:2] == ["soccer", "robot"] and p[3] in tails
+    }
+
+
 def replay(
     session: Any,
     path: Path | str,
@@ -353,6 +376,7 @@ def replay(
         raise ValueError(f"speed must be within 0.01..100, got {speed}")
     stop = stop or threading.Event()
     sent: dict[str, int] = {}
+    marked = derived_topics(list(summary_counts(path)))
     start = clock()
     t0: int | None = None
     for m in read_messages(path):
@@ -374,6 +398,7 @@ def replay(
                 continue
             session.put(m.topic, pixels, attachment=header)
         else:
-            session.put(m.topic, m.data, encoding=bus.JSON)
+            att = bus.keys.DERIVED if m.topic in marked else None
+            session.put(m.topic, m.data, encoding=bus.JSON, attachment=att)
         sent[m.topic] = sent.get(m.topic, 0) + 1
     return sent

@@ -17,7 +17,10 @@ from soccer.fabric import bus
 from soccer.fabric.bus import keys
 from soccer.kernel.messages import (
     Cmd,
+    CmdBatch,
     Command,
+    DetectedRobot,
+    DetectionFrame,
     FrameHeader,
     Pose,
     Pose2D,
@@ -36,6 +39,14 @@ def _pose(i: int, k: int, t: float) -> Pose:
     return Pose(
         robot_id=i, x=0.1 * k, y=0.0, theta=0.0, t_capture=t - 0.15, t_sent=t,
         camera=0, frame=k, confidence=1.0,
+    )
+
+
+def _frame(k: int, t: float) -> DetectionFrame:
+    return DetectionFrame(
+        camera=0, frame=k, t_capture=t - 0.15, t_sent=t,
+        robots=[DetectedRobot(robot_id=i, x=0.1 * k, y=0.0, theta=0.0, confidence=1.0)
+                for i in range(3)],
     )
 
 
@@ -58,6 +69,8 @@ def test_message_type_by_key() -> None:
     assert record.message_type("soccer/robot/3/pose") is Pose
     assert record.message_type("soccer/robot/3/telemetry") is Telemetry
     assert record.message_type("soccer/sim/truth") is Truth
+    assert record.message_type("soccer/vision/2/detections") is DetectionFrame
+    assert record.message_type("soccer/control/a-1/cmds") is CmdBatch
     assert record.message_type("soccer/robot/3/unknown") is None
     assert record.message_type("soccer/other") is None
     assert record.is_frame_key("soccer/vision/0/frame")
@@ -124,6 +137,10 @@ def test_record_then_read_back_counts_and_schemas(
             bus.put(session, keys.pose(i), _pose(i, k, now + k), congestion_control=BLOCK)
             bus.put(session, keys.cmd(i), _cmd(i, k, now + k), congestion_control=BLOCK)
             bus.put(session, keys.telemetry(i), _tel(i, now + k), congestion_control=BLOCK)
+        bus.put(session, keys.detections(0), _frame(k, now + k), congestion_control=BLOCK)
+        cmds = [_cmd(i, k, now + k) for i in range(3)]
+        batch = CmdBatch(instance="a", t_issue=now + k, cmds=cmds)
+        bus.put(session, keys.cmd_batch("a"), batch, congestion_control=BLOCK)
     session.put("soccer/custom/thing", b"\x00\x01binary")
     session.put(keys.frame(0), b"\x00" * 12, attachment=b"{}")  # frames: off by default
     session.delete(keys.goal(0))  # deletes are not recorded
@@ -143,6 +160,7 @@ def test_record_then_read_back_counts_and_schemas(
         assert counts[f"soccer/robot/{i}/pose"] == n
         assert counts[f"soccer/robot/{i}/cmd"] == n
         assert counts[f"soccer/robot/{i}/telemetry"] == n
+    assert counts[keys.detections(0)] == n and counts[keys.cmd_batch("a")] == n
     assert counts["soccer/sim/truth"] >= 1
     assert counts["soccer/custom/thing"] == 1
     assert "soccer/vision/0/frame" not in counts
@@ -153,6 +171,9 @@ def test_record_then_read_back_counts_and_schemas(
     by_topic = {m.topic: m for m in msgs}
     assert by_topic["soccer/robot/0/cmd"].schema == "Cmd"
     assert by_topic["soccer/robot/1/telemetry"].schema == "Telemetry"
+    assert by_topic[keys.detections(0)].schema == "DetectionFrame"
+    assert by_topic[keys.cmd_batch("a")].schema == "CmdBatch"
+    assert by_topic[keys.detections(0)].publish_time_ns == int(round((now + n - 1) * 1e9))
     assert by_topic["soccer/custom/thing"].schema == ""
     assert by_topic["soccer/custom/thing"].data == b"\x00\x01binary"
     cmd0 = [m for m in msgs if m.topic == "soccer/robot/0/cmd"]
@@ -201,6 +222,36 @@ def test_replay_publishes_with_original_timing(session: zenoh.Session, tmp_path:
     _, key, pixels, att = got[-1]
     assert key == keys.frame(0) and pixels == bytes(range(24))
     assert att is not None and FrameHeader.model_validate_json(att).frame == 7
+
+
+def test_replay_marks_poses_derived_when_frames_were_recorded(
+    session: zenoh.Session, tmp_path: Path
+) -> None:
+    """MCAP keeps no attachment: replay restores vision's "derived" mark on the per-robot
+    poses of a recording with detection frames (control reads each frame once), and leaves
+    per-robot cmds alone when no batch was recorded (radio still takes them)."""
+    assert record.derived_topics([keys.detections(0), keys.pose(1), keys.cmd(1)]) == {
+        keys.pose(1)
+    }
+    assert record.derived_topics([keys.cmd_batch("a"), keys.pose(1), keys.cmd(1)]) == {
+        keys.cmd(1)
+    }
+    path = tmp_path / "frames.mcap"
+    rec = record.McapRecorder(path)
+    t0 = time.time_ns()
+    rec.write(keys.detections(0), bus.encode(_frame(0, t0 / 1e9)), t0)
+    rec.write(keys.pose(1), bus.encode(_pose(1, 0, t0 / 1e9)), t0 + 1000)
+    rec.write(keys.cmd(1), bus.encode(_cmd(1, 0, t0 / 1e9)), t0 + 2000)
+    rec.close()
+    got: dict[str, bytes | None] = {}
+    sub = session.declare_subscriber("soccer/**", lambda s: got.setdefault(
+        str(s.key_expr), s.attachment.to_bytes() if s.attachment is not None else None))
+    try:
+        record.replay(session, path)
+        assert wait_until(lambda: len(got) == 3, 10)
+    finally:
+        sub.undeclare()
+    assert got == {keys.detections(0): None, keys.pose(1): keys.DERIVED, keys.cmd(1): None}
 
 
 def test_replay_duration_bounds_the_run(session: zenoh.Session, tmp_path: Path) -> None:
