@@ -15,7 +15,7 @@ import pytest
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
-from soccer.kernel.messages import Cmd, Estop
+from soccer.kernel.messages import Cmd, CmdBatch, Estop
 from soccer.radio import codec
 from soccer.radio.service import RadioSettings, main
 from soccer.radio.transport import MemoryTransport
@@ -122,3 +122,38 @@ def test_tick_mode_waits_for_the_tick(session: object, radio: MemoryTransport) -
         pkt = codec.decode(data) if data else None
         estopped = isinstance(pkt, codec.CommandPacket) and pkt.estop_all
     assert estopped and time.monotonic() - t_stop < 2.5
+
+
+def _batch(t_issue: float, wheels: list[tuple[float, float]]) -> CmdBatch:
+    return CmdBatch(instance="a", t_issue=t_issue, cmds=[
+        Cmd(robot_id=rid, seq=3, omega_left=wl, omega_right=wr, v=0.0, omega=0.0,
+            t_issue=t_issue, t_capture=None)
+        for rid, (wl, wr) in enumerate(wheels)
+    ])
+
+
+@pytest.mark.parametrize("radio", ["cmd"], indirect=True)
+def test_a_command_batch_goes_out_at_once_and_derived_cmds_are_skipped(
+    session: object, radio: MemoryTransport
+) -> None:
+    assert _wait_subscribed(session, radio)
+    bus.put(session, keys.cmd_batch("a"), _batch(time.time(), [(7.0, 8.0), (9.0, 10.0)]))
+    got = _entries(radio, 2.0)  # the 5 s tick is far: only the batch explains a packet
+    assert {r: (e.omega_left, e.omega_right) for r, e in got.items()} == {
+        0: (7.0, 8.0), 1: (9.0, 10.0)}
+    # control's per-robot copies (marked derived) must not drive the robots: a pair of
+    # them with other wheels, then a batch; nothing of the copies may show up
+    t = time.time()
+    for rid in (0, 1):
+        cmd = Cmd(robot_id=rid, seq=4, omega_left=50.0, omega_right=50.0, v=0.0, omega=0.0,
+                  t_issue=t, t_capture=None)
+        session.put(keys.cmd(rid), bus.encode(cmd), attachment=keys.DERIVED)  # type: ignore[attr-defined]
+    bus.put(session, keys.cmd_batch("a"), _batch(t + 0.001, [(1.0, 1.0), (2.0, 2.0)]))
+    seen: list[float] = []
+    end = time.monotonic() + 3.0
+    while time.monotonic() < end and 2.0 not in seen:
+        data = radio.recv(max(0.0, end - time.monotonic()))
+        pkt = codec.decode(data) if data else None
+        if isinstance(pkt, codec.CommandPacket):
+            seen += [e.omega_left for e in pkt.entries]
+    assert 2.0 in seen and 50.0 not in seen
