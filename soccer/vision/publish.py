@@ -6,7 +6,10 @@ struct (at most one entry per robot id: the most confident). `FramePublisher` pu
 per-robot `soccer/robot/{id}/pose` and the `soccer/ball` derived from it to a worker
 thread, so users and tools (web, record, plain subscribers) keep their topics without
 delaying the frame. Derived poses carry the `keys.DERIVED` attachment: control skips
-them (it has the frame). See docs/topics.md, "The hot path".
+them (it has the frame). The worker puts them `delay_s` (default 4 ms) after the frame:
+a control process that receives them while it ticks on the frame pays for the callbacks
+(about 0.4-0.7 ms of its tick -> batch on the 2-core VM), and 4 ms later its batch is out.
+See docs/topics.md, "The hot path".
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import collections
 import logging
 import threading
+import time
 from typing import Any
 
 import numpy as np
@@ -76,12 +80,13 @@ class FramePublisher:
     At most `depth` frames wait for the worker; when it falls that far behind the
     oldest is dropped and counted (bounded memory; the frame itself always goes out)."""
 
-    def __init__(self, port: Bus, camera: int, depth: int = 4) -> None:
+    def __init__(self, port: Bus, camera: int, depth: int = 4, delay_s: float = 0.004) -> None:
         self.bus = port
+        self.delay_s = delay_s
         self.frame_pub = port.publisher(keys.detections(camera), priority="real_time")
         self.ball_pub = port.publisher(keys.BALL)
         self._pose_pubs: dict[int, Publisher] = {}
-        self._q: collections.deque[Any] = collections.deque(maxlen=depth)
+        self._q: collections.deque[tuple[float, Any]] = collections.deque(maxlen=depth)
         self._cv = threading.Condition()
         self._closed = False
         self.dropped = 0
@@ -96,7 +101,7 @@ class FramePublisher:
             if len(self._q) == self._q.maxlen:
                 self.dropped += 1
                 self._pending -= 1
-            self._q.append(frame)
+            self._q.append((time.monotonic() + self.delay_s, frame))
             self._pending += 1
             self._cv.notify()
 
@@ -107,7 +112,12 @@ class FramePublisher:
                     self._cv.wait()
                 if not self._q:
                     return
-                frame = self._q.popleft()
+                due, frame = self._q[0]
+                wait = due - time.monotonic()
+                if wait > 0 and not self._closed:
+                    self._cv.wait(wait)
+                    continue
+                self._q.popleft()
             try:
                 self._send_derived(frame)
             except Exception:  # a bad frame must not end the derived topics for good

@@ -21,6 +21,7 @@ from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
 from soccer.fabric.config import ConfigError, ServiceSettings
 from soccer.vision.detect import Detections
@@ -47,6 +48,9 @@ class VisionSettings(ServiceSettings):
     min_confidence: float = 0.0
     """Detections below this confidence are not published."""
     stats_period_s: float = 10.0
+    derived_delay_ms: float = Field(default=4.0, ge=0.0, le=100.0)
+    """Publish each frame's per-robot poses and ball this long after its detection frame,
+    when control has answered the frame (docs/topics.md, "The hot path")."""
 
 
 class Detector(Protocol):
@@ -164,7 +168,7 @@ def _run(
             source = open_source(settings.source, session, cam, settings.fps, settings.loop)
         except SourceError as exc:
             raise ConfigError(str(exc)) from None
-        out = FramePublisher(ZenohBus(session), cam)
+        out = FramePublisher(ZenohBus(session), cam, delay_s=settings.derived_delay_ms / 1e3)
         token = session.liveliness().declare_token(keys.alive("vision", str(cam)))
         log.info("vision camera %d ready: source %s, marker %s", cam, settings.source,
                  settings.marker)
