@@ -30,6 +30,7 @@ from typing import Any, Literal
 import numpy as np
 import zenoh
 
+from soccer.control.claims import ClaimError, check_claims, rival_claims
 from soccer.control.controllers import ControlParams
 from soccer.control.inbox import EstopFlag, GoalInbox, PoseBoard
 from soccer.control.loop import ControlLoop, LoopParams, TickResult
@@ -112,27 +113,7 @@ class ControlSettings(ServiceSettings):
         return self.instance or f"{socket.gethostname()}-{os.getpid()}"
 
 
-class ClaimError(RuntimeError):
-    """Another live control instance already drives one of our robots."""
-
-
 FRAME, POSE, ESTOP = codec(DetectionFrame), codec(Pose), codec(Estop)
-
-
-def check_claims(port: Bus, robot_ids: list[int], timeout_s: float) -> None:
-    """Raise ClaimError if a live control instance already claims one of `robot_ids`."""
-    taken: set[int] = set()
-    for key in port.alive("soccer/alive/control-robot/*", timeout_s):
-        try:
-            taken.add(int(key.rsplit("/", 1)[1]))
-        except ValueError:
-            continue
-    clash = sorted(taken & set(robot_ids))
-    if clash:
-        raise ClaimError(
-            f"robots {clash} are already claimed by a live control instance "
-            f"(liveliness keys soccer/alive/control-robot/<id>); pick a disjoint --robots set"
-        )
 
 
 class ControlService:
@@ -185,7 +166,14 @@ class ControlService:
         for rid in self.robot_ids:
             self._decls.append(b.token(keys.claim(rid)))
             self._decls.append(b.token(keys.claim_holder(rid, self.instance)))
-        self._resolve_simultaneous_claims()
+        losing = rival_claims(b, self.robot_ids, self.instance, st.claim_check_s)
+        if losing:
+            self.undeclare()
+            raise ClaimError(
+                f"robots {sorted({r for r, _ in losing})} are already claimed by a live control "
+                f"instance ({', '.join(sorted({i for _, i in losing}))}, started at the same "
+                f"time); pick a disjoint --robots set"
+            )
         self._decls.append(b.subscribe(keys.ALL_DETECTIONS, self.on_detections))
         for rid in self.robot_ids:
             self._decls.append(b.subscribe(keys.pose(rid), functools.partial(self.on_pose, rid)))
@@ -225,28 +213,6 @@ class ControlService:
             self.cmd_pubs[slot].put(payload, attachment=keys.DERIVED)
         else:
             self.tel_pubs[slot].put(payload)
-
-    def _resolve_simultaneous_claims(self) -> None:
-        """Two instances that passed `check_claims` at the same moment both hold tokens now;
-        the holder tokens name them, and the one with the greater name backs off."""
-        assert self.bus is not None
-        rivals: set[tuple[int, str]] = set()
-        for key in self.bus.alive("soccer/alive/control-robot/*/*", self.settings.claim_check_s):
-            parts = key.split("/")
-            try:
-                rid, inst = int(parts[3]), parts[4]
-            except (IndexError, ValueError):
-                continue
-            if rid in self.robot_ids and inst != self.instance:
-                rivals.add((rid, inst))
-        losing = sorted(r for r in rivals if r[1] < self.instance)
-        if losing:
-            self.undeclare()
-            raise ClaimError(
-                f"robots {sorted({r for r, _ in losing})} are already claimed by a live control "
-                f"instance ({', '.join(sorted({i for _, i in losing}))}, started at the same "
-                f"time); pick a disjoint --robots set"
-            )
 
     def undeclare(self) -> None:
         if self.outbox is not None:
