@@ -115,3 +115,19 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             floor=floor,
             json_path=json_path,
         )
+
+    @bench.command("codec")
+    def bench_codec(
+        robots: int = typer.Option(22, "--robots", help="robots per frame / batch"),
+        repeats: int = typer.Option(2000, "--repeats", help="timed calls per figure"),
+        json_path: Path | None = typer.Option(None, "--json", help="also write results here"),
+    ) -> None:
+        """Hot-path codecs: pydantic vs the msgspec structs generated from the models."""
+        import json
+
+        from soccer.tools.bench.codec import print_table, run
+
+        r = run(robots, repeats)
+        print_table(r)
+        if json_path is not None:
+            json_path.write_text(json.dumps(r, indent=2))
