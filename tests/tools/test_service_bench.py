@@ -1,6 +1,7 @@
 """`soccer-host bench loop` end to end on a tiny run: real router, control and echo
-processes; checks the report's shape and that every pose got its answer (no timing
-asserts: speed is read from the printed numbers, not tested)."""
+processes; checks the report's shape and that every frame got its answer (no timing
+asserts: speed is read from the printed numbers, not tested). One message a frame in
+each direction now (a DetectionFrame in, a CmdBatch or the echo's answer out)."""
 
 from __future__ import annotations
 
@@ -22,12 +23,13 @@ def test_bench_loop_reports_floor_and_pipeline(tmp_path: Path) -> None:
     )
     assert json.loads(out.read_text())["runs"][0]["robots"] == 2
     floor = res["floor"]
-    assert floor["sent"] == 2 * 30 and floor["answered"] == floor["sent"]
+    assert floor["sent"] == 30 and floor["answered"] == floor["sent"]
     fl = floor["latency_ms"]
     assert 0 < fl["p50"] <= fl["p99"] <= fl["max"]
     run = res["runs"][0]
-    assert run["poses_sent"] == 60 and run["poses_used"] + run["superseded"] == 60
-    assert run["poses_used"] > 0
+    assert run["frames_sent"] == 30 and run["frames_used"] + run["superseded"] == 30
+    assert run["frames_used"] > 0 and run["batches_received"] >= run["frames_used"]
+    assert set(run["ratio_to_floor"]) == {"p50", "p99"}
     lat = run["latency_ms"]
     assert all(math.isfinite(lat[k]) and lat[k] > 0 for k in ("p50", "p99", "max"))
     assert [c["robots"] for c in res["tick_cost"]] == [8, 16, 22, 32]
