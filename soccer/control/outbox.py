@@ -10,10 +10,7 @@ runs before the last command has left (docs/topics.md, "The hot path").
 
 from __future__ import annotations
 
-import collections
-import logging
 import math
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -22,6 +19,7 @@ import numpy as np
 
 from soccer.control.loop import TickResult
 from soccer.control.supervisor import STATE_NAMES
+from soccer.fabric.worker import BoundedWorker
 from soccer.kernel.messages import (
     Cmd,
     CmdBatch,
@@ -31,8 +29,6 @@ from soccer.kernel.messages import (
     Telemetry,
     codec,
 )
-
-log = logging.getLogger(__name__)
 
 CMD, BATCH, TEL = codec(Cmd), codec(CmdBatch), codec(Telemetry)
 _Cmd, _Batch, _Tel = CMD.struct, BATCH.struct, TEL.struct
@@ -101,46 +97,25 @@ class Outbox:
     """Worker thread: per-robot `cmd` and `telemetry` of each tick, after its batch.
 
     `publish(slot, kind, payload)` is the service's put (kind "cmd" or "telemetry").
-    At most `depth` ticks wait; when the worker falls that far behind the oldest is
-    dropped and counted (memory stays bounded, the hot path never waits for it)."""
+    At most `depth` ticks wait (`soccer.fabric.worker.BoundedWorker`: the oldest is
+    dropped and counted, the hot path never waits). The `TickResult` arrays must be the
+    tick's own (`ControlLoop.tick` returns fresh arrays each tick)."""
 
     def __init__(
         self, robot_ids: list[int], instance: str,
         publish: Callable[[int, str, bytes], None], depth: int = 4,
     ) -> None:
         self.robot_ids, self.instance, self._publish = robot_ids, instance, publish
-        self._q: collections.deque[Sent] = collections.deque(maxlen=depth)
-        self._cv = threading.Condition()
-        self._stop = False
-        self.dropped = 0
-        self.done = 0
-        self.submitted = 0
-        self._thread = threading.Thread(target=self._run, name="control-outbox", daemon=True)
-        self._thread.start()
+        self._worker: BoundedWorker[Sent] = BoundedWorker(
+            self.send, name="control-outbox", depth=depth
+        )
+
+    @property
+    def dropped(self) -> int:
+        return self._worker.dropped
 
     def submit(self, item: Sent) -> None:
-        with self._cv:
-            if len(self._q) == self._q.maxlen:
-                self.dropped += 1
-            self.submitted += 1
-            self._q.append(item)
-            self._cv.notify()
-
-    def _run(self) -> None:
-        while True:
-            with self._cv:
-                while not self._q and not self._stop:
-                    self._cv.wait()
-                if not self._q:
-                    return
-                item = self._q.popleft()
-            try:
-                self.send(item)
-            except Exception:  # a bad tick must not end telemetry for good
-                log.exception("outbox: could not publish a tick's cmd/telemetry")
-            with self._cv:
-                self.done += 1
-                self._cv.notify_all()
+        self._worker.submit(item)
 
     def send(self, item: Sent) -> None:
         for i, c in enumerate(item.batch.cmds):
@@ -151,13 +126,7 @@ class Outbox:
 
     def flush(self, timeout_s: float = 2.0) -> bool:
         """Wait (bounded) until every submitted tick is published."""
-        with self._cv:
-            return self._cv.wait_for(
-                lambda: self.done + self.dropped >= self.submitted, timeout_s
-            )
+        return self._worker.flush(timeout_s)
 
     def close(self, timeout_s: float = 2.0) -> None:
-        with self._cv:
-            self._stop = True
-            self._cv.notify_all()
-        self._thread.join(timeout_s)
+        self._worker.close(timeout_s)

@@ -224,27 +224,24 @@ class ControlService:
 
     # -- what arrives (the bus's threads) -------------------------------------------------
     def on_detections(self, sample: Sample) -> None:
+        self._take(sample, FRAME, self.board.on_frame)
+
+    def on_pose(self, robot_id: int, sample: Sample) -> None:
+        if sample.attachment == keys.DERIVED:
+            return  # vision's own per-robot poses: its detection frame already came
+        self._take(sample, POSE, functools.partial(self.board.on_pose, robot_id))
+
+    def _take(self, sample: Sample, fast: Any, store: Any) -> None:
+        """Decode a pose-carrying sample, store it; tick at once if it completes a frame."""
         if sample.kind != "put":
             return
         now = time.monotonic()
         try:
-            frame = FRAME.decode(sample.payload)
+            msg = fast.decode(sample.payload)
         except MessageError as exc:
             self.board.reject(f"{sample.key}: {exc}")
             return
-        if self.board.on_frame(frame, now) and self.frame_trigger:
-            self.tick_frame()
-
-    def on_pose(self, robot_id: int, sample: Sample) -> None:
-        if sample.kind != "put" or sample.attachment == keys.DERIVED:
-            return  # vision's own per-robot poses: its detection frame already came
-        now = time.monotonic()
-        try:
-            msg = POSE.decode(sample.payload)
-        except MessageError as exc:
-            self.board.reject(f"{sample.key}: {exc}")
-            return
-        if self.board.on_pose(robot_id, msg, now) and self.frame_trigger:
+        if store(msg, now) and self.frame_trigger:
             self.tick_frame()
 
     def on_goal(self, robot_id: int, sample: Sample) -> None:

@@ -14,16 +14,13 @@ See docs/topics.md, "The hot path".
 
 from __future__ import annotations
 
-import collections
-import logging
-import threading
-import time
 from typing import Any
 
 import numpy as np
 
 from soccer.fabric.bus import keys
 from soccer.fabric.port import Bus, Publisher
+from soccer.fabric.worker import BoundedWorker
 from soccer.kernel.messages import (
     Ball,
     DetectedBall,
@@ -33,8 +30,6 @@ from soccer.kernel.messages import (
     codec,
 )
 from soccer.vision.detect import Detections
-
-log = logging.getLogger(__name__)
 
 FRAME, POSE, BALL = codec(DetectionFrame), codec(Pose), codec(Ball)
 _Robot, _Ball = codec(DetectedRobot).struct, codec(DetectedBall).struct
@@ -77,54 +72,27 @@ def derived(frame: Any) -> tuple[list[Any], Any]:
 class FramePublisher:
     """Publishes one camera's frames: the `DetectionFrame` at once, pose/ball after it.
 
-    At most `depth` frames wait for the worker; when it falls that far behind the
-    oldest is dropped and counted (bounded memory; the frame itself always goes out)."""
+    At most `depth` frames wait for the worker (`soccer.fabric.worker.BoundedWorker`: when
+    it falls that far behind the oldest is dropped and counted; the frame itself always
+    goes out)."""
 
     def __init__(self, port: Bus, camera: int, depth: int = 4, delay_s: float = 0.004) -> None:
         self.bus = port
-        self.delay_s = delay_s
         self.frame_pub = port.publisher(keys.detections(camera), priority="real_time")
         self.ball_pub = port.publisher(keys.BALL)
         self._pose_pubs: dict[int, Publisher] = {}
-        self._q: collections.deque[tuple[float, Any]] = collections.deque(maxlen=depth)
-        self._cv = threading.Condition()
-        self._closed = False
-        self.dropped = 0
-        self._pending = 0
-        self._thread = threading.Thread(target=self._run, name="vision-derived", daemon=True)
-        self._thread.start()
+        self._worker: BoundedWorker[Any] = BoundedWorker(
+            self._send_derived, name="vision-derived", depth=depth, delay_s=delay_s
+        )
+
+    @property
+    def dropped(self) -> int:
+        return self._worker.dropped
 
     def publish(self, frame: Any) -> None:
         """Put the frame (struct or model), then queue its derived pose/ball messages."""
         self.frame_pub.put(FRAME.encode(frame))
-        with self._cv:
-            if len(self._q) == self._q.maxlen:
-                self.dropped += 1
-                self._pending -= 1
-            self._q.append((time.monotonic() + self.delay_s, frame))
-            self._pending += 1
-            self._cv.notify()
-
-    def _run(self) -> None:
-        while True:
-            with self._cv:
-                while not self._q and not self._closed:
-                    self._cv.wait()
-                if not self._q:
-                    return
-                due, frame = self._q[0]
-                wait = due - time.monotonic()
-                if wait > 0 and not self._closed:
-                    self._cv.wait(wait)
-                    continue
-                self._q.popleft()
-            try:
-                self._send_derived(frame)
-            except Exception:  # a bad frame must not end the derived topics for good
-                log.exception("vision: could not publish a frame's poses")
-            with self._cv:
-                self._pending -= 1
-                self._cv.notify_all()
+        self._worker.submit(frame)
 
     def _send_derived(self, frame: Any) -> None:
         poses, ball = derived(frame)
@@ -138,15 +106,10 @@ class FramePublisher:
 
     def flush(self, timeout_s: float = 2.0) -> bool:
         """Wait (bounded) until every queued frame's derived messages are out."""
-        with self._cv:
-            return self._cv.wait_for(lambda: self._pending <= 0, timeout_s)
+        return self._worker.flush(timeout_s)
 
     def close(self, timeout_s: float = 2.0) -> None:
-        self.flush(timeout_s)
-        with self._cv:
-            self._closed = True
-            self._cv.notify_all()
-        self._thread.join(timeout_s)
+        self._worker.close(timeout_s)
         for p in [self.frame_pub, self.ball_pub, *self._pose_pubs.values()]:
             try:
                 p.undeclare()
