@@ -309,7 +309,10 @@ class ControlService:
                 return
             self._slot_ticked = True
             self.frame_ticks += 1
-            self._timed_tick(now, self.schedule.next_time)
+            try:
+                self._timed_tick(now, self.schedule.next_time)
+            except Exception:  # the bus's thread would swallow it: say it, the grid goes on
+                log.exception("control: frame-triggered tick failed")
         self.wake.set()  # the main loop moves the grid on to the next slot
 
     def _timed_tick(self, now: float, due: float) -> None:
