@@ -398,11 +398,11 @@ def struct_of(cls: type[Message]) -> type[msgspec.Struct]:
         tp = _struct_type(f.annotation, list(f.metadata))
         fields.append((name, tp) if f.is_required() else (name, tp, f.default))  # type: ignore[arg-type]
     return msgspec.defstruct(
-        cls.__name__, fields, kw_only=True, forbid_unknown_fields=True, module=__name__
+        cls.__name__, fields, kw_only=True, forbid_unknown_fields=True, module=__name__,
+        gc=False,  # no reference cycles: keep the hot path's many small structs out of the GC
     )
 
 
-S = TypeVar("S", bound=msgspec.Struct)
 
 
 class Codec(Generic[M]):
