@@ -21,6 +21,7 @@ import collections
 import functools
 import gc
 import logging
+import math
 import os
 import socket
 import threading
@@ -29,6 +30,7 @@ from typing import Any, Literal
 
 import numpy as np
 import zenoh
+from pydantic import model_validator
 
 from soccer.control.claims import ClaimError, check_claims, rival_claims
 from soccer.control.controllers import ControlParams
@@ -39,8 +41,9 @@ from soccer.control.schedule import PhaseAligner, Schedule
 from soccer.control.supervisor import SupervisorParams
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
-from soccer.fabric.config import ServiceSettings, stop_event
+from soccer.fabric.config import ServiceSettings
 from soccer.fabric.port import Bus, Sample
+from soccer.fabric.runner import Run, serve
 from soccer.fabric.zenoh_bus import ZenohBus
 from soccer.kernel.messages import (
     DetectionFrame,
@@ -59,16 +62,22 @@ class ControlSettings(ServiceSettings):
     """`soccer-host control` settings (env `SOCCER_...`, TOML table `[control]`)."""
 
     robots: str = "0-10"
+    """Robot ids: '0-10', '0,3,5-7'."""
     period_ms: float = 1000.0 / 60.0
+    """Control period, ms."""
     stale_ms: float = 250.0
+    """A pose is stale after the expected delay + this, ms."""
     delay_ms: float = 150.0
-    """Expected sensor delay; a pose older than delay_ms + stale_ms is stale."""
+    """Expected sensor delay, ms; a pose older than delay_ms + stale_ms is stale."""
     controller: str = "pfc-delay"
+    """Default controller (pid, fuzzy, pfc, pfc-delay, kanayama)."""
     actuation_delay_ms: float = 0.0
     """Command issue -> the robot's wheels get it (radio hop, firmware step); the
     delay-aware predictors model it. Measure it on your link (docs/control.md)."""
     goal_tol_m: float = 0.03
+    """A robot within this distance of its goal (and heading tolerance) holds, m."""
     goal_tol_deg: float = 10.0
+    """Heading tolerance at the goal, degrees."""
     align: bool = True
     """Phase-align ticks to pose arrivals (period unchanged)."""
     trigger: Literal["grid", "frame"] = "frame"
@@ -78,13 +87,23 @@ class ControlSettings(ServiceSettings):
     frames (several cameras, lost poses) it runs as `grid`. `grid`: ticks on the (aligned)
     grid only."""
     align_margin_ms: float = 0.5
+    """Phase alignment: the target wait of a frame's last pose before the tick, ms."""
     goal_fetch_s: float = 1.0
+    """At start, wait this long for the current goals and e-stop state, s."""
     claim_check_s: float = 0.5
+    """At start, look this long for live claims on our robots, s."""
     telemetry: bool = True
+    """Publish soccer/robot/{id}/telemetry every tick."""
     cmd_express: bool = False
     """Send each cmd at once instead of letting zenoh batch them (see docs/topics.md)."""
     instance: str = ""
     """Instance name; empty -> `<host>-<pid>`."""
+
+    @model_validator(mode="after")
+    def _check(self) -> ControlSettings:
+        self.robot_ids()
+        self.loop_params()
+        return self
 
     def robot_ids(self) -> list[int]:
         return bus.parse_ids(self.robots)
@@ -189,7 +208,6 @@ class ControlService:
         self.tel_pubs = [b.publisher(keys.telemetry(r)) for r in self.robot_ids]
         self._decls.extend([self.batch_pub, *self.cmd_pubs, *self.tel_pubs])
         self.outbox = Outbox(self.robot_ids, self.instance, self._publish_derived)
-        self._decls.append(b.token(keys.alive("control", self.instance)))
 
     def _fetch(self, selector: str, cls: type[Any], timeout_s: float) -> dict[Any, Any]:
         """Late-join answers, valid ones only: robot id -> Goal (ours), or key -> Estop."""
@@ -273,7 +291,7 @@ class ControlService:
             )
             log.info("robot %d: goal %s", rid, goal.model_dump(exclude_none=True))
 
-    def tick(self, now_mono: float) -> TickResult:
+    def tick(self) -> TickResult:
         """One tick: the loop step, the `CmdBatch` out, then the rest to the outbox."""
         t = time.time()
         self.apply_goals()
@@ -319,7 +337,7 @@ class ControlService:
         self._handled_estop = self.estop.active
         self._last_tick = now
         self._due = due
-        self.tick(now)
+        self.tick()
         self.max_tick_s = max(self.max_tick_s, time.monotonic() - now)
 
     # -- the loop -------------------------------------------------------------------------
@@ -349,7 +367,7 @@ class ControlService:
                         # e-stop: zero everyone now, do not wait for the grid
                         self._handled_estop = True
                         self.estop_ticks += 1
-                        self.tick(time.monotonic())
+                        self.tick()
                     elif self._slot_ticked:  # a frame ticked this slot: on to the next
                         self._slot_ticked = False
                         self.schedule.advance(time.monotonic())
@@ -371,32 +389,30 @@ def main(
 
     Raises ClaimError (before declaring anything) if one of the robots is already claimed.
     """
-    stop = stop_event(stop)
-    with zenoh.open(bus.make_config(settings.connect)) as session:
-        svc = ControlService(session, settings)
-        svc.loop.warm_up(time.time())
-        svc.declare()
-        gc.freeze()  # start-up objects out of the collector's way: shorter GC pauses in ticks
+    serve(settings.connect, "control", settings.instance_name(),
+          functools.partial(_run, settings), stop=stop, ready=ready, duration_s=duration_s)
+
+
+def _run(settings: ControlSettings, run: Run) -> None:
+    svc = ControlService(run.session, settings)
+    svc.loop.warm_up(time.time())
+    svc.declare()
+    run.keep(svc)
+    gc.freeze()  # start-up objects out of the collector's way: shorter GC pauses in ticks
+    log.info("control %s: period %.2f ms", svc.instance, settings.period_ms)
+    run.announce(f"control {svc.instance} ready robots={svc.robot_ids}")
+    try:
+        svc.run(run.stop, run.remaining() if math.isfinite(run.end) else None)
+    finally:
+        cd, sd = (np.asarray(x) * 1e3 for x in (svc.cmd_done_s, svc.step_done_s))
         log.info(
-            "control %s ready: robots %s, period %.2f ms", svc.instance, svc.robot_ids,
-            settings.period_ms,
+            "control %s stopped: %d ticks (%d frame-triggered), %d skipped, max tick %.2f ms, "
+            "tick -> step done "
+            "p50 %.2f p99 %.2f ms, -> batch put p50 %.2f p99 %.2f ms, poses %d (%d bad) "
+            "in %d frames",
+            svc.instance, svc.ticks, svc.frame_ticks, svc.schedule.skipped,
+            svc.max_tick_s * 1e3,
+            *(np.percentile(sd, [50, 99]) if sd.size else (np.nan, np.nan)),
+            *(np.percentile(cd, [50, 99]) if cd.size else (np.nan, np.nan)),
+            svc.board.received, svc.board.rejected, svc.board.frames,
         )
-        print(f"control {svc.instance} ready robots={svc.robot_ids}", flush=True)
-        if ready is not None:
-            ready.set()
-        try:
-            svc.run(stop, duration_s)
-        finally:
-            svc.undeclare()
-            cd, sd = (np.asarray(x) * 1e3 for x in (svc.cmd_done_s, svc.step_done_s))
-            log.info(
-                "control %s stopped: %d ticks (%d frame-triggered), %d skipped, max tick %.2f ms, "
-                "tick -> step done "
-                "p50 %.2f p99 %.2f ms, -> batch put p50 %.2f p99 %.2f ms, poses %d (%d bad) "
-                "in %d frames",
-                svc.instance, svc.ticks, svc.frame_ticks, svc.schedule.skipped,
-                svc.max_tick_s * 1e3,
-                *(np.percentile(sd, [50, 99]) if sd.size else (np.nan, np.nan)),
-                *(np.percentile(cd, [50, 99]) if cd.size else (np.nan, np.nan)),
-                svc.board.received, svc.board.rejected, svc.board.frames,
-            )

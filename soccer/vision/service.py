@@ -10,8 +10,8 @@ the service at start with a clear message.
 
 from __future__ import annotations
 
+import functools
 import logging
-import signal
 import threading
 import time
 from collections import deque
@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from soccer.fabric.config import ConfigError, ServiceSettings
+from soccer.fabric.runner import Run
 from soccer.vision.detect import Detections
 from soccer.vision.geometry import CalibrationError, CameraModel
 from soccer.vision.lut import ColorLut, LutError
@@ -32,25 +33,32 @@ log = logging.getLogger(__name__)
 
 
 class VisionSettings(ServiceSettings):
+    """`soccer-host vision` settings (env `SOCCER_...`, TOML table `[vision]`)."""
+
     camera: int = 0
+    """Camera id (topic and liveliness)."""
     source: str = "zenoh"
-    """zenoh | device:N | file:PATH | dir:PATH"""
+    """Frame source: zenoh | device:N | file:PATH | dir:PATH."""
     calibration: Path | None = None
     """Camera JSON (soccer/vision/geometry.py); default: the ideal virtual camera for the frame
     size."""
     colors: Path | None = None
     """Colour table .npz (calibrate-colors); default: derived from the marker definition."""
     marker: Literal["color", "aruco"] = "color"
+    """Marker type."""
     aruco_dict: str = "DICT_4X4_50"
+    """ArUco dictionary, e.g. DICT_4X4_50."""
     fps: float = 0.0
     """Pacing for dir: replay (0 = as fast as possible)."""
     loop: bool = False
+    """Replay a dir: source forever."""
     min_confidence: float = 0.0
     """Detections below this confidence are not published."""
     stats_period_s: float = 10.0
+    """Log the service's statistics this often, s."""
     derived_delay_ms: float = Field(default=4.0, ge=0.0, le=100.0)
     """Publish each frame's per-robot poses and ball this long after its detection frame,
-    when control has answered the frame (docs/topics.md, "The hot path")."""
+    when control has answered the frame (docs/topics.md, "The hot path"), ms."""
 
 
 class Detector(Protocol):
@@ -133,87 +141,72 @@ def main(
     ready: threading.Event | None = None,
     duration_s: float | None = None,
 ) -> ServiceStats:
+    """Run the vision service until `stop`, SIGINT/SIGTERM, `duration_s` or the source ends."""
+    from soccer.fabric.runner import serve
+
     try:
         factory = DetectorFactory(settings)
     except (CalibrationError, LutError) as exc:
         raise ConfigError(str(exc)) from None
-    stop = stop or threading.Event()
-    previous = {}
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, lambda *_: stop.set())
-    try:
-        return _run(settings, factory, stop, ready, duration_s)
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    return serve(settings.connect, "vision", str(settings.camera),
+                 functools.partial(_run, settings, factory), stop=stop, ready=ready,
+                 duration_s=duration_s)
 
 
-def _run(
-    settings: VisionSettings, factory: DetectorFactory, stop: threading.Event,
-    ready: threading.Event | None, duration_s: float | None,
-) -> ServiceStats:
-    import zenoh
-
-    from soccer.fabric import bus
-    from soccer.fabric.bus import keys
+def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> ServiceStats:
     from soccer.fabric.zenoh_bus import ZenohBus
     from soccer.vision.publish import FramePublisher, detection_frame
     from soccer.vision.sources import SourceError, open_source
 
     stats = ServiceStats()
     cam = settings.camera
-    with zenoh.open(bus.make_config(settings.connect)) as session:
-        try:
-            source = open_source(settings.source, session, cam, settings.fps, settings.loop)
-        except SourceError as exc:
-            raise ConfigError(str(exc)) from None
-        out = FramePublisher(ZenohBus(session), cam, delay_s=settings.derived_delay_ms / 1e3)
-        token = session.liveliness().declare_token(keys.alive("vision", str(cam)))
-        log.info("vision camera %d ready: source %s, marker %s", cam, settings.source,
-                 settings.marker)
-        if ready is not None:
-            ready.set()
-        own: deque[float] = deque(maxlen=5000)
-        total: deque[float] = deque(maxlen=5000)
-        t_end = None if duration_s is None else time.monotonic() + duration_s
-        next_stats = time.monotonic() + settings.stats_period_s
-        try:
-            while not stop.is_set() and (t_end is None or time.monotonic() < t_end):
-                if time.monotonic() >= next_stats:
-                    next_stats += settings.stats_period_s
-                    stats.latency_ms = _percentiles(own, total)
-                    log.info("vision camera %d: %s, source %s", cam, stats, source.stats)
-                frame = source.read(0.1)
-                if frame is None:
-                    if source.ended:
-                        log.info("source %s ended", settings.source)
-                        break
-                    continue
-                h, w = frame.image.shape[:2]
-                try:
-                    det = factory.for_frame(w, h).detect(frame.image)
-                except ValueError as exc:
-                    stats.bad_frames += 1
-                    if stats.bad_frames <= 5 or stats.bad_frames % 100 == 0:
-                        log.warning("dropped frame %d: %s (bad frames so far: %d)",
-                                    frame.frame, exc, stats.bad_frames)
-                    continue
-                stats.frames += 1
-                t_sent = time.time()
-                msg = detection_frame(det, frame.t_capture, t_sent, cam, frame.frame,
-                                      settings.min_confidence)
-                out.publish(msg)
-                stats.poses += len(msg.robots)
-                stats.balls += msg.ball is not None
-                own.append(t_sent - frame.t_received)
-                total.append(t_sent - frame.t_capture)
-        finally:
-            stats.latency_ms = _percentiles(own, total)
-            source.close()
-            token.undeclare()
-            out.close()
-            log.info("vision camera %d stopped: %s, source %s", cam, stats, source.stats)
+    session = run.session
+    try:
+        source = open_source(settings.source, session, cam, settings.fps, settings.loop)
+    except SourceError as exc:
+        raise ConfigError(str(exc)) from None
+    out = FramePublisher(ZenohBus(session), cam, delay_s=settings.derived_delay_ms / 1e3)
+    run.announce(f"vision camera {cam} ready: source {settings.source}, "
+                 f"marker {settings.marker}")
+    own: deque[float] = deque(maxlen=5000)
+    total: deque[float] = deque(maxlen=5000)
+    next_stats = time.monotonic() + settings.stats_period_s
+    try:
+        while not run.done():
+            if time.monotonic() >= next_stats:
+                next_stats += settings.stats_period_s
+                stats.latency_ms = _percentiles(own, total)
+                log.info("vision camera %d: %s, source %s", cam, stats, source.stats)
+            frame = source.read(0.1)
+            if frame is None:
+                if source.ended:
+                    log.info("source %s ended", settings.source)
+                    break
+                continue
+            h, w = frame.image.shape[:2]
+            try:
+                det = factory.for_frame(w, h).detect(frame.image)
+            except ValueError as exc:
+                stats.bad_frames += 1
+                if stats.bad_frames <= 5 or stats.bad_frames % 100 == 0:
+                    log.warning("dropped frame %d: %s (bad frames so far: %d)",
+                                frame.frame, exc, stats.bad_frames)
+                continue
+            stats.frames += 1
+            t_sent = time.time()
+            msg = detection_frame(det, frame.t_capture, t_sent, cam, frame.frame,
+                                  settings.min_confidence)
+            out.publish(msg)
+            stats.poses += len(msg.robots)
+            stats.balls += msg.ball is not None
+            own.append(t_sent - frame.t_received)
+            total.append(t_sent - frame.t_capture)
+    finally:
+        stats.latency_ms = _percentiles(own, total)
+        source.close()
+        out.close()
+        run.close()
+        log.info("vision camera %d stopped: %s, source %s", cam, stats, source.stats)
     stats.bad_frames += source.stats.bad
     return stats
 

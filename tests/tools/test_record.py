@@ -35,6 +35,21 @@ from tests.conftest import wait_until
 BLOCK = zenoh.CongestionControl.BLOCK
 
 
+class _Seen:
+    """A subscriber callback that counts samples; set once `n` have arrived."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.count, self._done = n, 0, threading.Event()
+
+    def __call__(self, _sample: object) -> None:
+        self.count += 1
+        if self.count >= self.n:
+            self._done.set()
+
+    def is_set(self) -> bool:
+        return self._done.is_set()
+
+
 def _pose(i: int, k: int, t: float) -> Pose:
     return Pose(
         robot_id=i, x=0.1 * k, y=0.0, theta=0.0, t_capture=t - 0.15, t_sent=t,
@@ -75,6 +90,23 @@ def test_message_type_by_key() -> None:
     assert record.message_type("soccer/other") is None
     assert record.is_frame_key("soccer/vision/0/frame")
     assert not record.is_frame_key("soccer/robot/0/pose")
+
+
+def test_record_keys_cover_every_topic_and_only_topics_that_exist() -> None:
+    from soccer.tools.bench.floor import PING, PONG
+
+    topics = [
+        keys.BALL, keys.ESTOP, keys.TRUTH, keys.RADIO_STATS, keys.pose(3), keys.goal(3),
+        keys.cmd(3), keys.telemetry(3), keys.feedback(3), PING.format(0), PONG.format(0),
+    ]
+    exprs = [zenoh.KeyExpr(k) for k in record.RECORD_KEYS]
+    uncovered = [t for t in topics if not any(e.intersects(zenoh.KeyExpr(t)) for e in exprs)]
+    assert not uncovered
+    unused = [k for k, e in zip(record.RECORD_KEYS, exprs, strict=True)
+              if not any(e.intersects(zenoh.KeyExpr(t)) for t in topics)]
+    assert not unused, f"RECORD_KEYS entries no topic uses: {unused}"
+    frame = zenoh.KeyExpr(keys.frame(0))
+    assert not any(e.intersects(frame) for e in exprs)
 
 
 def test_publish_time_is_the_senders_stamp() -> None:
@@ -144,9 +176,11 @@ def test_record_then_read_back_counts_and_schemas(
     session.put("soccer/custom/thing", b"\x00\x01binary")
     session.put(keys.frame(0), b"\x00" * 12, attachment=b"{}")  # frames: off by default
     session.delete(keys.goal(0))  # deletes are not recorded
-    # the last sample: once the recorder's session has it, it has all the earlier ones
-    got = threading.Event()
-    probe = rec_session.declare_subscriber(keys.TRUTH, lambda _s: got.set())
+    # the last samples: the recorder's session dispatches a link's samples in order, to
+    # every matching subscriber, so once the probe has the second truth the recorder's
+    # callback has run for the first one and for everything before it
+    got = _Seen(2)
+    probe = rec_session.declare_subscriber(keys.TRUTH, got)
     truth = Truth(t=now, robots=[TruthRobot(robot_id=0, x=0, y=0, theta=0, v=0, omega=0)])
     assert wait_until(lambda: bus.put(session, keys.TRUTH, truth) or got.is_set(), 10, 0.1)
     probe.undeclare()
@@ -280,8 +314,8 @@ def test_record_frames_when_asked(
     header = FrameHeader(camera=2, frame=3, t_capture=time.time(), width=2, height=2)
     session.put(keys.frame(2), bytes(12), attachment=header.model_dump_json().encode())
     session.put(keys.frame(2), bytes(12), attachment=b"garbage")  # dropped, logged
-    got = threading.Event()
-    probe = rec_session.declare_subscriber(keys.ESTOP, lambda _s: got.set())
+    got = _Seen(2)
+    probe = rec_session.declare_subscriber(keys.ESTOP, got)
     from soccer.kernel.messages import Estop
 
     assert wait_until(

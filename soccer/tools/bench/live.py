@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from soccer.kernel.kinematics import wrap_angle
+
 
 def tracking_errors(
     tel: np.ndarray, truth: np.ndarray, period_s: float
@@ -63,7 +65,7 @@ def vision_noise(poses: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     dx = p[:, 1] - np.interp(p[:, 0], truth[:, 0], truth[:, 1])
     dy = p[:, 2] - np.interp(p[:, 0], truth[:, 0], truth[:, 2])
     th = np.interp(p[:, 0], truth[:, 0], np.unwrap(truth[:, 3]))
-    dth = np.angle(np.exp(1j * (p[:, 3] - th)))
+    dth = wrap_angle(p[:, 3] - th)
     r = np.hypot(dx, dy)
 
     def autocorr(e: np.ndarray, lag: int) -> float:
@@ -161,12 +163,12 @@ def live(
     from soccer.fabric import bus
     from soccer.fabric.bus import keys
     from soccer.kernel.messages import Pose, Telemetry, Truth, decode
-    from soccer.tools import up
+    from soccer.tools import up, up_plan
 
     port, zport, rport = bus.free_port(), bus.free_port(), bus.free_port(socket.SOCK_DGRAM)
     ep = f"tcp/127.0.0.1:{zport}"
     data = tempfile.mkdtemp(prefix="soccer-live-")
-    opts = up.UpOptions(
+    opts = up_plan.UpOptions(
         robots=1, delay_ms=delay_ms, port=port, listen=ep, radio_port=rport, data_dir=data,
         extra={
             "simbot": ["--start", f"{start[0]},{start[1]},{start[2]}", "--ball", "",
@@ -175,12 +177,12 @@ def live(
         },
         # the offline run keeps controlling while it settles; control would stop at its
         # 3 cm holding tolerance, so tighten that (settle phase only; see tracking_*)
-        env={
-            "control": {"SOCCER_GOAL_TOL_M": f"{goal_tol_m:g}"},
-            **({"radio": {"SOCCER_TICK_MS": f"{radio_tick_ms:g}"}} if radio_tick_ms else {}),
+        settings={
+            "control": {"goal_tol_m": goal_tol_m},
+            **({"radio": {"tick_ms": radio_tick_ms}} if radio_tick_ms else {}),
         },
     )
-    runner = up.Up(up.plan(opts), connect=ep, out=out or io.StringIO(), log_dir=Path(data))
+    runner = up.Up(up_plan.plan(opts), connect=ep, out=out or io.StringIO(), log_dir=Path(data))
     lock = threading.Lock()
     tel: list[tuple[float, float, float]] = []
     ref_end: list[float | None] = [None]  # wall time the reference reached the goal
