@@ -150,5 +150,7 @@ def test_a_claimed_robot_refuses_to_start() -> None:
     held.undeclare()
     svc = ControlService(bus, _settings())
     svc.declare()
-    assert keys.alive("control", "mem") in bus.alive("soccer/alive/**", 0)
+    # the service's own token is the runner's (soccer/fabric/runner.py); the claims are its
+    assert {keys.claim(r) for r in range(3)} | {keys.claim_holder(r, "mem") for r in range(3)} \
+        == bus.alive("soccer/alive/**", 0)
     svc.undeclare()
