@@ -98,6 +98,7 @@ def test_record_keys_cover_every_topic_and_only_topics_that_exist() -> None:
     topics = [
         keys.BALL, keys.ESTOP, keys.TRUTH, keys.RADIO_STATS, keys.pose(3), keys.goal(3),
         keys.cmd(3), keys.telemetry(3), keys.feedback(3), PING.format(0), PONG.format(0),
+        keys.detections(0), keys.cmd_batch("a"),
     ]
     exprs = [zenoh.KeyExpr(k) for k in record.RECORD_KEYS]
     uncovered = [t for t in topics if not any(e.intersects(zenoh.KeyExpr(t)) for e in exprs)]

@@ -33,8 +33,9 @@ from soccer.kernel.messages import (
     codec,
 )
 
-PING = "soccer/bench/floor/frame"
-PONG = "soccer/bench/floor/answer"
+PING = "soccer/bench/floor/{}/frame"
+PONG = "soccer/bench/floor/{}/answer"
+"""Keys of the floor's message and answer, per robot count (the echo of an N-robot run)."""
 FRAME = codec(DetectionFrame)
 _Robot, _Ball = codec(DetectedRobot).struct, codec(DetectedBall).struct
 
@@ -81,7 +82,9 @@ def echo_main(endpoint: str, n: int) -> None:
 
     pad = answer_size(n)
     with bus.open_session([endpoint]) as s:
-        pub = s.declare_publisher(PONG, encoding=bus.JSON, priority=zenoh.Priority.REAL_TIME)
+        pub = s.declare_publisher(
+            PONG.format(n), encoding=bus.JSON, priority=zenoh.Priority.REAL_TIME
+        )
 
         def on_ping(sample: zenoh.Sample) -> None:
             # the frame number is the only thing the bench needs back: cut it out, no decode
@@ -90,7 +93,7 @@ def echo_main(endpoint: str, n: int) -> None:
             head = b'{"frame":' + raw[k + 8:raw.find(b",", k)] + b',"pad":"'
             pub.put(head + b"x" * max(0, pad - len(head) - 2) + b'"}')
 
-        sub = s.declare_subscriber(PING, on_ping)
+        sub = s.declare_subscriber(PING.format(n), on_ping)
         token = s.liveliness().declare_token(bus.keys.alive("bench-echo", str(n)))
         print("echo ready", flush=True)
         try:
@@ -115,8 +118,8 @@ def measure_floor(
         with lock:
             received.setdefault(k, t_rx)
 
-    sub = session.declare_subscriber(PONG, on_pong)
-    pub = session.declare_publisher(PING, encoding=bus.JSON)
+    sub = session.declare_subscriber(PONG.format(n), on_pong)
+    pub = session.declare_publisher(PING.format(n), encoding=bus.JSON)
     sent: list[tuple[int, float]] = []
     try:
         if not bus.wait_alive(session, bus.keys.alive("bench-echo", str(n)), timeout_s=20):
