@@ -93,10 +93,36 @@ class ControlOutput:
     error: FloatArray  # (N, 4) E_x, E_y, E_theta, E_d
 
 
+@dataclass
+class Prepared:
+    """What `prepare` found for a step, handed to `command` (rows as in `step`)."""
+
+    t: float  # time of the step, s
+    ok: BoolArray  # (N,) rows that are run
+    pose: FloatArray  # (N, 3) measured pose (0 on rows not run)
+    ym: FloatArray  # (N, 3) predicted Y_m(k+1)
+    yc: FloatArray  # (N, 3) compensated Y_c(k+1): the estimate the law acts on
+    goal: FloatArray  # (N, 3)
+
+
 class Controller(Protocol):
     name: str
 
     def reset(self, mask: BoolArray) -> None: ...
+
+    def prepare(
+        self,
+        t: float,
+        pose: FloatArray,
+        t_capture: FloatArray,
+        ref_next: FloatArray,
+        ref_vel: FloatArray,
+        goal: FloatArray,
+    ) -> Prepared: ...
+
+    def command(
+        self, prep: Prepared, ref_next: FloatArray, ref_vel: FloatArray
+    ) -> ControlOutput: ...
 
     def step(
         self,
@@ -157,39 +183,70 @@ class _Base:
         ref_vel: FloatArray,
         goal: FloatArray,
     ) -> ControlOutput:
-        pose = np.asarray(pose, dtype=float).reshape(self.n, 3)
-        tc = np.asarray(t_capture, dtype=float).reshape(self.n)
-        ref = np.asarray(ref_next, dtype=float).reshape(self.n, 3)
-        rv = np.asarray(ref_vel, dtype=float).reshape(self.n, 2)
-        gl = np.asarray(goal, dtype=float).reshape(self.n, 3)
+        """`prepare` then `command` on the same reference."""
+        prep = self.prepare(t, pose, t_capture, ref_next, ref_vel, goal)
+        return self.command(prep, ref_next, ref_vel)
+
+    def prepare(
+        self,
+        t: float,
+        pose: FloatArray,
+        t_capture: FloatArray,
+        ref_next: FloatArray,
+        ref_vel: FloatArray,
+        goal: FloatArray,
+    ) -> Prepared:
+        """First half of a step: validate the rows and estimate Y_m(k+1), Y_c(k+1) (this
+        updates the predictor with the measurement). Rows with a non-finite pose,
+        t_capture or reference are not run (zero command, NaN estimates)."""
+        n = self.n
+        pose = np.asarray(pose, dtype=float).reshape(n, 3)
+        tc = np.asarray(t_capture, dtype=float).reshape(n)
+        ref = np.asarray(ref_next, dtype=float).reshape(n, 3)
+        rv = np.asarray(ref_vel, dtype=float).reshape(n, 2)
+        gl = np.asarray(goal, dtype=float).reshape(n, 3)
         ok = (
             np.isfinite(pose).all(axis=1) & np.isfinite(tc) & np.isfinite(ref).all(axis=1)
             & np.isfinite(rv).all(axis=1)
         )
-        okc = ok[:, None]
-        all_ok = bool(ok.all())
-        if not all_ok:
+        if not ok.all():
+            okc = ok[:, None]
             pose = np.where(okc, pose, 0.0)
             tc = np.where(ok, tc, t)
             ref = np.where(okc, ref, 0.0)
-            rv = np.where(okc, rv, 0.0)
         gl = np.where(np.isfinite(gl), gl, ref)
         ym, yc = self._estimate(t, pose, tc, ok)
+        return Prepared(t=t, ok=ok, pose=pose, ym=ym, yc=yc, goal=gl)
+
+    def command(self, prep: Prepared, ref_next: FloatArray, ref_vel: FloatArray) -> ControlOutput:
+        """Second half of a step: the control law on the reference (N,3) / (v, omega) (N,2)
+        (possibly reshaped since `prepare`, e.g. by an avoidance stage), the command limits,
+        and the command recorded in the history at its actuation time."""
+        n, ok, t, yc = self.n, prep.ok, prep.t, prep.yc
+        ref = np.asarray(ref_next, dtype=float).reshape(n, 3)
+        rv = np.asarray(ref_vel, dtype=float).reshape(n, 2)
+        all_ok = bool(ok.all())
+        if not all_ok:
+            okc = ok[:, None]
+            ok = ok & np.isfinite(ref).all(axis=1) & np.isfinite(rv).all(axis=1)
+            ref = np.where(okc, ref, 0.0)
+            rv = np.where(okc, rv, 0.0)
         ref = self._target(ref, rv)
         err = pose_error(ref, yc)
-        v, w = self._law(err, yc, ref, rv, gl, ok)
+        v, w = self._law(err, yc, ref, rv, prep.goal, ok)
         ms = self.p.max_speed
         v = np.minimum(np.maximum(v, -ms), ms)
         if not all_ok:
             v = np.where(ok, v, 0.0)
             w = np.where(ok, w, 0.0)
         wl, wr, v, w = self._limit(v, w)
-        cmd = np.empty((self.n, 2))
+        cmd = np.empty((n, 2))
         cmd[:, 0], cmd[:, 1] = wl, wr
         self.history.record(t + self.p.actuation_delay_s, cmd)  # when it reaches the wheels
         self.last_v, self.last_omega = v, w
+        ym = prep.ym
         if not all_ok:
-            nan = np.where(okc, 0.0, np.nan)
+            nan = np.where(ok[:, None], 0.0, np.nan)
             ym, yc, err = ym + nan, yc + nan, err + nan
         return ControlOutput(
             v=v, omega=w, omega_left=wl, omega_right=wr, predicted=ym, compensated=yc, error=err

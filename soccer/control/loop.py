@@ -5,9 +5,20 @@ per tick it advances the state machine, (re)plans references from the measured p
 where the supervisor says so, runs ONE vectorised controller step per controller name
 in use (rows of other robots are NaN and ignored), and zeroes every robot the
 supervisor does not let run. The control service (soccer/control/service.py) only feeds it
-poses/goals/e-stop and publishes what it returns.
+poses/goals/e-stop and publishes what it returns; the offline experiment
+(soccer/tools/experiment.py) feeds it the simulated camera and applies its commands to the
+simulated plant. Both build their parameters with `soccer.control.params.loop_params`.
 
 Slots: robot i of the instance is row i of every array (`robot_ids[i]` is its id).
+Worlds: `world[i]` says which field slot i is on. The service puts all its robots on one
+field (world 0); the experiment puts every run on its own, so that whatever looks at other
+robots (the avoidance stage) only sees robots of the same world.
+
+The seam for avoidance (docs/control.md, "One loop"): each tick, after the references are
+sampled (Y_r(k+1) and its (v, omega)) and every running controller has *prepared*
+(validated its rows and predicted Y_c(k+1) from the delayed pose and the commands sent),
+`ControlLoop.shaper` (if set) gets a `ShapeInput` and returns the reference (N,3) and
+(v, omega) (N,2) the controllers then track. Without a shaper the reference is unchanged.
 """
 
 from __future__ import annotations
@@ -15,13 +26,19 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
-from soccer.control.reference import Trajectory, plan_reference
+from soccer.control.controllers import (
+    CONTROLLER_NAMES,
+    Controller,
+    ControlParams,
+    Prepared,
+    make_controller,
+)
+from soccer.control.reference import PlannerLimits, Trajectory
 from soccer.control.supervisor import (
     TRACKING,
     Decision,
@@ -31,6 +48,7 @@ from soccer.control.supervisor import (
 )
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 DEFAULT_CONTROLLER = "pfc-delay"
 
 
@@ -41,6 +59,8 @@ class LoopParams:
     default_controller: str = DEFAULT_CONTROLLER
     control: ControlParams | None = None
     """Controller parameters; None -> ControlParams(period_s=period_s)."""
+    planner: PlannerLimits = field(default_factory=PlannerLimits)
+    """Limits of the reference trajectories (soccer.control.params takes the robot's)."""
 
     def __post_init__(self) -> None:
         if not (0.0 < self.period_s <= 1.0):
@@ -76,6 +96,41 @@ class TickResult:
     """t - t_capture, s."""
     tracking_error: FloatArray
     """|reference(t_capture) - measured| in the plane, m (NaN without reference/pose)."""
+
+
+@dataclass(frozen=True)
+class ShapeInput:
+    """What an avoidance stage sees each tick (row per slot; see the module doc)."""
+
+    t: float
+    """Tick time, s; the reference is for t + period."""
+    period_s: float
+    robot_ids: list[int]
+    world: IntArray
+    """(N,) field of each slot; only slots of the same world interact."""
+    state: NDArray[np.int8]
+    """(N,) supervisor states (soccer.control.supervisor)."""
+    run: NDArray[np.bool_]
+    """(N,) slots whose controller runs this tick."""
+    measured: FloatArray
+    """(N,3) latest (delayed) measured pose, NaN: none."""
+    t_capture: FloatArray
+    """(N,) its capture time, s."""
+    estimate: FloatArray
+    """(N,3) this tick's Y_c(k+1), the predicted pose at t + period (NaN: not run)."""
+    ref_next: FloatArray
+    """(N,3) planned Y_r(k+1) (NaN: no reference)."""
+    ref_vel: FloatArray
+    """(N,2) its (v m/s, omega rad/s)."""
+    goal: FloatArray
+    """(N,3) goal poses (NaN: none)."""
+
+
+class ReferenceShaper(Protocol):
+    def __call__(self, inp: ShapeInput) -> tuple[FloatArray, FloatArray]:
+        """The reference (N,3) and (v, omega) (N,2) to track instead of inp.ref_next /
+        inp.ref_vel (return them unchanged to leave a slot alone)."""
+        ...
 
 
 class RefBank:
@@ -140,28 +195,53 @@ class RefBank:
 
 
 class ControlLoop:
-    def __init__(self, robot_ids: Sequence[int], params: LoopParams | None = None) -> None:
+    def __init__(
+        self,
+        robot_ids: Sequence[int],
+        params: LoopParams | None = None,
+        *,
+        world: Sequence[int] | None = None,
+        expected_delay_s: Sequence[float] | FloatArray | None = None,
+        shaper: ReferenceShaper | None = None,
+    ) -> None:
+        """robot_ids: one slot per robot. world: field id per slot (default all 0).
+        expected_delay_s: per-slot expected sensor delay, s (default the supervisor's).
+        shaper: the avoidance stage (see the module doc), or None."""
         self.params = params or LoopParams()
         self.robot_ids = [int(r) for r in robot_ids]
         n = len(self.robot_ids)
         if n == 0:
             raise ValueError("no robots")
         self.slot = {rid: i for i, rid in enumerate(self.robot_ids)}
-        self.supervisor = Supervisor(n, self.params.supervisor)
+        self.world: IntArray = (
+            np.zeros(n, dtype=np.int64) if world is None
+            else np.asarray(world, dtype=np.int64).reshape(n)
+        )
+        self.supervisor = Supervisor(
+            n, self.params.supervisor,
+            None if expected_delay_s is None else np.asarray(expected_delay_s, dtype=float),
+        )
         self.control_params = self.params.control or ControlParams(period_s=self.params.period_s)
-        self._controllers: dict[str, object] = {}
+        self.shaper = shaper
+        self._controllers: dict[str, Controller] = {}
         self.goal = np.full((n, 3), np.nan)
         self.max_speed: list[float | None] = [None] * n
-        self.controller_of: list[str] = [self.params.default_controller] * n
+        self._default_k = CONTROLLER_NAMES.index(self.params.default_controller)
+        self.controller_k = np.full(n, self._default_k, dtype=np.int64)
+        """(N,) index into CONTROLLER_NAMES of each slot's controller."""
         self.has_goal = np.zeros(n, dtype=bool)
         self._new_goal = np.zeros(n, dtype=bool)
         self.refs = RefBank(n, self.params.period_s / 4.0)
 
+    @property
+    def controller_of(self) -> list[str]:
+        return [CONTROLLER_NAMES[k] for k in self.controller_k.tolist()]
+
     def warm_up(self, t: float = 0.0) -> None:
         """Build the default controller and run the planner and a tick once, so the first
         real goal does not pay for first-call costs (imports, allocations) in its tick."""
-        c: Any = self._controller(self.params.default_controller)
-        plan_reference(np.zeros(3), np.array([1.0, 1.0, 1.0]), t)
+        c = self._controller(self.params.default_controller)
+        self.params.planner.plan(np.zeros(3), np.array([1.0, 1.0, 1.0]), t)
         n = self.n
         z3 = np.zeros((n, 3))
         c.step(t, z3, np.full(n, t), z3, np.zeros((n, 2)), z3)
@@ -189,9 +269,27 @@ class ControlLoop:
             raise ValueError(f"goal must be finite, got {g}")
         self.goal[i] = g
         self.max_speed[i] = max_speed
-        self.controller_of[i] = name
+        self.controller_k[i] = CONTROLLER_NAMES.index(name)
         self.has_goal[i] = True
         self._new_goal[i] = True
+
+    def set_goals(
+        self, goals: FloatArray, controllers: Sequence[str] | None = None
+    ) -> None:
+        """A new goal (N,3) for every slot at once (rows in slot order), optional controller
+        name per slot; same as `set_goal` per slot, without a speed limit."""
+        g = np.asarray(goals, dtype=float).reshape(self.n, 3)
+        if not np.isfinite(g).all():
+            raise ValueError("goals must be finite")
+        if controllers is not None:
+            bad = sorted(set(controllers) - set(CONTROLLER_NAMES))
+            if bad or len(controllers) != self.n:
+                raise ValueError(f"need {self.n} controller names of {CONTROLLER_NAMES}")
+            self.controller_k[:] = [CONTROLLER_NAMES.index(c) for c in controllers]
+        self.goal[:] = g
+        self.max_speed = [None] * self.n
+        self.has_goal[:] = True
+        self._new_goal[:] = True
 
     def clear_goal(self, robot_id: int) -> None:
         i = self.slot[int(robot_id)]
@@ -201,7 +299,7 @@ class ControlLoop:
         self.refs.set(i, None)
 
     # -- the tick ------------------------------------------------------------------------
-    def _controller(self, name: str):  # type: ignore[no-untyped-def]
+    def _controller(self, name: str) -> Controller:
         c = self._controllers.get(name)
         if c is None:
             c = make_controller(name, self.n, self.control_params)
@@ -222,60 +320,91 @@ class ControlLoop:
             t, t_capture, self.has_goal, self._new_goal, ref_done, dist, head, estop
         )
         self._new_goal[:] = False
-        for i in np.flatnonzero(d.replan):
-            self.refs.set(int(i), self._plan(int(i), pose[i], t))
+        for i in np.flatnonzero(d.replan).tolist():
+            self.refs.set(i, self._plan(i, pose[i], t))
         if d.reset.any():
             for c in self._controllers.values():
-                c.reset(d.reset)  # type: ignore[attr-defined]
+                c.reset(d.reset)
 
-        nan3 = np.full((n, 3), np.nan)
-        out_v, out_w = np.zeros(n), np.zeros(n)
-        out_l, out_r = np.zeros(n), np.zeros(n)
-        predicted, compensated = nan3.copy(), nan3.copy()
-        error = np.full((n, 4), np.nan)
         ref_next, ref_vel = self.refs.sample(t + T)
         run = d.run & (d.state == TRACKING)
-        names = self.controller_of
-        for name in sorted({names[i] for i in np.flatnonzero(run)}):
-            rows = run & np.array([nm == name for nm in names])
-            p = np.where(rows[:, None], pose, np.nan)
-            out = self._controller(name).step(
-                t, p, t_capture, np.where(rows[:, None], ref_next, np.nan),
-                np.where(rows[:, None], ref_vel, 0.0), self.goal,
-            )
-            out_v[rows] = np.asarray(out.v)[rows]
-            out_w[rows] = np.asarray(out.omega)[rows]
-            out_l[rows] = np.asarray(out.omega_left)[rows]
-            out_r[rows] = np.asarray(out.omega_right)[rows]
-            predicted[rows] = np.asarray(out.predicted)[rows]
-            compensated[rows] = np.asarray(out.compensated)[rows]
-            error[rows] = np.asarray(out.error)[rows]
-        for arr in (out_v, out_w, out_l, out_r):
-            arr[~np.isfinite(arr)] = 0.0  # never send NaN to a robot
-
+        groups = self._prepare(t, run, pose, t_capture, ref_next, ref_vel)
+        if self.shaper is not None and groups:
+            est = np.full((n, 3), np.nan)
+            for rows, _, prep in groups:
+                est[rows] = prep.yc[rows]
+            ref_next, ref_vel = self.shaper(ShapeInput(
+                t=t, period_s=T, robot_ids=self.robot_ids, world=self.world, state=d.state,
+                run=run, measured=pose, t_capture=t_capture, estimate=est,
+                ref_next=ref_next, ref_vel=ref_vel, goal=self.goal,
+            ))
+        out = self._command(groups, ref_next, ref_vel)
         ref_then, _ = self.refs.sample(t_capture)
         tracking_error = np.hypot(ref_then[:, 0] - pose[:, 0], ref_then[:, 1] - pose[:, 1])
         return TickResult(
             t=t,
             decision=d,
-            controller=list(names),
-            v=out_v,
-            omega=out_w,
-            omega_left=out_l,
-            omega_right=out_r,
+            controller=self.controller_of,
+            v=out[0],
+            omega=out[1],
+            omega_left=out[2],
+            omega_right=out[3],
             measured=pose,
             t_capture=t_capture,
-            predicted=predicted,
-            compensated=compensated,
+            predicted=out[4],
+            compensated=out[5],
             reference=ref_next,
             goal=self.goal.copy(),
-            error=error,
+            error=out[6],
             delay=t - t_capture,
             tracking_error=tracking_error,
         )
 
+    def _prepare(
+        self, t: float, run: NDArray[np.bool_], pose: FloatArray, t_capture: FloatArray,
+        ref_next: FloatArray, ref_vel: FloatArray,
+    ) -> list[tuple[NDArray[np.bool_], Controller, Prepared]]:
+        """`prepare` of every controller in use, on its rows (others NaN)."""
+        groups = []
+        for k in np.unique(self.controller_k[run]).tolist():
+            rows = run & (self.controller_k == k)
+            ctl = self._controller(CONTROLLER_NAMES[k])
+            if rows.all():
+                p, rn, rv = pose, ref_next, ref_vel
+            else:
+                rc = rows[:, None]
+                p = np.where(rc, pose, np.nan)
+                rn, rv = np.where(rc, ref_next, np.nan), np.where(rc, ref_vel, 0.0)
+            groups.append((rows, ctl, ctl.prepare(t, p, t_capture, rn, rv, self.goal)))
+        return groups
+
+    def _command(
+        self, groups: list[tuple[NDArray[np.bool_], Controller, Prepared]],
+        ref_next: FloatArray, ref_vel: FloatArray,
+    ) -> tuple[FloatArray, ...]:
+        """`command` of every prepared controller; (v, omega, left, right, predicted,
+        compensated, error), zero / NaN on rows not run."""
+        n = self.n
+        if len(groups) == 1 and bool(groups[0][0].all()):
+            o = groups[0][1].command(groups[0][2], ref_next, ref_vel)
+            outs = [o.v, o.omega, o.omega_left, o.omega_right]
+            for a in outs:
+                a[~np.isfinite(a)] = 0.0  # never send NaN to a robot
+            return (*outs, o.predicted, o.compensated, o.error)
+        v, w, wl, wr = (np.zeros(n) for _ in range(4))
+        ym, yc = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+        err = np.full((n, 4), np.nan)
+        for rows, ctl, prep in groups:
+            rc = rows[:, None]
+            o = ctl.command(prep, np.where(rc, ref_next, np.nan), np.where(rc, ref_vel, 0.0))
+            for dst, src in ((v, o.v), (w, o.omega), (wl, o.omega_left), (wr, o.omega_right),
+                             (ym, o.predicted), (yc, o.compensated), (err, o.error)):
+                dst[rows] = src[rows]
+        for a in (v, w, wl, wr):
+            a[~np.isfinite(a)] = 0.0  # never send NaN to a robot
+        return v, w, wl, wr, ym, yc, err
+
     def _plan(self, i: int, start: FloatArray, t: float) -> Trajectory:
-        ms = self.max_speed[i]
-        if ms is None:
-            return plan_reference(np.asarray(start, float), self.goal[i], t)
-        return plan_reference(np.asarray(start, float), self.goal[i], t, max_speed=ms)
+        return self.params.planner.plan(
+            np.asarray(start, float), self.goal[i], t, max_speed=self.max_speed[i]
+        )

@@ -31,6 +31,39 @@ _NODES = 1000
 
 
 @dataclass(frozen=True)
+class PlannerLimits:
+    """The limits `plan_reference` keeps (SI units). Build them from the robot model with
+    `soccer.control.params.loop_params` (wheel rim speed and wheel base are the robot's)."""
+
+    max_speed: float = DEFAULT_MAX_SPEED  # m/s
+    max_accel: float = DEFAULT_MAX_ACCEL  # m/s^2 tangential
+    max_lat_accel: float = DEFAULT_MAX_LAT_ACCEL  # m/s^2 centripetal
+    max_omega: float = DEFAULT_MAX_OMEGA  # rad/s
+    max_alpha: float = DEFAULT_MAX_ALPHA  # rad/s^2
+    wheel_rim_speed: float = 2.0  # m/s, the robot's wheel limit times its wheel radius
+    wheel_base: float = 0.065  # m
+
+    def __post_init__(self) -> None:
+        for name in ("max_speed", "max_accel", "max_lat_accel", "max_omega", "max_alpha",
+                     "wheel_rim_speed", "wheel_base"):
+            v = getattr(self, name)
+            if not (v > 0.0 and np.isfinite(v)):
+                raise ValueError(f"{name} must be finite and > 0, got {v}")
+
+    def plan(
+        self, start: ArrayLike, goal: ArrayLike, t0: float, max_speed: float | None = None
+    ) -> Trajectory:
+        """`plan_reference` within these limits; `max_speed` (m/s, e.g. a goal's) replaces the
+        speed limit for this plan only."""
+        return plan_reference(
+            start, goal, t0, self.max_speed if max_speed is None else max_speed,
+            self.max_accel, max_lat_accel=self.max_lat_accel, max_omega=self.max_omega,
+            max_alpha=self.max_alpha, wheel_rim_speed=self.wheel_rim_speed,
+            wheel_base=self.wheel_base,
+        )
+
+
+@dataclass(frozen=True)
 class ReferencePoint:
     pose: FloatArray  # (3,) x, y (m), theta (rad)
     v: float  # m/s

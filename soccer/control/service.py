@@ -27,11 +27,11 @@ from typing import Any, Literal
 import numpy as np
 import zenoh
 
-from soccer.control.controllers import ControlParams
 from soccer.control.inbox import EstopFlag, GoalInbox, PoseBoard
 from soccer.control.loop import ControlLoop, LoopParams, TickResult
+from soccer.control.params import loop_params
 from soccer.control.schedule import PhaseAligner, Schedule
-from soccer.control.supervisor import STATE_NAMES, SupervisorParams
+from soccer.control.supervisor import STATE_NAMES
 from soccer.fabric import bus
 from soccer.fabric.bus import fetch_goals, keys
 from soccer.fabric.config import ServiceSettings, stop_event
@@ -44,6 +44,7 @@ from soccer.kernel.messages import (
     cmd_json,
     encode,
 )
+from soccer.kernel.robot import RobotParams
 
 log = logging.getLogger(__name__)
 
@@ -83,24 +84,22 @@ class ControlSettings(ServiceSettings):
         return bus.parse_ids(self.robots)
 
     def loop_params(self) -> LoopParams:
-        if not 0.0 <= self.actuation_delay_ms < self.period_ms:
-            raise ValueError(
-                f"actuation_delay_ms must be in [0, period_ms), got {self.actuation_delay_ms}"
-            )
-        return LoopParams(
-            period_s=self.period_ms / 1000.0,
-            supervisor=SupervisorParams(
+        """The loop's parameters from these settings and the robot model, through the one
+        function the experiment and the benches use too (soccer/control/params.py)."""
+        try:
+            return loop_params(
+                RobotParams(),
+                period_s=self.period_ms / 1000.0,
                 expected_delay_s=self.delay_ms / 1000.0,
                 stale_age_s=self.stale_ms / 1000.0,
                 goal_tol_m=self.goal_tol_m,
-                goal_tol_rad=float(np.radians(self.goal_tol_deg)),
-            ),
-            default_controller=self.controller,
-            control=ControlParams(
-                period_s=self.period_ms / 1000.0,
+                goal_tol_rad=math.radians(self.goal_tol_deg),
+                controller=self.controller,
                 actuation_delay_s=self.actuation_delay_ms / 1000.0,
-            ),
-        )
+            )
+        except ValueError as exc:
+            raise ValueError(f"control settings: {exc} (actuation_delay_ms must be in "
+                             f"[0, period_ms))") from exc
 
     def instance_name(self) -> str:
         return self.instance or f"{socket.gethostname()}-{os.getpid()}"

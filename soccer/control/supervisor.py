@@ -76,7 +76,7 @@ class Decision:
     """Make the controller forget this robot's history."""
 
 
-def pose_fresh(t: float, t_capture: FloatArray, max_age_s: float) -> BoolArray:
+def pose_fresh(t: float, t_capture: FloatArray, max_age_s: float | FloatArray) -> BoolArray:
     """True where a pose exists (finite t_capture) and is at most `max_age_s` old at `t`."""
     tc = np.asarray(t_capture, dtype=float)
     return np.isfinite(tc) & (t - np.nan_to_num(tc, nan=np.inf) <= max_age_s)
@@ -95,16 +95,28 @@ def goal_errors(pose: FloatArray, goal: FloatArray) -> tuple[FloatArray, FloatAr
 class Supervisor:
     """The state machine for N robots (slots 0..N-1), advanced once per control tick."""
 
-    def __init__(self, n_robots: int, params: SupervisorParams | None = None) -> None:
+    def __init__(
+        self,
+        n_robots: int,
+        params: SupervisorParams | None = None,
+        expected_delay_s: FloatArray | None = None,
+    ) -> None:
+        """`expected_delay_s` (N,) s: a per-slot expected sensor delay instead of the
+        params' one (the offline experiment runs slots of different delays side by side)."""
         self.params = params or SupervisorParams()
         self.state: StateArray = np.full(n_robots, IDLE, dtype=np.int8)
+        if expected_delay_s is None:
+            self.max_pose_age_s: float | FloatArray = self.params.max_pose_age_s
+        else:
+            d = np.asarray(expected_delay_s, dtype=float).reshape(n_robots)
+            if not (np.isfinite(d).all() and (d >= 0.0).all()):
+                raise ValueError(f"expected_delay_s must be finite and >= 0, got {d}")
+            self.max_pose_age_s = d + self.params.stale_age_s
+        """A pose older than this (now - t_capture) is stale, s (scalar or per slot)."""
 
     @property
     def n(self) -> int:
         return int(self.state.shape[0])
-
-    def names(self) -> list[str]:
-        return [STATE_NAMES[int(s)] for s in self.state]
 
     def step(
         self,
@@ -129,7 +141,7 @@ class Supervisor:
         prev = self.state
         has_goal = np.asarray(has_goal, dtype=bool)
         new_goal = np.asarray(new_goal, dtype=bool) & has_goal
-        fresh = pose_fresh(t, t_capture, p.max_pose_age_s)
+        fresh = pose_fresh(t, t_capture, self.max_pose_age_s)
         state = np.full(n, IDLE, dtype=np.int8)
         replan = np.zeros(n, dtype=bool)
         if estop:

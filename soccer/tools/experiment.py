@@ -1,6 +1,8 @@
 """The paper's experiment, offline: pure simulation of controllers x delays x seeds.
 
-Every run of one call is simulated side by side (one vectorised plant for all runs, one
+Every run of one call is a slot of one `soccer.control.loop.ControlLoop`, the loop the
+control service runs (supervisor, planner, predictors, controllers; parameters from
+soccer/control/params.py), simulated side by side (one vectorised plant for all runs, one
 vectorised controller per controller name), so the default experiment takes seconds.
 Time is simulated: nothing here reads a clock.
 
@@ -19,8 +21,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
-from soccer.control.reference import plan_reference
+from soccer.control.controllers import CONTROLLER_NAMES, ControlParams
+from soccer.control.loop import ControlLoop, LoopParams
+from soccer.control.params import loop_params
 from soccer.kernel.kinematics import wrap_angle
 from soccer.kernel.robot import RobotParams, initial_state, plant_step
 from soccer.simbot.sensor import SensorModel
@@ -48,8 +51,13 @@ class Scenario:
     ref_max_speed: float = 0.8  # m/s
     ref_max_accel: float = 1.0  # m/s^2
     settle_s: float = 3.0  # simulated time after the reference has reached the goal
-    goal_tol_m: float = 0.02
+    goal_tol_m: float = 0.02  # "at goal" in the results
     goal_tol_rad: float = math.radians(5.0)
+    # the supervisor's holding tolerance: 0 keeps controlling while the robot settles (the
+    # live bench tightens the service's 3 cm the same way, soccer/tools/bench/live.py)
+    hold_tol_m: float = 0.0
+    hold_tol_rad: float = 0.0
+    stale_age_s: float = 0.25  # the supervisor's staleness margin beyond the delay, s
     robot: RobotParams = field(default_factory=RobotParams)
 
     def to_json(self) -> dict[str, Any]:
@@ -59,32 +67,69 @@ class Scenario:
         return d
 
 
-def run_experiment(
-    sc: Scenario, params: ControlParams | None = None, *, keep_series: bool = True
-) -> list[dict[str, Any]]:
-    """Simulate every (controller, delay, seed) and return one result dict per run."""
+def experiment_params(sc: Scenario, params: ControlParams | None = None) -> LoopParams:
+    """The loop parameters of the scenario, from the same function the control service
+    uses (soccer/control/params.py): the robot model, the largest delay, the scenario's
+    reference limits and holding tolerance."""
     robot = replace(sc.robot, slip=sc.slip)
     base = params or ControlParams()
-    hist = max(base.history_s, max(sc.delays_s) + 0.25)
-    cp = replace(base, period_s=sc.control_period_s, robot=robot, history_s=hist)
-    if params is None and sc.actuation_known:
-        cp = replace(cp, actuation_delay_s=sc.actuation_delay_s)
+    act = sc.actuation_delay_s if sc.actuation_known else 0.0
+    if params is not None and not sc.actuation_known:
+        act = params.actuation_delay_s
+    if not 0.0 <= sc.actuation_delay_s < sc.control_period_s:
+        raise ValueError(f"actuation delay must be in [0, T), got {sc.actuation_delay_s}")
+    return loop_params(
+        robot,
+        period_s=sc.control_period_s,
+        expected_delay_s=max(sc.delays_s),
+        stale_age_s=sc.stale_age_s,
+        goal_tol_m=sc.hold_tol_m,
+        goal_tol_rad=sc.hold_tol_rad,
+        controller=sc.controllers[0],
+        actuation_delay_s=act,
+        ref_max_speed=sc.ref_max_speed,
+        ref_max_accel=sc.ref_max_accel,
+        control=base,
+    )
+
+
+def experiment_loop(sc: Scenario, params: ControlParams | None = None) -> ControlLoop:
+    """The `ControlLoop` of the experiment: one slot per run, (controller, delay, seed) in
+    that nesting order, each run on its own field (world) with its own expected delay, the
+    scenario's goal set for every slot."""
     names, D, S = list(sc.controllers), len(sc.delays_s), int(sc.seeds)
-    n_c = D * S
-    N = len(names) * n_c
+    n = len(names) * D * S
     delay_rows = np.tile(np.repeat(np.asarray(sc.delays_s, float), S), len(names))
+    loop = ControlLoop(
+        range(n), experiment_params(sc, params), world=range(n), expected_delay_s=delay_rows
+    )
+    loop.set_goals(np.tile(np.asarray(sc.goal, float), (n, 1)),
+                   [nm for nm in names for _ in range(D * S)])
+    return loop
+
+
+def run_experiment(
+    sc: Scenario, params: ControlParams | None = None, *, keep_series: bool = True,
+    keep_trace: bool = False,
+) -> list[dict[str, Any]]:
+    """Simulate every (controller, delay, seed) and return one result dict per run.
+
+    The runs are the slots of one `ControlLoop` (the loop the control service runs: the
+    supervisor, the planner from the measured pose, the predictors, the controllers), fed
+    by the simulated camera (soccer.simbot.sensor) and driving the simulated plant
+    (soccer.kernel.robot.plant_step). keep_trace: add "trace" (per tick: t, the measured
+    pose and t_capture fed to the loop, the wheel commands it returned) to every result.
+    """
+    loop = experiment_loop(sc, params)
+    robot = loop.control_params.robot
+    N = loop.n
+    delay_rows = loop.supervisor.max_pose_age_s - sc.stale_age_s
     start = np.asarray(sc.start, float)
     goal = np.asarray(sc.goal, float)
-    traj = plan_reference(
-        start, goal, 0.0, sc.ref_max_speed, sc.ref_max_accel,
-        wheel_rim_speed=robot.max_speed, wheel_base=robot.wheel_base,
-    )
+    nominal = loop.params.planner.plan(start, goal, 0.0)
     T = sc.control_period_s
-    K = int(math.ceil((traj.t_end + sc.settle_s) / T)) + 1
+    K = int(math.ceil((nominal.t_end + sc.settle_s) / T)) + 1
     times = np.arange(K) * T
-    ref_now, _ = traj.sample_array(times)
-    ref_next, ref_vel = traj.sample_array(times + T)
-    ctls = [make_controller(nm, n_c, cp) for nm in names]
     rng = np.random.default_rng(sc.seed)
     sensor = SensorModel(
         sc.camera_fps, delay_rows, sc.noise_xy_m, sc.noise_theta_rad,
@@ -96,32 +141,23 @@ def run_experiment(
     dt = T / sub
     applied = np.zeros((N, 2))
     held = applied  # what the wheels run on until the newest command arrives
-    if not 0.0 <= sc.actuation_delay_s < T:
-        raise ValueError(f"actuation delay must be in [0, T), got {sc.actuation_delay_s}")
-    err = np.empty((K, N))
-    meas_err = np.empty((K, N))
-    head_err = np.empty((K, N))
-    goal_pos_err = np.empty((K, N))
-    pred_err = np.empty((K, N))  # |true position at t + T - Y_c(k+1)|: the estimate's error
-    yc = np.empty((N, 3))
-    goal_rows = np.tile(goal, (n_c, 1))
+    series = {k: np.empty((K, N)) for k in ("err", "meas", "head", "goal", "pred")}
+    trace: dict[str, list[Any]] = {"t": [], "pose": [], "t_capture": [], "cmd": []}
     for k, t in enumerate(times):
+        t = float(t)
         sensor.record(t, plant.pose)
         meas, tcap, _ = sensor.read(t)
-        err[k] = np.hypot(*(ref_now[k, :2] - plant.pose[:, :2]).T)
-        ref_cap, _ = traj.sample_array(tcap)
-        meas_err[k] = np.hypot(*(ref_cap[:, :2] - meas[:, :2]).T)
-        goal_pos_err[k] = np.hypot(*(goal[:2] - plant.pose[:, :2]).T)
-        head_err[k] = wrap_angle(goal[2] - plant.pose[:, 2])
-        cmd = np.empty((N, 2))
-        rn = np.broadcast_to(ref_next[k], (n_c, 3))
-        rv = np.broadcast_to(ref_vel[k], (n_c, 2))
-        for ci, ctl in enumerate(ctls):
-            rows = slice(ci * n_c, (ci + 1) * n_c)
-            out = ctl.step(float(t), meas[rows], tcap[rows], rn, rv, goal_rows)
-            cmd[rows, 0] = out.omega_left
-            cmd[rows, 1] = out.omega_right
-            yc[rows] = out.compensated
+        res = loop.tick(t, meas, tcap, False)
+        cmd = np.column_stack([res.omega_left, res.omega_right])
+        if keep_trace:
+            for key, val in (("t", t), ("pose", meas), ("t_capture", tcap), ("cmd", cmd)):
+                trace[key].append(val)
+        ref_now, _ = loop.refs.sample(t)
+        ref_cap, _ = loop.refs.sample(tcap)
+        series["err"][k] = np.hypot(*(ref_now[:, :2] - plant.pose[:, :2]).T)
+        series["meas"][k] = np.hypot(*(ref_cap[:, :2] - meas[:, :2]).T)
+        series["goal"][k] = np.hypot(*(goal[:2] - plant.pose[:, :2]).T)
+        series["head"][k] = wrap_angle(goal[2] - plant.pose[:, 2])
         if sc.cmd_loss > 0:
             lost = rng.random(N) < sc.cmd_loss
             applied = np.where(lost[:, None], applied, cmd)  # robot keeps the last command
@@ -133,11 +169,23 @@ def run_experiment(
             plant = plant_step(plant, wheels, dt, robot, rng)
             if j < sub - 1:
                 sensor.record(t + (j + 1) * dt, plant.pose)
-        pred_err[k] = np.hypot(*(plant.pose[:, :2] - yc[:, :2]).T)
+        # |true position at t + T - Y_c(k+1)|: the estimate's error
+        series["pred"][k] = np.hypot(*(plant.pose[:, :2] - res.compensated[:, :2]).T)
         held = applied
+    return _results(sc, times, series, trace if keep_trace else None, keep_series)
+
+
+def _results(
+    sc: Scenario, times: FloatArray, ser: dict[str, FloatArray],
+    trace: dict[str, list[Any]] | None, keep_series: bool,
+) -> list[dict[str, Any]]:
+    """One result dict per slot (see run_experiment)."""
     results = []
+    err, meas_err, head_err, goal_pos_err = ser["err"], ser["meas"], ser["head"], ser["goal"]
     at_goal = (goal_pos_err <= sc.goal_tol_m) & (np.abs(head_err) <= sc.goal_tol_rad)
-    for ci, nm in enumerate(names):
+    S = int(sc.seeds)
+    n_c = len(sc.delays_s) * S
+    for ci, nm in enumerate(sc.controllers):
         for di, d in enumerate(sc.delays_s):
             for si in range(S):
                 r = ci * n_c + di * S + si
@@ -158,13 +206,20 @@ def run_experiment(
                     "time_to_goal_s": ttg,
                     "measured_max_error_m": float(meas_err[:, r].max()),
                     "measured_rms_error_m": float(np.sqrt(np.mean(meas_err[:, r] ** 2))),
-                    "prediction_max_error_m": float(np.nanmax(pred_err[:, r])),
+                    "prediction_max_error_m": float(np.nanmax(ser["pred"][:, r])),
                 }
                 if keep_series:
                     res["series"] = {
                         "t": np.round(times, 5).tolist(),
                         "error_m": np.round(err[:, r], 6).tolist(),
                         "measured_error_m": np.round(meas_err[:, r], 6).tolist(),
+                    }
+                if trace is not None:
+                    res["trace"] = {
+                        "t": list(trace["t"]),
+                        "pose": np.array([p[r] for p in trace["pose"]]),
+                        "t_capture": np.array([c[r] for c in trace["t_capture"]]),
+                        "cmd": np.array([c[r] for c in trace["cmd"]]),
                     }
                 results.append(res)
     return results

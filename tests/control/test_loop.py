@@ -108,3 +108,73 @@ def test_offline_closed_loop_reaches_the_goal_and_holds():
     first = states.index(TRACKING)
     assert set(states[:first]) == {STALE} and first <= int(delay / T) + 1
     assert STALE not in states[first:]
+
+
+def _closed_loop(loop, delay, seconds, seed=3, goal=(2.0, 2.0, math.pi / 2)):
+    """The paper's scenario through `loop` behind a `delay` s camera, simulated time.
+    Returns (final true pose, last state, max tracking error while tracking)."""
+    rng = np.random.default_rng(seed)
+    params = loop.control_params.robot
+    state = initial_state(np.zeros((1, 3)))
+    line: list[tuple[float, np.ndarray]] = []
+    pose, tc = np.full((1, 3), np.nan), np.full(1, np.nan)
+    t0, errs, st = 50.0, [0.0], None
+    for k in range(int(seconds / T)):
+        t = t0 + k * T
+        line.append((t, state.pose[0] + np.r_[rng.normal(0, 0.002, 2), rng.normal(0, 0.01)]))
+        while line and line[0][0] + delay <= t + 1e-9:
+            tc[0], pose[0] = line.pop(0)
+        if not loop.has_goal[0] and np.isfinite(tc[0]):
+            loop.set_goal(0, goal)  # after the first pose arrived, as in issue 11
+        res = loop.tick(t, pose, tc, False)
+        st = int(res.decision.state[0])
+        if st == TRACKING and np.isfinite(res.tracking_error[0]):
+            errs.append(float(res.tracking_error[0]))
+        cmd = np.array([[res.omega_left[0], res.omega_right[0]]])
+        for _ in range(4):
+            state = plant_step(state, cmd, T / 4, params, rng)
+    return state.pose[0], st, max(errs)
+
+
+@pytest.mark.parametrize("delay", [0.8, 2.0])
+def test_service_settings_track_at_long_delays_in_simulated_time(delay):
+    """Issue 11 offline: the service's own loop parameters at SOCCER_DELAY_MS=2000 (before:
+    a 1.5 s command history, 31 cm tracking error, never holding)."""
+    from soccer.control.service import ControlSettings
+
+    loop = ControlLoop([0], ControlSettings(delay_ms=delay * 1e3).loop_params())
+    final, st, worst = _closed_loop(loop, delay, 14.0)
+    assert st == HOLDING
+    assert math.hypot(final[0] - 2.0, final[1] - 2.0) < 0.03
+    assert worst < (0.03 if delay < 1.0 else 0.08)
+
+
+def test_shaper_seam_sees_predictions_and_shapes_the_reference():
+    """The avoidance seam: the shaper gets this tick's Y_c(k+1) and the sampled reference per
+    slot with its world, and what it returns is what the controllers track."""
+    seen = []
+
+    def hold_world_1_still(inp):
+        seen.append(inp)
+        ref, vel = inp.ref_next.copy(), inp.ref_vel.copy()
+        w1 = inp.world == 1
+        ref[w1] = inp.measured[w1]  # stand where you are
+        vel[w1] = 0.0
+        return ref, vel
+
+    loop = ControlLoop([0, 1], world=[0, 1], shaper=hold_world_1_still)
+    loop.set_goals(np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), ["kanayama", "kanayama"])
+    pose = np.zeros((2, 3))
+    for k in range(30):
+        res = loop.tick(10 + k * T, pose, np.full(2, 10 + k * T - 0.1), False)
+    inp = seen[-1]
+    assert inp.world.tolist() == [0, 1] and inp.run.all()
+    assert np.isfinite(inp.estimate).all() and np.isfinite(inp.ref_next).all()
+    assert res.v[0] > 0.05 and abs(res.v[1]) < 1e-9  # slot 1 tracks its shaped reference
+    assert np.allclose(res.reference[1], pose[1])
+    # without a shaper both drive
+    plain = ControlLoop([0, 1])
+    plain.set_goals(np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), ["kanayama", "kanayama"])
+    for k in range(30):
+        res = plain.tick(10 + k * T, pose, np.full(2, 10 + k * T - 0.1), False)
+    assert (res.v > 0.05).all()

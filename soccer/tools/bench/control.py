@@ -7,12 +7,14 @@ from typing import Any
 
 import numpy as np
 
-from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
+from soccer.control.controllers import CONTROLLER_NAMES, make_controller
 from soccer.control.fuzzy import paper_fuzzy
+from soccer.control.params import loop_params
 
 
 def _time_controller(name: str, n: int, repeat: int, delay_s: float) -> tuple[float, float]:
-    p = ControlParams()
+    p = loop_params(expected_delay_s=delay_s).control  # what the service runs at this delay
+    assert p is not None
     rng = np.random.default_rng(0)
     c = make_controller(name, n, p)
     pose = np.column_stack([rng.uniform(0, 2, n), rng.uniform(0, 2, n), rng.uniform(-3, 3, n)])

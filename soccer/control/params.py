@@ -1,0 +1,90 @@
+"""The one function that turns settings and the robot model into the loop's parameters.
+
+The control service (`ControlSettings.loop_params`, soccer/control/service.py), the offline
+experiment (soccer/tools/experiment.py) and the benches (soccer/tools/bench/) all call
+`loop_params`, so what is measured offline is what runs live (docs/control.md, "One loop").
+It derives, from one set of inputs:
+
+- the supervisor's thresholds (expected delay, staleness, holding tolerance);
+- the controllers' parameters: the control period, the robot model the delay-aware
+  predictor integrates, the actuation delay, and a command history long enough for the
+  oldest pose the supervisor still accepts (`history_s`);
+- the planner's limits: the reference speed/acceleration and the robot's own wheel rim
+  speed and wheel base.
+
+Pure: numbers in, a frozen `LoopParams` out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+from soccer.control.controllers import ControlParams
+from soccer.control.loop import DEFAULT_CONTROLLER, LoopParams
+from soccer.control.reference import DEFAULT_MAX_ACCEL, DEFAULT_MAX_SPEED, PlannerLimits
+from soccer.control.supervisor import SupervisorParams
+from soccer.kernel.robot import RobotParams
+
+
+def history_for(max_pose_age_s: float, period_s: float, base_s: float = 1.5) -> float:
+    """Command history (s) the delay-aware predictor needs: at least `base_s`, and enough to
+    roll the oldest pose the supervisor still accepts (`max_pose_age_s`) forward, plus two
+    periods (the newest command and the frame period)."""
+    return max(base_s, max_pose_age_s + 2.0 * period_s)
+
+
+def loop_params(
+    robot: RobotParams | None = None,
+    *,
+    period_s: float = 1.0 / 60.0,
+    expected_delay_s: float = 0.15,
+    stale_age_s: float = 0.25,
+    goal_tol_m: float = 0.03,
+    goal_tol_rad: float = math.radians(10.0),
+    controller: str = DEFAULT_CONTROLLER,
+    actuation_delay_s: float = 0.0,
+    ref_max_speed: float = DEFAULT_MAX_SPEED,
+    ref_max_accel: float = DEFAULT_MAX_ACCEL,
+    control: ControlParams | None = None,
+) -> LoopParams:
+    """LoopParams for a robot model and the service's settings (SI units).
+
+    expected_delay_s: the largest expected sensor delay of the loop's slots (a per-slot
+    delay below it may be given to `ControlLoop`). `control`: controller gains to start
+    from (default `ControlParams()`); its period, robot, actuation delay and history are
+    set here. Raises ValueError on inconsistent values.
+    """
+    robot = robot or RobotParams()
+    if not 0.0 <= actuation_delay_s < period_s:
+        raise ValueError(
+            f"actuation delay must be in [0, period) = [0, {period_s * 1e3:g}) ms, "
+            f"got {actuation_delay_s * 1e3:g} ms"
+        )
+    sup = SupervisorParams(
+        expected_delay_s=expected_delay_s,
+        stale_age_s=stale_age_s,
+        goal_tol_m=goal_tol_m,
+        goal_tol_rad=goal_tol_rad,
+    )
+    base = control or ControlParams()
+    cp = replace(
+        base,
+        period_s=period_s,
+        robot=robot,
+        actuation_delay_s=actuation_delay_s,
+        history_s=history_for(sup.max_pose_age_s, period_s, base.history_s),
+    )
+    planner = PlannerLimits(
+        max_speed=ref_max_speed,
+        max_accel=ref_max_accel,
+        wheel_rim_speed=robot.max_speed,
+        wheel_base=robot.wheel_base,
+    )
+    return LoopParams(
+        period_s=period_s,
+        supervisor=sup,
+        default_controller=controller,
+        control=cp,
+        planner=planner,
+    )
