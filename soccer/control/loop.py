@@ -172,7 +172,8 @@ class RefBank:
         self._vel = np.concatenate([t[1] for t in tabs]) if n else np.zeros((0, 2))
         self._built = True
 
-    def done(self, t: float) -> NDArray[np.bool_]:
+    def done(self, t: float | FloatArray) -> NDArray[np.bool_]:
+        """Slots whose reference has ended by time t (s; scalar or per slot, NaN: no)."""
         if not self._built:
             self._build()
         return self._valid & (t >= self._t_end)
@@ -201,11 +202,9 @@ class ControlLoop:
         params: LoopParams | None = None,
         *,
         world: Sequence[int] | None = None,
-        expected_delay_s: Sequence[float] | FloatArray | None = None,
         shaper: ReferenceShaper | None = None,
     ) -> None:
         """robot_ids: one slot per robot. world: field id per slot (default all 0).
-        expected_delay_s: per-slot expected sensor delay, s (default the supervisor's).
         shaper: the avoidance stage (see the module doc), or None."""
         self.params = params or LoopParams()
         self.robot_ids = [int(r) for r in robot_ids]
@@ -217,10 +216,7 @@ class ControlLoop:
             np.zeros(n, dtype=np.int64) if world is None
             else np.asarray(world, dtype=np.int64).reshape(n)
         )
-        self.supervisor = Supervisor(
-            n, self.params.supervisor,
-            None if expected_delay_s is None else np.asarray(expected_delay_s, dtype=float),
-        )
+        self.supervisor = Supervisor(n, self.params.supervisor)
         self.control_params = self.params.control or ControlParams(period_s=self.params.period_s)
         self.shaper = shaper
         self._controllers: dict[str, Controller] = {}
@@ -232,6 +228,7 @@ class ControlLoop:
         self.has_goal = np.zeros(n, dtype=bool)
         self._new_goal = np.zeros(n, dtype=bool)
         self.refs = RefBank(n, self.params.period_s / 4.0)
+        self._estimate = np.full((n, 3), np.nan)  # last tick's Y_c(k+1) per slot
 
     @property
     def controller_of(self) -> list[str]:
@@ -317,11 +314,15 @@ class ControlLoop:
         ref_done = self.refs.done(t)
         dist, head = goal_errors(pose, self.goal)
         d = self.supervisor.step(
-            t, t_capture, self.has_goal, self._new_goal, ref_done, dist, head, estop
+            t, t_capture, self.has_goal, self._new_goal, ref_done, dist, head, estop,
+            self.refs.done(t_capture),
         )
         self._new_goal[:] = False
         for i in np.flatnonzero(d.replan).tolist():
-            self.refs.set(i, self._plan(i, pose[i], t))
+            # a re-approach starts where the robot is now: the previous tick's estimate of
+            # this tick's pose (the delayed pose rolled forward through the commands sent)
+            re = bool(d.reapproach[i]) and bool(np.isfinite(self._estimate[i]).all())
+            self.refs.set(i, self._plan(i, self._estimate[i] if re else pose[i], t, re))
         if d.reset.any():
             for c in self._controllers.values():
                 c.reset(d.reset)
@@ -339,6 +340,7 @@ class ControlLoop:
                 ref_next=ref_next, ref_vel=ref_vel, goal=self.goal,
             ))
         out = self._command(groups, ref_next, ref_vel)
+        self._estimate = out[5]
         ref_then, _ = self.refs.sample(t_capture)
         tracking_error = np.hypot(ref_then[:, 0] - pose[:, 0], ref_then[:, 1] - pose[:, 1])
         return TickResult(
@@ -404,7 +406,8 @@ class ControlLoop:
             a[~np.isfinite(a)] = 0.0  # never send NaN to a robot
         return v, w, wl, wr, ym, yc, err
 
-    def _plan(self, i: int, start: FloatArray, t: float) -> Trajectory:
+    def _plan(self, i: int, start: FloatArray, t: float, turn_first: bool = False) -> Trajectory:
         return self.params.planner.plan(
-            np.asarray(start, float), self.goal[i], t, max_speed=self.max_speed[i]
+            np.asarray(start, float), self.goal[i], t, max_speed=self.max_speed[i],
+            turn_first=turn_first,
         )

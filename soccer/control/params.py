@@ -34,6 +34,36 @@ def history_for(max_pose_age_s: float, period_s: float, base_s: float = 1.5) -> 
     return max(base_s, max_pose_age_s + 2.0 * period_s)
 
 
+LONG_DELAY_S = 1.0
+"""Above this expected camera delay (s) the loop slows the reference and the heading
+correction (docs/control.md, "Long delays")."""
+
+
+def delay_speed_cap(expected_delay_s: float, speed_mps: float = DEFAULT_MAX_SPEED) -> float:
+    """Reference speed limit (m/s) for a camera delay d (s).
+
+    What no controller can correct is the slip drift since the newest frame was exposed; its
+    sideways part grows like v^2 d^1.5 (a heading random walk, rate ~ v, turned into
+    position over the distance v d). Above `LONG_DELAY_S` the speed falls so that this
+    stays at its value at `LONG_DELAY_S`: v = speed (LONG_DELAY_S / d)^0.75 (0.48 m/s at
+    2 s for 0.8 m/s). No cap (inf) up to `LONG_DELAY_S`."""
+    if expected_delay_s <= LONG_DELAY_S:
+        return float("inf")
+    return speed_mps * (LONG_DELAY_S / expected_delay_s) ** 0.75
+
+
+def delay_heading_gain(expected_delay_s: float, gain: float) -> float:
+    """Heading correction gain of the delay-aware predictor for a camera delay d (s).
+
+    A heading error in the estimate at the capture time becomes a sideways error of
+    distance-travelled-since times that error, so at long delays frame noise in the heading
+    (0.01 rad) is worth averaging over more frames: above `LONG_DELAY_S` the gain falls as
+    gain (LONG_DELAY_S / d)^2 (0.125 at 2 s for 0.5). Measured: docs/control.md."""
+    if expected_delay_s <= LONG_DELAY_S:
+        return gain
+    return gain * (LONG_DELAY_S / expected_delay_s) ** 2
+
+
 def loop_params(
     robot: RobotParams | None = None,
     *,
@@ -47,13 +77,17 @@ def loop_params(
     ref_max_speed: float = DEFAULT_MAX_SPEED,
     ref_max_accel: float = DEFAULT_MAX_ACCEL,
     control: ControlParams | None = None,
+    slow_down: bool = True,
+    reapproach_m: float = 0.02,
 ) -> LoopParams:
     """LoopParams for a robot model and the service's settings (SI units).
 
-    expected_delay_s: the largest expected sensor delay of the loop's slots (a per-slot
-    delay below it may be given to `ControlLoop`). `control`: controller gains to start
-    from (default `ControlParams()`); its period, robot, actuation delay and history are
-    set here. Raises ValueError on inconsistent values.
+    expected_delay_s: the expected sensor delay (capture -> pose here), s. `control`:
+    controller gains to start from (default `ControlParams()`); its period, robot,
+    actuation delay and history are set here (and, at long delays, its heading correction
+    gain unless given). slow_down: cap the reference speed at long delays
+    (`delay_speed_cap`). reapproach_m: see SupervisorParams. Raises ValueError on
+    inconsistent values.
     """
     robot = robot or RobotParams()
     if not 0.0 <= actuation_delay_s < period_s:
@@ -66,17 +100,24 @@ def loop_params(
         stale_age_s=stale_age_s,
         goal_tol_m=goal_tol_m,
         goal_tol_rad=goal_tol_rad,
+        reapproach_m=reapproach_m,
     )
     base = control or ControlParams()
+    gain_theta = base.correction_gain_theta  # an explicit value is kept
+    if gain_theta is None:
+        gain_theta = delay_heading_gain(expected_delay_s, base.correction_gain)
     cp = replace(
         base,
+        correction_gain_theta=gain_theta,
         period_s=period_s,
         robot=robot,
         actuation_delay_s=actuation_delay_s,
         history_s=history_for(sup.max_pose_age_s, period_s, base.history_s),
     )
+    cap = delay_speed_cap(expected_delay_s, ref_max_speed) if slow_down else float("inf")
     planner = PlannerLimits(
-        max_speed=ref_max_speed,
+        max_speed=min(ref_max_speed, cap),
+        speed_cap=cap,
         max_accel=ref_max_accel,
         wheel_rim_speed=robot.max_speed,
         wheel_base=robot.wheel_base,

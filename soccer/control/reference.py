@@ -42,24 +42,29 @@ class PlannerLimits:
     max_alpha: float = DEFAULT_MAX_ALPHA  # rad/s^2
     wheel_rim_speed: float = 2.0  # m/s, the robot's wheel limit times its wheel radius
     wheel_base: float = 0.065  # m
+    speed_cap: float = float("inf")
+    """m/s: no plan is faster, not even with a goal's own max_speed (long camera delays,
+    soccer.control.params.delay_speed_cap)."""
 
     def __post_init__(self) -> None:
         for name in ("max_speed", "max_accel", "max_lat_accel", "max_omega", "max_alpha",
-                     "wheel_rim_speed", "wheel_base"):
+                     "wheel_rim_speed", "wheel_base", "speed_cap"):
             v = getattr(self, name)
-            if not (v > 0.0 and np.isfinite(v)):
+            if not (v > 0.0 and (np.isfinite(v) or name == "speed_cap")):
                 raise ValueError(f"{name} must be finite and > 0, got {v}")
 
     def plan(
-        self, start: ArrayLike, goal: ArrayLike, t0: float, max_speed: float | None = None
+        self, start: ArrayLike, goal: ArrayLike, t0: float, max_speed: float | None = None,
+        turn_first: bool = False,
     ) -> Trajectory:
         """`plan_reference` within these limits; `max_speed` (m/s, e.g. a goal's) replaces the
         speed limit for this plan only."""
+        vmax = min(self.max_speed if max_speed is None else max_speed, self.speed_cap)
         return plan_reference(
-            start, goal, t0, self.max_speed if max_speed is None else max_speed,
-            self.max_accel, max_lat_accel=self.max_lat_accel, max_omega=self.max_omega,
-            max_alpha=self.max_alpha, wheel_rim_speed=self.wheel_rim_speed,
-            wheel_base=self.wheel_base,
+            start, goal, t0, vmax, self.max_accel, max_lat_accel=self.max_lat_accel,
+            max_omega=self.max_omega, max_alpha=self.max_alpha,
+            wheel_rim_speed=self.wheel_rim_speed, wheel_base=self.wheel_base,
+            turn_first=turn_first,
         )
 
 
@@ -120,7 +125,8 @@ class Trajectory:
         vel = np.empty((ts.size, 2))
         if self.spin:
             direction = np.sign(wrap_angle(self.goal[2] - self.start[2])) or 1.0
-            frac = s / self.node_s[-1] if self.node_s[-1] > 0 else np.ones_like(s)
+            # no turn: at the start until t_end (the `done` rows below are at the goal)
+            frac = s / self.node_s[-1] if self.node_s[-1] > 0 else np.zeros_like(s)
             pose[:, :2] = self.start[:2] + frac[:, None] * (self.goal[:2] - self.start[:2])
             pose[:, 2] = wrap_angle(self.start[2] + direction * s)
             vel[:, 0] = 0.0
@@ -179,9 +185,13 @@ def plan_reference(
     max_alpha: float = DEFAULT_MAX_ALPHA,
     wheel_rim_speed: float = 2.0,
     wheel_base: float = 0.065,
+    turn_first: bool = False,
     _split: bool = True,
 ) -> Trajectory:
-    """Plan the reference from `start` to `goal` ((3,) poses) starting at time t0 (s)."""
+    """Plan the reference from `start` to `goal` ((3,) poses) starting at time t0 (s).
+
+    turn_first: turn on the spot towards the goal, drive straight, turn to the goal heading
+    (what is done anyway when the goal is behind), e.g. to close a small sideways offset."""
     start = np.asarray(start, dtype=float).reshape(3)
     goal = np.asarray(goal, dtype=float).reshape(3)
     if not (np.all(np.isfinite(start)) and np.all(np.isfinite(goal))):
@@ -205,7 +215,8 @@ def plan_reference(
     p, d1, d2 = _bezier(ctrl, u)
     bearing = float(np.arctan2(goal[1] - start[1], goal[0] - start[0]))
     if _split and (
-        np.hypot(d1[:, 0], d1[:, 1]).min() < 0.5 * dist
+        turn_first
+        or np.hypot(d1[:, 0], d1[:, 1]).min() < 0.5 * dist
         or abs(wrap_angle(bearing - start[2])) > 2.0
         or abs(wrap_angle(goal[2] - bearing)) > 2.0
     ):

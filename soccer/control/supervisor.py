@@ -47,9 +47,16 @@ class SupervisorParams:
     """Heading tolerance for `holding`, rad."""
     release_factor: float = 3.0
     """`holding` -> `tracking` when an error exceeds this multiple of its tolerance."""
+    reapproach_m: float = 0.02
+    """A tracking robot whose reference has ended, seen by the camera after that end (so at
+    rest), and still farther than max(goal_tol_m, reapproach_m) from the goal gets a fresh
+    reference from that pose, turn - drive - turn (a unicycle cannot close a sideways error
+    by standing on the last reference point; at long delays the slip drift of the last
+    seconds leaves one), m."""
 
     def __post_init__(self) -> None:
-        for name in ("expected_delay_s", "stale_age_s", "goal_tol_m", "goal_tol_rad"):
+        for name in ("expected_delay_s", "stale_age_s", "goal_tol_m", "goal_tol_rad",
+                     "reapproach_m"):
             if not (getattr(self, name) >= 0.0 and math.isfinite(getattr(self, name))):
                 raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)}")
         if not self.release_factor >= 1.0:
@@ -74,9 +81,11 @@ class Decision:
     """Build a fresh reference from the measured pose before stepping (implies reset)."""
     reset: BoolArray
     """Make the controller forget this robot's history."""
+    reapproach: BoolArray
+    """The replan is a re-approach from rest (see SupervisorParams.reapproach_m)."""
 
 
-def pose_fresh(t: float, t_capture: FloatArray, max_age_s: float | FloatArray) -> BoolArray:
+def pose_fresh(t: float, t_capture: FloatArray, max_age_s: float) -> BoolArray:
     """True where a pose exists (finite t_capture) and is at most `max_age_s` old at `t`."""
     tc = np.asarray(t_capture, dtype=float)
     return np.isfinite(tc) & (t - np.nan_to_num(tc, nan=np.inf) <= max_age_s)
@@ -95,24 +104,10 @@ def goal_errors(pose: FloatArray, goal: FloatArray) -> tuple[FloatArray, FloatAr
 class Supervisor:
     """The state machine for N robots (slots 0..N-1), advanced once per control tick."""
 
-    def __init__(
-        self,
-        n_robots: int,
-        params: SupervisorParams | None = None,
-        expected_delay_s: FloatArray | None = None,
-    ) -> None:
-        """`expected_delay_s` (N,) s: a per-slot expected sensor delay instead of the
-        params' one (the offline experiment runs slots of different delays side by side)."""
+    def __init__(self, n_robots: int, params: SupervisorParams | None = None) -> None:
         self.params = params or SupervisorParams()
         self.state: StateArray = np.full(n_robots, IDLE, dtype=np.int8)
-        if expected_delay_s is None:
-            self.max_pose_age_s: float | FloatArray = self.params.max_pose_age_s
-        else:
-            d = np.asarray(expected_delay_s, dtype=float).reshape(n_robots)
-            if not (np.isfinite(d).all() and (d >= 0.0).all()):
-                raise ValueError(f"expected_delay_s must be finite and >= 0, got {d}")
-            self.max_pose_age_s = d + self.params.stale_age_s
-        """A pose older than this (now - t_capture) is stale, s (scalar or per slot)."""
+        self._seen_done = np.zeros(n_robots, dtype=bool)  # previous tick's ref_seen_done
 
     @property
     def n(self) -> int:
@@ -128,6 +123,7 @@ class Supervisor:
         goal_dist_m: FloatArray,
         goal_heading_rad: FloatArray,
         estop: bool,
+        ref_seen_done: BoolArray | None = None,
     ) -> Decision:
         """Advance every robot one tick.
 
@@ -135,15 +131,18 @@ class Supervisor:
         (NaN if none yet). has_goal / new_goal: a goal is set / was set or replaced since
         the previous tick. ref_done: the robot's reference has reached its end time.
         goal_dist_m / goal_heading_rad: measured pose vs goal (NaN without a pose).
+        ref_seen_done: the reference had ended at the pose's t_capture (default: no
+        re-approach; SupervisorParams.reapproach_m).
         """
         p = self.params
         n = self.n
         prev = self.state
         has_goal = np.asarray(has_goal, dtype=bool)
         new_goal = np.asarray(new_goal, dtype=bool) & has_goal
-        fresh = pose_fresh(t, t_capture, self.max_pose_age_s)
+        fresh = pose_fresh(t, t_capture, p.max_pose_age_s)
         state = np.full(n, IDLE, dtype=np.int8)
         replan = np.zeros(n, dtype=bool)
+        reapproach = np.zeros(n, dtype=bool)
         if estop:
             state[:] = ESTOP
         else:
@@ -162,6 +161,14 @@ class Supervisor:
             was_holding = live & ~restart & (prev == HOLDING)
             released = was_holding & pushed
             replan = restart | released
+            if ref_seen_done is not None:
+                # once per reference: on the first frame exposed after it ended
+                seen = np.asarray(ref_seen_done, dtype=bool)
+                first = seen & ~self._seen_done
+                self._seen_done = seen
+                off = dist > max(p.goal_tol_m, p.reapproach_m)  # NaN -> False
+                reapproach = was_tracking & ref_done & first & off
+                replan |= reapproach
             state[replan] = TRACKING
             state[was_tracking] = np.where(ref_done[was_tracking] & within[was_tracking],
                                            HOLDING, TRACKING)
@@ -169,4 +176,5 @@ class Supervisor:
         self.state = state
         run = state == TRACKING
         reset = replan | (state != prev)
-        return Decision(state=state.copy(), run=run, zero=~run, replan=replan, reset=reset)
+        return Decision(state=state.copy(), run=run, zero=~run, replan=replan, reset=reset,
+                        reapproach=reapproach)

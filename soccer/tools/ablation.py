@@ -118,3 +118,48 @@ def run_ablation(base: Scenario) -> str:
             f"{a['runs'] + b['runs']} |"
         )
     return "\n".join(out) + "\n\n" + run_floor(base)
+
+
+# Varied paths for the long-delay table of docs/control.md (`experiment --paths`):
+# name -> (start, goal), each (x m, y m, heading deg)
+PATHS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "paper": ((0.0, 0.0, 0.0), (2.0, 2.0, 90.0)),
+    "straight": ((0.0, 1.0, 0.0), (2.0, 1.0, 0.0)),  # issue 12's first path
+    "back-diagonal": ((1.5, 2.0, 180.0), (-0.5, 0.0, -90.0)),  # issue 12's second path
+    "reverse": ((2.0, 1.0, 0.0), (0.0, 1.0, 0.0)),  # goal behind: turn, drive, turn
+    "turn": ((1.0, 1.0, 0.0), (1.0, 1.0, 180.0)),  # on the spot
+    "diagonal": ((0.0, 0.0, 45.0), (2.0, 2.0, 45.0)),
+    "cross-diagonal": ((2.0, 0.0, 135.0), (0.0, 2.0, -45.0)),
+    "short": ((0.0, 0.0, 0.0), (0.3, 0.2, 0.0)),
+}
+
+
+def path_scenario(base: Scenario, name: str) -> Scenario:
+    (sx, sy, sd), (gx, gy, gd) = PATHS[name]
+    return replace(base, start=(sx, sy, math.radians(sd)), goal=(gx, gy, math.radians(gd)))
+
+
+def run_paths(base: Scenario, names: list[str] | None = None,
+              controllers: tuple[str, str] = ("pfc-delay", "kanayama")) -> str:
+    """Markdown table: every path x delay of `base` x its seeds, the two controllers side by
+    side on common noise (max error mean / worst cm, their ratio, final cm, runs at goal)."""
+    a, b = controllers
+    out = [f"| path | delay ms | {a} max cm (mean / worst) | {b} max cm (mean / worst) | "
+           f"{a} / {b} | final cm ({a} / {b}) | at goal ({a} / {b}) |",
+           "|---|---:|---:|---:|---:|---:|---:|"]
+    for name in names or list(PATHS):
+        sc = replace(path_scenario(base, name), controllers=controllers)
+        rows = {(r["controller"], r["delay_ms"]): r
+                for r in summarise(run_experiment(sc, keep_series=False))}
+        for d in sc.delays_s:
+            dm = round(d * 1000.0, 3)
+            x, y = rows[(a, dm)], rows[(b, dm)]
+            out.append(
+                f"| {name} | {dm:.0f} | {x['max_error_m_mean'] * 100:.2f} / "
+                f"{x['max_error_m_worst'] * 100:.2f} | {y['max_error_m_mean'] * 100:.2f} / "
+                f"{y['max_error_m_worst'] * 100:.2f} | "
+                f"{x['max_error_m_mean'] / y['max_error_m_mean']:.2f} | "
+                f"{x['final_error_m_mean'] * 100:.2f} / {y['final_error_m_mean'] * 100:.2f} | "
+                f"{x['reached']}/{x['runs']} / {y['reached']}/{y['runs']} |"
+            )
+    return "\n".join(out)

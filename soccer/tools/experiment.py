@@ -16,14 +16,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from soccer.control.controllers import CONTROLLER_NAMES, ControlParams
 from soccer.control.loop import ControlLoop, LoopParams
-from soccer.control.params import loop_params
+from soccer.control.params import LONG_DELAY_S, loop_params
 from soccer.kernel.kinematics import wrap_angle
 from soccer.kernel.robot import RobotParams, initial_state, plant_step
 from soccer.simbot.sensor import SensorModel
@@ -50,7 +50,8 @@ class Scenario:
     plant_hz: float = 500.0
     ref_max_speed: float = 0.8  # m/s
     ref_max_accel: float = 1.0  # m/s^2
-    settle_s: float = 3.0  # simulated time after the reference has reached the goal
+    settle_s: float = 3.0  # simulated time after the reference has reached the goal (see
+    # `settle_time`: at delays over params.LONG_DELAY_S at least 2 x delay + 2 s)
     goal_tol_m: float = 0.02  # "at goal" in the results
     goal_tol_rad: float = math.radians(5.0)
     # the supervisor's holding tolerance: 0 keeps controlling while the robot settles (the
@@ -58,6 +59,8 @@ class Scenario:
     hold_tol_m: float = 0.0
     hold_tol_rad: float = 0.0
     stale_age_s: float = 0.25  # the supervisor's staleness margin beyond the delay, s
+    reapproach_m: float = 0.02  # the supervisor's re-approach distance (SupervisorParams), m
+    slow_down: bool = True  # cap the reference speed at long delays (params.delay_speed_cap)
     robot: RobotParams = field(default_factory=RobotParams)
 
     def to_json(self) -> dict[str, Any]:
@@ -67,10 +70,12 @@ class Scenario:
         return d
 
 
-def experiment_params(sc: Scenario, params: ControlParams | None = None) -> LoopParams:
-    """The loop parameters of the scenario, from the same function the control service
-    uses (soccer/control/params.py): the robot model, the largest delay, the scenario's
-    reference limits and holding tolerance."""
+def experiment_params(
+    sc: Scenario, params: ControlParams | None = None, delay_s: float | None = None
+) -> LoopParams:
+    """The loop parameters of the scenario at one delay (default its largest), from the same
+    function the control service uses (soccer/control/params.py): the robot model, the
+    delay, the scenario's reference limits and holding tolerance."""
     robot = replace(sc.robot, slip=sc.slip)
     base = params or ControlParams()
     act = sc.actuation_delay_s if sc.actuation_known else 0.0
@@ -81,7 +86,7 @@ def experiment_params(sc: Scenario, params: ControlParams | None = None) -> Loop
     return loop_params(
         robot,
         period_s=sc.control_period_s,
-        expected_delay_s=max(sc.delays_s),
+        expected_delay_s=max(sc.delays_s) if delay_s is None else delay_s,
         stale_age_s=sc.stale_age_s,
         goal_tol_m=sc.hold_tol_m,
         goal_tol_rad=sc.hold_tol_rad,
@@ -90,22 +95,61 @@ def experiment_params(sc: Scenario, params: ControlParams | None = None) -> Loop
         ref_max_speed=sc.ref_max_speed,
         ref_max_accel=sc.ref_max_accel,
         control=base,
+        slow_down=sc.slow_down,
+        reapproach_m=sc.reapproach_m,
     )
 
 
-def experiment_loop(sc: Scenario, params: ControlParams | None = None) -> ControlLoop:
-    """The `ControlLoop` of the experiment: one slot per run, (controller, delay, seed) in
-    that nesting order, each run on its own field (world) with its own expected delay, the
-    scenario's goal set for every slot."""
+class CommonNoise:
+    """Common random numbers: a Generator stand-in whose draws for N = copies x M rows are M
+    draws repeated `copies` times, so every controller's run of one (delay, seed) sees the
+    same wheel slip, pose noise and command loss (rows ci * M + j). Controllers are then
+    compared on equal terms, not through different noise draws (docs/control.md)."""
+
+    def __init__(self, rng: np.random.Generator, copies: int) -> None:
+        self.rng, self.copies = rng, copies
+
+    def _shape(self, shape: tuple[int, ...]) -> tuple[int, ...]:
+        if shape[0] % self.copies:
+            raise ValueError(f"{shape[0]} rows are not {self.copies} equal copies")
+        return (shape[0] // self.copies, *shape[1:])
+
+    def _tile(self, z: FloatArray) -> FloatArray:
+        return np.tile(z, (self.copies,) + (1,) * (z.ndim - 1))
+
+    def standard_normal(self, shape: tuple[int, ...]) -> FloatArray:
+        return self._tile(self.rng.standard_normal(self._shape(tuple(shape))))
+
+    def random(self, n: int) -> FloatArray:
+        return self._tile(self.rng.random(self._shape((n,))))
+
+
+def settle_time(sc: Scenario) -> float:
+    """Simulated time after the (slowest) reference has ended, s: `settle_s`, and beyond
+    `LONG_DELAY_S` at least 2 x delay + 2 s, long enough for the camera to show where the
+    robot stopped, a re-approach to run (SupervisorParams.reapproach_m) and the camera to
+    show its result."""
+    d = max(sc.delays_s)
+    return sc.settle_s if d <= LONG_DELAY_S else max(sc.settle_s, 2.0 * d + 2.0)
+
+
+def experiment_loops(
+    sc: Scenario, params: ControlParams | None = None
+) -> list[tuple[NDArray[np.int64], ControlLoop]]:
+    """The experiment's `ControlLoop`s, one per delay, each as the control service would run
+    at that delay (`SOCCER_DELAY_MS`). Result row r = (controller ci, delay di, seed si) in
+    that nesting order; loop di holds rows (ci, di, *) as its slots, each on its own field
+    (world), the scenario's goal set for every slot. Returns [(rows, loop)] per delay."""
     names, D, S = list(sc.controllers), len(sc.delays_s), int(sc.seeds)
-    n = len(names) * D * S
-    delay_rows = np.tile(np.repeat(np.asarray(sc.delays_s, float), S), len(names))
-    loop = ControlLoop(
-        range(n), experiment_params(sc, params), world=range(n), expected_delay_s=delay_rows
-    )
-    loop.set_goals(np.tile(np.asarray(sc.goal, float), (n, 1)),
-                   [nm for nm in names for _ in range(D * S)])
-    return loop
+    out = []
+    for di, d in enumerate(sc.delays_s):
+        rows = np.array([ci * D * S + di * S + si for ci in range(len(names))
+                         for si in range(S)], dtype=np.int64)
+        loop = ControlLoop(rows.tolist(), experiment_params(sc, params, d), world=rows.tolist())
+        loop.set_goals(np.tile(np.asarray(sc.goal, float), (rows.size, 1)),
+                       [nm for nm in names for _ in range(S)])
+        out.append((rows, loop))
+    return out
 
 
 def run_experiment(
@@ -114,26 +158,30 @@ def run_experiment(
 ) -> list[dict[str, Any]]:
     """Simulate every (controller, delay, seed) and return one result dict per run.
 
-    The runs are the slots of one `ControlLoop` (the loop the control service runs: the
-    supervisor, the planner from the measured pose, the predictors, the controllers), fed
-    by the simulated camera (soccer.simbot.sensor) and driving the simulated plant
-    (soccer.kernel.robot.plant_step). keep_trace: add "trace" (per tick: t, the measured
-    pose and t_capture fed to the loop, the wheel commands it returned) to every result.
+    The runs are the slots of `ControlLoop`s (one per delay; the loop the control service
+    runs: the supervisor, the planner from the measured pose, the predictors, the
+    controllers), fed by the simulated camera (soccer.simbot.sensor) and driving the
+    simulated plant (soccer.kernel.robot.plant_step). keep_trace: add "trace" (per tick:
+    t, the measured pose and t_capture fed to the loop, the wheel commands it returned) to
+    every result.
     """
-    loop = experiment_loop(sc, params)
-    robot = loop.control_params.robot
-    N = loop.n
-    delay_rows = loop.supervisor.max_pose_age_s - sc.stale_age_s
+    loops = experiment_loops(sc, params)
+    robot = loops[0][1].control_params.robot
+    N = len(sc.controllers) * len(sc.delays_s) * int(sc.seeds)
+    delay_rows = np.empty(N)
+    for (rows, _), d in zip(loops, sc.delays_s, strict=True):
+        delay_rows[rows] = d
     start = np.asarray(sc.start, float)
     goal = np.asarray(sc.goal, float)
-    nominal = loop.params.planner.plan(start, goal, 0.0)
+    t_end = max(lp.params.planner.plan(start, goal, 0.0).t_end for _, lp in loops)
     T = sc.control_period_s
-    K = int(math.ceil((nominal.t_end + sc.settle_s) / T)) + 1
+    K = int(math.ceil((t_end + settle_time(sc)) / T)) + 1
     times = np.arange(K) * T
-    rng = np.random.default_rng(sc.seed)
+    C = len(sc.controllers)
+    rng = cast(np.random.Generator, CommonNoise(np.random.default_rng(sc.seed), C))
     sensor = SensorModel(
         sc.camera_fps, delay_rows, sc.noise_xy_m, sc.noise_theta_rad,
-        np.random.default_rng(sc.seed + 7919),
+        cast(np.random.Generator, CommonNoise(np.random.default_rng(sc.seed + 7919), C)),
         capacity=int((max(sc.delays_s) + 0.5) * max(sc.plant_hz, sc.camera_fps)) + 16,
     )
     plant = initial_state(np.tile(start, (N, 1)))
@@ -147,13 +195,17 @@ def run_experiment(
         t = float(t)
         sensor.record(t, plant.pose)
         meas, tcap, _ = sensor.read(t)
-        res = loop.tick(t, meas, tcap, False)
-        cmd = np.column_stack([res.omega_left, res.omega_right])
+        cmd = np.empty((N, 2))
+        ref_now, ref_cap, yc = np.empty((N, 3)), np.empty((N, 3)), np.empty((N, 3))
+        for rows, loop in loops:
+            res = loop.tick(t, meas[rows], tcap[rows], False)
+            cmd[rows, 0], cmd[rows, 1] = res.omega_left, res.omega_right
+            yc[rows] = res.compensated
+            ref_now[rows] = loop.refs.sample(t)[0]
+            ref_cap[rows] = loop.refs.sample(tcap[rows])[0]
         if keep_trace:
             for key, val in (("t", t), ("pose", meas), ("t_capture", tcap), ("cmd", cmd)):
                 trace[key].append(val)
-        ref_now, _ = loop.refs.sample(t)
-        ref_cap, _ = loop.refs.sample(tcap)
         series["err"][k] = np.hypot(*(ref_now[:, :2] - plant.pose[:, :2]).T)
         series["meas"][k] = np.hypot(*(ref_cap[:, :2] - meas[:, :2]).T)
         series["goal"][k] = np.hypot(*(goal[:2] - plant.pose[:, :2]).T)
@@ -170,14 +222,14 @@ def run_experiment(
             if j < sub - 1:
                 sensor.record(t + (j + 1) * dt, plant.pose)
         # |true position at t + T - Y_c(k+1)|: the estimate's error
-        series["pred"][k] = np.hypot(*(plant.pose[:, :2] - res.compensated[:, :2]).T)
+        series["pred"][k] = np.hypot(*(plant.pose[:, :2] - yc[:, :2]).T)
         held = applied
-    return _results(sc, times, series, trace if keep_trace else None, keep_series)
+    return _results(sc, times, series, trace if keep_trace else None, keep_series, t_end)
 
 
 def _results(
     sc: Scenario, times: FloatArray, ser: dict[str, FloatArray],
-    trace: dict[str, list[Any]] | None, keep_series: bool,
+    trace: dict[str, list[Any]] | None, keep_series: bool, t_end: float,
 ) -> list[dict[str, Any]]:
     """One result dict per slot (see run_experiment)."""
     results = []
@@ -207,6 +259,7 @@ def _results(
                     "measured_max_error_m": float(meas_err[:, r].max()),
                     "measured_rms_error_m": float(np.sqrt(np.mean(meas_err[:, r] ** 2))),
                     "prediction_max_error_m": float(np.nanmax(ser["pred"][:, r])),
+                    "reference_end_s": t_end,
                 }
                 if keep_series:
                     res["series"] = {

@@ -49,6 +49,14 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         settle_s: float = typer.Option(3.0, "--settle-s", help="simulated time after t_end"),
         sweep: bool = typer.Option(False, help="sweep delays 0..1000 ms step 100 instead"),
         ablation: bool = typer.Option(False, help="print the ablation table of docs/control.md"),
+        paths: str = typer.Option(
+            "", "--paths", help="varied paths (comma list, or 'all'): pfc-delay vs kanayama "
+            "per path x delay x seeds, the long-delay table of docs/control.md",
+        ),
+        slow_down: bool = typer.Option(
+            True, "--slow-down/--no-slow-down",
+            help="cap the reference speed at delays over 1 s (soccer/control/params.py)",
+        ),
         json_path: Path | None = typer.Option(None, "--json", help="write results here"),
         plot: Path | None = typer.Option(None, help="write a Fig. 5 style PNG here"),
     ) -> None:
@@ -87,9 +95,19 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             actuation_known=actuation_known,
             control_period_s=control_period_ms / 1000, camera_fps=camera_fps,
             plant_hz=plant_hz, ref_max_speed=ref_speed, ref_max_accel=ref_accel,
-            settle_s=settle_s,
+            settle_s=settle_s, slow_down=slow_down,
         )
         t0 = time.perf_counter()
+        if paths:
+            from soccer.tools.ablation import PATHS, run_paths
+
+            chosen = list(PATHS) if paths == "all" else [p.strip() for p in paths.split(",")]
+            unknown = [p for p in chosen if p not in PATHS]
+            if unknown:
+                raise typer.BadParameter(f"--paths: unknown {unknown}; choose from {list(PATHS)}")
+            typer.echo(run_paths(sc, chosen))
+            typer.echo(f"({time.perf_counter() - t0:.1f} s wall)")
+            return
         if ablation:
             from soccer.tools.ablation import run_ablation
 
