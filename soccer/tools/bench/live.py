@@ -321,11 +321,13 @@ def offline(
             for k in ("max_error_m", "rms_error_m", "final_error_m")
         }
         phases = []
-        for x in mine:  # the series ends settle_s after the reference does
+        for x in mine:  # while the reference moves (it ends at reference_end_s)
             ser = x.get("series")
             if ser:
                 t, e = np.asarray(ser["t"], float), np.asarray(ser["error_m"], float)
-                phases.append(phase_summary(e[t <= t[-1] - settle_s]))
+                t_end = x.get("reference_end_s", t[-1] - settle_s)
+                period = float(t[1] - t[0]) if len(t) > 1 else 0.0  # as live: end + period
+                phases.append(phase_summary(e[t <= t_end + period + 1e-9]))
         if phases:
             for k in ("tracking_max_error_m", "tracking_rms_error_m"):
                 row[k] = float(np.mean([p[k] for p in phases]))
