@@ -178,3 +178,26 @@ def test_shaper_seam_sees_predictions_and_shapes_the_reference():
     for k in range(30):
         res = plain.tick(10 + k * T, pose, np.full(2, 10 + k * T - 0.1), False)
     assert (res.v > 0.05).all()
+
+
+def test_refbank_many_replans_grow_and_compact_the_arena():
+    """Replans append to one arena (grown, compacted); every slot keeps sampling its own
+    latest trajectory."""
+    rng = np.random.default_rng(5)
+    bank, trajs = RefBank(4, T / 4), [None] * 4
+    for step in range(80):
+        i = int(rng.integers(4))
+        if rng.random() < 0.15:
+            trajs[i] = None
+        else:
+            a, b = rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3)
+            trajs[i] = plan_reference(a, b, float(step))
+        bank.set(i, trajs[i])
+        t = float(step) + rng.uniform(-0.5, 3.0)
+        pose, _ = bank.sample(t)
+        for j, tr in enumerate(trajs):
+            if tr is None:
+                assert np.isnan(pose[j]).all()
+            else:
+                assert np.hypot(*(pose[j, :2] - tr.sample(t).pose[:2])) < 3e-4
+    assert bank._used <= 2 * (int(bank._k[bank._valid].sum()) + 2) + 4 * 2000

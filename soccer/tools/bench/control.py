@@ -9,6 +9,7 @@ import numpy as np
 
 from soccer.control.controllers import CONTROLLER_NAMES, make_controller
 from soccer.control.fuzzy import paper_fuzzy
+from soccer.control.loop import ControlLoop
 from soccer.control.params import loop_params
 
 
@@ -35,6 +36,49 @@ def _time_controller(name: str, n: int, repeat: int, delay_s: float) -> tuple[fl
             k += 1
         best = min(best, (time.perf_counter() - t0) / block)
         best_cpu = min(best_cpu, (time.process_time() - c0) / block)
+    return best * 1e6, best_cpu * 1e6
+
+
+def _time_loop(n: int, repeat: int, delay_s: float) -> tuple[float, float]:
+    """us per `ControlLoop.tick` (the loop step the service runs: supervisor, reference
+    lookup, pfc-delay prepare + command) for n robots tracking their references: each is fed
+    its own reference at the capture time plus 2 mm noise, `delay_s` old."""
+    lp = loop_params(expected_delay_s=delay_s)
+    rng = np.random.default_rng(0)
+    loop = ControlLoop(range(n), lp)
+    start = np.column_stack([rng.uniform(0, 1, n), rng.uniform(0, 1, n), rng.uniform(-3, 3, n)])
+    goal = start + np.column_stack([rng.uniform(2, 3, n), rng.uniform(-1, 1, n), np.zeros(n)])
+    T = lp.period_s
+    k_total = 5 * max(1, repeat // 5) + int(delay_s / T) + 10
+    pose, tc = start.copy(), np.full(n, -delay_s)
+    loop.tick(0.0, pose, tc, False)
+    loop.set_goals(goal)
+    feeds = []
+    for k in range(1, k_total + 1):  # poses from the references, prepared outside the timing
+        tc = np.full(n, k * T - delay_s)
+        feeds.append((k * T, tc))
+    best = best_cpu = np.inf
+    warm = int(delay_s / T) + 10
+    block = max(1, repeat // 5)
+    noise = rng.normal(0.0, 0.002, (k_total + 1, n, 3))
+
+    def feed(j: int) -> tuple[float, Any, Any]:
+        t, tcj = feeds[j]
+        p = loop.refs.sample(tcj)[0]
+        return t, np.where(np.isfinite(p), p + noise[j], start), tcj
+
+    for j in range(warm):
+        t, p, tcj = feed(j)
+        loop.tick(t, p, tcj, False)
+    j = warm
+    for _ in range(5):
+        batch = [feed(j + b) for b in range(block)]
+        t0, c0 = time.perf_counter(), time.process_time()
+        for t, p, tcj in batch:
+            loop.tick(t, p, tcj, False)
+        best = min(best, (time.perf_counter() - t0) / block)
+        best_cpu = min(best_cpu, (time.process_time() - c0) / block)
+        j += block
     return best * 1e6, best_cpu * 1e6
 
 
@@ -81,7 +125,7 @@ def bench_controllers(counts: list[int], repeat: int = 200, delay_s: float = 0.8
     scikit-fuzzy evaluation (one robot) for reference."""
     out: dict[str, Any] = {
         "delay_s": delay_s, "repeat": repeat, "step_us": {}, "step_cpu_us": {},
-        "fuzzy_infer_us": {},
+        "fuzzy_infer_us": {}, "loop_step_us": {}, "loop_step_cpu_us": {},
     }
     f = paper_fuzzy("centroid")
     for n in counts:
@@ -96,6 +140,8 @@ def bench_controllers(counts: list[int], repeat: int = 200, delay_s: float = 0.8
                 f.infer(x, 0.2 * y)
             best = min(best, (time.perf_counter() - t0) / max(1, repeat // 5))
         out["fuzzy_infer_us"][str(n)] = best * 1e6
+        w, c = _time_loop(n, repeat, delay_s)
+        out["loop_step_us"][str(n)], out["loop_step_cpu_us"][str(n)] = w, c
     out["skfuzzy_one_eval_us"] = _time_skfuzzy()
     return out
 
@@ -110,6 +156,10 @@ def format_bench(res: dict[str, Any]) -> str:
         cpu = res["step_cpu_us"][n]
         cells = " ".join(f"{f'{row[nm]:.0f} ({cpu[nm]:.0f})':>15}" for nm in names)
         lines.append(f"{n:>7} {cells} {res['fuzzy_infer_us'][n]:>11.1f}")
+    lines.append("loop step (ControlLoop.tick: supervisor, references, pfc-delay), us wall "
+                 "(process CPU): " + ", ".join(
+                     f"{n} robots {w:.0f} ({res['loop_step_cpu_us'][n]:.0f})"
+                     for n, w in res["loop_step_us"].items()))
     sk = res["skfuzzy_one_eval_us"]
     lines.append("scikit-fuzzy, one evaluation (1 robot): "
                  + ("not installed" if sk is None else f"{sk:.0f} us"))
