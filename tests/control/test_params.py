@@ -55,3 +55,24 @@ def test_gains_kept_and_bad_values_refused():
         loop_params(controller="lqr")
     assert replace(lp, period_s=0.01).period_s == 0.01
     assert np.isclose(lp.supervisor.goal_tol_rad, math.radians(10))
+
+
+def test_long_delay_schedules_start_above_one_second():
+    from soccer.control.params import LONG_DELAY_S, delay_heading_gain, delay_speed_cap
+
+    for d in (0.0, 0.15, 0.8, LONG_DELAY_S):
+        lp = loop_params(expected_delay_s=d)
+        assert lp.control is not None and lp.control.correction_gain_theta == 0.5
+        assert lp.planner.max_speed == 0.8 and lp.planner.speed_cap == math.inf
+    lp = loop_params(expected_delay_s=2.0)
+    assert lp.control is not None
+    assert lp.control.correction_gain_theta == pytest.approx(0.125)
+    assert lp.planner.max_speed == pytest.approx(0.8 * 0.5**0.75)
+    # a goal's own speed is capped too; an explicit heading gain is kept
+    tr = lp.planner.plan(np.zeros(3), np.array([3.0, 0.0, 0.0]), 0.0, max_speed=1.5)
+    assert tr.node_v.max() <= lp.planner.speed_cap + 1e-9
+    kept = loop_params(expected_delay_s=2.0, control=ControlParams(correction_gain_theta=0.4))
+    assert kept.control is not None and kept.control.correction_gain_theta == 0.4
+    assert loop_params(expected_delay_s=2.0, slow_down=False).planner.max_speed == 0.8
+    assert delay_speed_cap(4.0) < delay_speed_cap(2.0) < 0.8
+    assert delay_heading_gain(4.0, 0.5) < delay_heading_gain(2.0, 0.5) < 0.5

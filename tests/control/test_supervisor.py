@@ -146,3 +146,27 @@ def test_never_runs_on_stale_pose_or_estop_or_without_goal(steps):
             assert not d.run[0] and d.zero[0]
         assert d.run[0] != d.zero[0]
         assert (not d.replan[0]) or d.reset[0]
+
+
+def test_reapproach_once_per_reference_on_the_first_frame_after_it_ended():
+    sup = Supervisor(1, P)
+    one = np.ones(1, dtype=bool)
+
+    def st(t, done, seen, dist, new=False):
+        return sup.step(t, np.array([t - 0.15]), one, np.array([new]), np.array([done]),
+                        np.array([dist]), np.array([0.0]), False, np.array([seen]))
+
+    assert st(1.0, False, False, 1.0, new=True).replan[0]  # new goal
+    d = st(2.0, True, False, 0.05)  # reference ended, camera not there yet
+    assert d.state[0] == TRACKING and not d.replan[0]
+    d = st(2.1, True, True, 0.05)  # first frame after the end, 5 cm off: re-approach
+    assert d.replan[0] and d.reapproach[0] and d.state[0] == TRACKING
+    d = st(2.2, True, True, 0.05)  # still the old reference's frames: not again
+    assert not d.replan[0]
+    d = st(3.0, True, False, 0.05)  # the re-approach reference has ended
+    d = st(3.2, True, True, 0.025)  # seen within max(tol 3 cm, 2 cm): hold, no re-approach
+    assert d.state[0] == HOLDING and not d.reapproach[0]
+    # without ref_seen_done (old callers) there is never a re-approach
+    sup2 = Supervisor(1, P)
+    step(sup2, 1.0, 0.9, new=True)
+    assert not step(sup2, 2.0, 1.9, done=True, dist=0.05).replan[0]
