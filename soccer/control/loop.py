@@ -79,6 +79,7 @@ class TickResult:
     t: float
     decision: Decision
     controller: list[str]
+    """Controller name per slot (shared between ticks until a goal changes it: read only)."""
     v: FloatArray
     omega: FloatArray
     omega_left: FloatArray
@@ -250,6 +251,7 @@ class ControlLoop:
         self._default_k = CONTROLLER_NAMES.index(self.params.default_controller)
         self.controller_k = np.full(n, self._default_k, dtype=np.int64)
         """(N,) index into CONTROLLER_NAMES of each slot's controller."""
+        self._names = [self.params.default_controller] * n
         self.has_goal = np.zeros(n, dtype=bool)
         self._new_goal = np.zeros(n, dtype=bool)
         self.refs = RefBank(n, self.params.period_s / 4.0)
@@ -257,7 +259,8 @@ class ControlLoop:
 
     @property
     def controller_of(self) -> list[str]:
-        return [CONTROLLER_NAMES[k] for k in self.controller_k.tolist()]
+        """Controller name per slot (kept in step with `controller_k` by the goal setters)."""
+        return self._names
 
     def warm_up(self, t: float = 0.0) -> None:
         """Build the default controller and run the planner and a tick once, so the first
@@ -292,6 +295,8 @@ class ControlLoop:
         self.goal[i] = g
         self.max_speed[i] = max_speed
         self.controller_k[i] = CONTROLLER_NAMES.index(name)
+        self._names = self._names.copy()  # results already handed out keep theirs
+        self._names[i] = name
         self.has_goal[i] = True
         self._new_goal[i] = True
 
@@ -308,6 +313,7 @@ class ControlLoop:
             if bad or len(controllers) != self.n:
                 raise ValueError(f"need {self.n} controller names of {CONTROLLER_NAMES}")
             self.controller_k[:] = [CONTROLLER_NAMES.index(c) for c in controllers]
+            self._names = list(controllers)
         self.goal[:] = g
         self.max_speed = [None] * self.n
         self.has_goal[:] = True
@@ -371,7 +377,7 @@ class ControlLoop:
         return TickResult(
             t=t,
             decision=d,
-            controller=self.controller_of,
+            controller=self._names,
             v=out[0],
             omega=out[1],
             omega_left=out[2],
