@@ -124,7 +124,10 @@ class CommandHistory:
         """Model (wheel speeds, odometry pose) after dt (scalar or per row) under `cmd`, in
         `substeps` equal sub-steps (trapezoidal wheel speeds over each, exact arcs)."""
         n_sub = self.substeps
-        h = np.broadcast_to(np.asarray(dt, dtype=float) / n_sub, (w.shape[0],))
+        if np.ndim(dt) == 0:
+            h = np.full(w.shape[0], float(dt) / n_sub)  # (cheaper than broadcast_to)
+        else:
+            h = np.asarray(dt, dtype=float) / n_sub
         for _ in range(n_sub):
             w1 = _response(w, cmd, h, self.robot)
             pose = _arc(pose, w, w1, h, self.robot)

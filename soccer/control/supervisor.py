@@ -88,7 +88,7 @@ class Decision:
 def pose_fresh(t: float, t_capture: FloatArray, max_age_s: float) -> BoolArray:
     """True where a pose exists (finite t_capture) and is at most `max_age_s` old at `t`."""
     tc = np.asarray(t_capture, dtype=float)
-    return np.isfinite(tc) & (t - np.nan_to_num(tc, nan=np.inf) <= max_age_s)
+    return np.isfinite(tc) & (t - tc <= max_age_s)  # NaN compares False
 
 
 def goal_errors(pose: FloatArray, goal: FloatArray) -> tuple[FloatArray, FloatArray]:
