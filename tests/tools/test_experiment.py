@@ -90,3 +90,27 @@ def test_actuation_delay_modelled_by_the_predictor():
     assert known < none + 0.002
     with pytest.raises(ValueError, match="actuation delay"):
         run_experiment(replace(base, actuation_delay_s=base.control_period_s), keep_series=False)
+
+
+@pytest.mark.timeout(120)
+def test_cli_paths_table_and_bad_path():
+    cmd = [sys.executable, "-m", "soccer.tools.cli", "experiment", "--paths", "turn,short",
+           "--delays-ms", "2000", "--seeds", "2"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=110, check=True).stdout
+    rows = [ln for ln in out.splitlines() if ln.startswith("| turn") or ln.startswith("| short")]
+    assert len(rows) == 2 and all("2/2 / 2/2" in r for r in rows), out
+    bad = subprocess.run([*cmd[:4], "zigzag"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and "zigzag" in bad.stderr + bad.stdout
+
+
+def test_two_seconds_every_run_reaches_within_3_cm_and_pfc_delay_keeps_up():
+    """Issue 12 item 5 on two of the varied paths (the full table: docs/control.md)."""
+    from soccer.tools.ablation import path_scenario
+
+    for name in ("back-diagonal", "reverse"):
+        sc = replace(path_scenario(Scenario(), name), controllers=("pfc-delay", "kanayama"),
+                     delays_s=(2.0,), seeds=4)
+        rows = {r["controller"]: r for r in summarise(run_experiment(sc, keep_series=False))}
+        for r in rows.values():
+            assert r["reached"] == r["runs"] and r["max_error_m_worst"] <= 0.03, (name, r)
+        assert rows["pfc-delay"]["max_error_m_mean"] <= 1.1 * rows["kanayama"]["max_error_m_mean"]
