@@ -17,20 +17,17 @@ All controllers are vectorised over N robots; time is passed in (s).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from soccer.control.fuzzy import TABLE_I, FuzzyController, paper_fuzzy
-from soccer.control.predictor import CommandHistory, DelayAwarePredictor, compensate, predict
+from soccer.control.predictor import DelayAwarePredictor, compensate, predict
+from soccer.control.step import Controller, ControllerBase
 from soccer.kernel.kinematics import (
-    body_to_wheels,
     pose_error,
     unicycle_step,
-    wheels_to_body,
     wrap_angle,
 )
 from soccer.kernel.robot import RobotParams
@@ -82,190 +79,7 @@ class ControlParams:
     pid_i_limit: float = 0.3  # anti-windup clamp of each integral (m*s or rad*s)
 
 
-@dataclass
-class ControlOutput:
-    v: FloatArray  # (N,) m/s
-    omega: FloatArray  # (N,) rad/s
-    omega_left: FloatArray  # (N,) wheel rad/s, clipped
-    omega_right: FloatArray  # (N,) wheel rad/s, clipped
-    predicted: FloatArray  # (N, 3) Y_m(k+1)
-    compensated: FloatArray  # (N, 3) Y_c(k+1)
-    error: FloatArray  # (N, 4) E_x, E_y, E_theta, E_d
-
-
-@dataclass
-class Prepared:
-    """What `prepare` found for a step, handed to `command` (rows as in `step`)."""
-
-    t: float  # time of the step, s
-    ok: BoolArray  # (N,) rows that are run
-    pose: FloatArray  # (N, 3) measured pose (0 on rows not run)
-    ym: FloatArray  # (N, 3) predicted Y_m(k+1)
-    yc: FloatArray  # (N, 3) compensated Y_c(k+1): the estimate the law acts on
-    goal: FloatArray  # (N, 3)
-
-
-class Controller(Protocol):
-    name: str
-
-    def reset(self, mask: BoolArray) -> None: ...
-
-    def prepare(
-        self,
-        t: float,
-        pose: FloatArray,
-        t_capture: FloatArray,
-        ref_next: FloatArray,
-        ref_vel: FloatArray,
-        goal: FloatArray,
-    ) -> Prepared: ...
-
-    def command(
-        self, prep: Prepared, ref_next: FloatArray, ref_vel: FloatArray
-    ) -> ControlOutput: ...
-
-    def step(
-        self,
-        t: float,
-        pose: FloatArray,
-        t_capture: FloatArray,
-        ref_next: FloatArray,
-        ref_vel: FloatArray,
-        goal: FloatArray,
-    ) -> ControlOutput: ...
-
-
-class _Base:
-    name = "base"
-
-    def __init__(self, n_robots: int, params: ControlParams) -> None:
-        self.n = n_robots
-        self.p = params
-        cap = int(math.ceil(params.history_s / params.period_s)) + 4
-        self.history = CommandHistory(n_robots, cap, params.robot, params.model_substeps)
-        self.last_v = np.zeros(n_robots)
-        self.last_omega = np.zeros(n_robots)
-
-    # -- hooks -----------------------------------------------------------------------
-    def _estimate(
-        self, t: float, pose: FloatArray, t_capture: FloatArray, ok: BoolArray
-    ) -> tuple[FloatArray, FloatArray]:
-        """(predicted Y_m(k+1), compensated Y_c(k+1)); default: the measured pose."""
-        return pose, pose
-
-    def _law(
-        self, err: FloatArray, yc: FloatArray, ref: FloatArray, ref_vel: FloatArray,
-        goal: FloatArray, ok: BoolArray,
-    ) -> tuple[FloatArray, FloatArray]:
-        raise NotImplementedError
-
-    def _reset_extra(self, mask: BoolArray) -> None:
-        pass
-
-    def _target(self, ref: FloatArray, ref_vel: FloatArray) -> FloatArray:
-        """The reference pose the error is taken against (default Y_r(k+1) itself)."""
-        return ref
-
-    # -- interface ---------------------------------------------------------------------
-    def reset(self, mask: BoolArray) -> None:
-        mask = np.asarray(mask, dtype=bool)
-        self.history.reset(mask)
-        self.last_v[mask] = 0.0
-        self.last_omega[mask] = 0.0
-        self._reset_extra(mask)
-
-    def step(
-        self,
-        t: float,
-        pose: FloatArray,
-        t_capture: FloatArray,
-        ref_next: FloatArray,
-        ref_vel: FloatArray,
-        goal: FloatArray,
-    ) -> ControlOutput:
-        """`prepare` then `command` on the same reference."""
-        prep = self.prepare(t, pose, t_capture, ref_next, ref_vel, goal)
-        return self.command(prep, ref_next, ref_vel)
-
-    def prepare(
-        self,
-        t: float,
-        pose: FloatArray,
-        t_capture: FloatArray,
-        ref_next: FloatArray,
-        ref_vel: FloatArray,
-        goal: FloatArray,
-    ) -> Prepared:
-        """First half of a step: validate the rows and estimate Y_m(k+1), Y_c(k+1) (this
-        updates the predictor with the measurement). Rows with a non-finite pose,
-        t_capture or reference are not run (zero command, NaN estimates)."""
-        n = self.n
-        pose = np.asarray(pose, dtype=float).reshape(n, 3)
-        tc = np.asarray(t_capture, dtype=float).reshape(n)
-        ref = np.asarray(ref_next, dtype=float).reshape(n, 3)
-        rv = np.asarray(ref_vel, dtype=float).reshape(n, 2)
-        gl = np.asarray(goal, dtype=float).reshape(n, 3)
-        ok = (
-            np.isfinite(pose).all(axis=1) & np.isfinite(tc) & np.isfinite(ref).all(axis=1)
-            & np.isfinite(rv).all(axis=1)
-        )
-        if not ok.all():
-            okc = ok[:, None]
-            pose = np.where(okc, pose, 0.0)
-            tc = np.where(ok, tc, t)
-            ref = np.where(okc, ref, 0.0)
-        gl = np.where(np.isfinite(gl), gl, ref)
-        ym, yc = self._estimate(t, pose, tc, ok)
-        return Prepared(t=t, ok=ok, pose=pose, ym=ym, yc=yc, goal=gl)
-
-    def command(self, prep: Prepared, ref_next: FloatArray, ref_vel: FloatArray) -> ControlOutput:
-        """Second half of a step: the control law on the reference (N,3) / (v, omega) (N,2)
-        (possibly reshaped since `prepare`, e.g. by an avoidance stage), the command limits,
-        and the command recorded in the history at its actuation time."""
-        n, ok, t, yc = self.n, prep.ok, prep.t, prep.yc
-        ref = np.asarray(ref_next, dtype=float).reshape(n, 3)
-        rv = np.asarray(ref_vel, dtype=float).reshape(n, 2)
-        all_ok = bool(ok.all())
-        if not all_ok:
-            okc = ok[:, None]
-            ok = ok & np.isfinite(ref).all(axis=1) & np.isfinite(rv).all(axis=1)
-            ref = np.where(okc, ref, 0.0)
-            rv = np.where(okc, rv, 0.0)
-        ref = self._target(ref, rv)
-        err = pose_error(ref, yc)
-        v, w = self._law(err, yc, ref, rv, prep.goal, ok)
-        ms = self.p.max_speed
-        v = np.minimum(np.maximum(v, -ms), ms)
-        if not all_ok:
-            v = np.where(ok, v, 0.0)
-            w = np.where(ok, w, 0.0)
-        wl, wr, v, w = self._limit(v, w)
-        cmd = np.empty((n, 2))
-        cmd[:, 0], cmd[:, 1] = wl, wr
-        self.history.record(t + self.p.actuation_delay_s, cmd)  # when it reaches the wheels
-        self.last_v, self.last_omega = v, w
-        ym = prep.ym
-        if not all_ok:
-            nan = np.where(ok[:, None], 0.0, np.nan)
-            ym, yc, err = ym + nan, yc + nan, err + nan
-        return ControlOutput(
-            v=v, omega=w, omega_left=wl, omega_right=wr, predicted=ym, compensated=yc, error=err
-        )
-
-    def _limit(
-        self, v: FloatArray, w: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Wheel speeds for (v, w), scaled down together to the wheel limit (keeps curvature)."""
-        rp = self.p.robot
-        wl, wr = body_to_wheels(v, w, rp.wheel_radius, rp.wheel_base)
-        peak = np.maximum(np.abs(wl), np.abs(wr))
-        scale = np.where(peak > rp.max_wheel_speed, rp.max_wheel_speed / np.maximum(peak, 1e-12), 1)
-        wl, wr = wl * scale, wr * scale
-        v2, w2 = wheels_to_body(wl, wr, rp.wheel_radius, rp.wheel_base)
-        return wl, wr, v2, w2
-
-
-class _FuzzyBase(_Base):
+class _FuzzyBase(ControllerBase):
     """Table I on (E_theta, E_d) with the paper's universes and max criterion."""
 
     def __init__(self, n_robots: int, params: ControlParams) -> None:
@@ -311,7 +125,7 @@ class PfcCtl(_FuzzyBase):
         return ym_next, yc
 
 
-class _DelayAware(_Base):
+class _DelayAware(ControllerBase):
     def __init__(self, n_robots: int, params: ControlParams) -> None:
         super().__init__(n_robots, params)
         self.estimator = DelayAwarePredictor(
@@ -387,7 +201,7 @@ class KanayamaCtl(_DelayAware):
         return v, w
 
 
-class PidCtl(_Base):
+class PidCtl(ControllerBase):
     """Go-to-point PID on the measured pose (the paper's traditional baseline)."""
 
     name = "pid"
@@ -428,7 +242,7 @@ class PidCtl(_Base):
         return v, w
 
 
-_CLASSES: dict[str, type[_Base]] = {
+_CLASSES: dict[str, type[ControllerBase]] = {
     "pid": PidCtl,
     "fuzzy": FuzzyCtl,
     "pfc": PfcCtl,

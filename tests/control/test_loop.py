@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from soccer.control.loop import ControlLoop, LoopParams, RefBank
+from soccer.control.loop import ControlLoop, LoopParams
+from soccer.control.refbank import RefBank
 from soccer.control.reference import plan_reference
 from soccer.control.supervisor import ESTOP, HOLDING, STALE, TRACKING
 from soccer.kernel.robot import RobotParams, initial_state, plant_step
