@@ -195,14 +195,7 @@ def run_experiment(
         t = float(t)
         sensor.record(t, plant.pose)
         meas, tcap, _ = sensor.read(t)
-        cmd = np.empty((N, 2))
-        ref_now, ref_cap, yc = np.empty((N, 3)), np.empty((N, 3)), np.empty((N, 3))
-        for rows, loop in loops:
-            res = loop.tick(t, meas[rows], tcap[rows], False)
-            cmd[rows, 0], cmd[rows, 1] = res.omega_left, res.omega_right
-            yc[rows] = res.compensated
-            ref_now[rows] = loop.refs.sample(t)[0]
-            ref_cap[rows] = loop.refs.sample(tcap[rows])[0]
+        cmd, ref_now, ref_cap, yc = _tick_all(loops, t, meas, tcap)
         if keep_trace:
             for key, val in (("t", t), ("pose", meas), ("t_capture", tcap), ("cmd", cmd)):
                 trace[key].append(val)
@@ -225,6 +218,24 @@ def run_experiment(
         series["pred"][k] = np.hypot(*(plant.pose[:, :2] - yc[:, :2]).T)
         held = applied
     return _results(sc, times, series, trace if keep_trace else None, keep_series, t_end)
+
+
+def _tick_all(
+    loops: list[tuple[NDArray[np.int64], ControlLoop]], t: float, meas: FloatArray,
+    tcap: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """One tick of every loop on its rows: (wheel commands (N,2), reference at t (N,3),
+    reference at each frame's capture time (N,3), Y_c(k+1) (N,3))."""
+    n = len(meas)
+    cmd = np.empty((n, 2))
+    ref_now, ref_cap, yc = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    for rows, loop in loops:
+        res = loop.tick(t, meas[rows], tcap[rows], False)
+        cmd[rows, 0], cmd[rows, 1] = res.omega_left, res.omega_right
+        yc[rows] = res.compensated
+        ref_now[rows] = loop.refs.sample(t)[0]
+        ref_cap[rows] = loop.refs.sample(tcap[rows])[0]
+    return cmd, ref_now, ref_cap, yc
 
 
 def _results(
