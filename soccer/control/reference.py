@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from soccer.kernel.kinematics import wrap_angle
+from soccer.kernel.kinematics import WHEEL_BASE_M, wrap_angle
 
 FloatArray = NDArray[np.float64]
 
@@ -41,7 +41,7 @@ class PlannerLimits:
     max_omega: float = DEFAULT_MAX_OMEGA  # rad/s
     max_alpha: float = DEFAULT_MAX_ALPHA  # rad/s^2
     wheel_rim_speed: float = 2.0  # m/s, the robot's wheel limit times its wheel radius
-    wheel_base: float = 0.065  # m
+    wheel_base: float = WHEEL_BASE_M  # m
     speed_cap: float = float("inf")
     """m/s: no plan is faster, not even with a goal's own max_speed (long camera delays,
     soccer.control.params.delay_speed_cap)."""
@@ -184,7 +184,7 @@ def plan_reference(
     max_omega: float = DEFAULT_MAX_OMEGA,
     max_alpha: float = DEFAULT_MAX_ALPHA,
     wheel_rim_speed: float = 2.0,
-    wheel_base: float = 0.065,
+    wheel_base: float = WHEEL_BASE_M,
     turn_first: bool = False,
     _split: bool = True,
 ) -> Trajectory:

@@ -22,7 +22,8 @@ from typing import Any
 import pytest
 import yaml
 
-from soccer.tools import up as up_mod
+from soccer.tools import up_plan
+from soccer.tools.launch import Launched
 from tests.conftest import REPO, Proc, free_port, wait_until
 
 COMPOSE = REPO / "docker-compose.yml"
@@ -88,7 +89,7 @@ def test_compose_structure_pins_and_profiles() -> None:
 def test_compose_runs_the_same_command_lines_as_up() -> None:
     """Both run `soccer-host <service>` with SOCCER_* settings of the same names."""
     svc = services()
-    plan = {c.name: c for c in up_mod.plan(up_mod.UpOptions())}
+    plan = {c.name: c for c in up_plan.plan(up_plan.UpOptions())}
     for name, s in svc.items():
         if name == "router":
             continue
@@ -231,7 +232,7 @@ def test_every_compose_service_comes_up_locally(local: Localiser, tmp_path: Path
 
     try:
         session = bus.open_session([f"tcp/127.0.0.1:{local.router_port}"])
-        assert bus.wait_alive(session, up_mod.ROUTER_ALIVE, timeout_s=30)
+        assert bus.wait_alive(session, up_plan.ROUTER_ALIVE, timeout_s=30)
         waves = [
             ["simbot", "control", "web"],
             ["radio-sim", "vision-sim"],
@@ -276,11 +277,4 @@ class _Proc(Proc):
     """A Proc with an exact environment (the compose service's, not ours)."""
 
     def __init__(self, args: list[str], log_path: Path, env: dict[str, str]) -> None:
-        self.args = args
-        self.log_path = log_path
-        self._log = open(log_path, "wb")  # noqa: SIM115 - closed in stop()
-        self.p = subprocess.Popen(
-            [sys.executable, "-m", "soccer.tools.cli", *args],
-            stdout=self._log, stderr=subprocess.STDOUT,
-            env={**env, "PYTHONUNBUFFERED": "1"}, cwd=REPO,
-        )
+        Launched.__init__(self, args, env=env, base_env={}, log_path=log_path)
