@@ -33,12 +33,11 @@ import zenoh
 from pydantic import model_validator
 
 from soccer.control.claims import ClaimError, check_claims, rival_claims
-from soccer.control.controllers import ControlParams
 from soccer.control.inbox import EstopFlag, GoalInbox, PoseBoard
 from soccer.control.loop import ControlLoop, LoopParams, TickResult
 from soccer.control.outbox import BATCH, Outbox, Sent, cmd_batch
+from soccer.control.params import loop_params
 from soccer.control.schedule import PhaseAligner, Schedule
-from soccer.control.supervisor import SupervisorParams
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
 from soccer.fabric.config import ServiceSettings
@@ -54,6 +53,7 @@ from soccer.kernel.messages import (
     codec,
     decode,
 )
+from soccer.kernel.robot import RobotParams
 
 log = logging.getLogger(__name__)
 
@@ -109,23 +109,21 @@ class ControlSettings(ServiceSettings):
         return bus.parse_ids(self.robots)
 
     def loop_params(self) -> LoopParams:
+        """The loop's parameters from these settings and the robot model, through the one
+        function the experiment and the benches use too (soccer/control/params.py)."""
         if not 0.0 <= self.actuation_delay_ms < self.period_ms:
             raise ValueError(
                 f"actuation_delay_ms must be in [0, period_ms), got {self.actuation_delay_ms}"
             )
-        return LoopParams(
+        return loop_params(
+            RobotParams(),
             period_s=self.period_ms / 1000.0,
-            supervisor=SupervisorParams(
-                expected_delay_s=self.delay_ms / 1000.0,
-                stale_age_s=self.stale_ms / 1000.0,
-                goal_tol_m=self.goal_tol_m,
-                goal_tol_rad=float(np.radians(self.goal_tol_deg)),
-            ),
-            default_controller=self.controller,
-            control=ControlParams(
-                period_s=self.period_ms / 1000.0,
-                actuation_delay_s=self.actuation_delay_ms / 1000.0,
-            ),
+            expected_delay_s=self.delay_ms / 1000.0,
+            stale_age_s=self.stale_ms / 1000.0,
+            goal_tol_m=self.goal_tol_m,
+            goal_tol_rad=math.radians(self.goal_tol_deg),
+            controller=self.controller,
+            actuation_delay_s=self.actuation_delay_ms / 1000.0,
         )
 
     def instance_name(self) -> str:
