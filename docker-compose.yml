@@ -1,18 +1,29 @@
-# soccer-host as containers: one service per process around the official Zenoh router.
+# soccer-host as containers: the project's own Zenoh router plus one container per service,
+# all from one image. Runs unchanged with Debian's `docker-compose` 1.29 and `docker compose` v2.
 #
 #   echo "SOCCER_API_TOKEN=$(openssl rand -hex 16)" > .env   # the web API needs a token here
-#   docker compose --profile sim up --build    # simulated robots + virtual camera
-#   docker compose --profile hw up --build     # serial radio on /dev/ttyUSB0, camera /dev/video0
+#   docker-compose --profile sim up -d --build   # simulated robots + virtual camera
+#   docker-compose --profile hw up -d --build    # serial radio + USB camera (README: devices)
+#   (or `docker compose ...`; .ci/compose-e2e.sh runs the sim profile end to end)
 #
-# Every service runs `python -m soccer.tools.cli <service>` (the image's entrypoint) with no
-# further arguments and is configured through SOCCER_* variables, exactly as
-# `soccer-host up` runs it on one machine. Set SOCCER_ROBOTS, SOCCER_DELAY_MS, ... in
-# `.env` or the shell. Healthchecks ask Zenoh whether the service's liveliness token
-# (soccer/alive/<service>/<instance>) is up.
+# Every service runs `soccer-host <service>` (the image's entrypoint) with no further
+# arguments and is configured through SOCCER_* variables, exactly as `soccer-host up` runs
+# it on one machine. Set SOCCER_ROBOTS, SOCCER_DELAY_MS, ... in `.env` or the shell.
+#
+# Healthchecks are cheap: each service touches $SOCCER_HEALTH_FILE (set by the image) every
+# 2 s from its own process while its Zenoh session is connected to the router (see
+# soccer/fabric/health.py); the check is a shell `test` of the file's age, no Python.
+#
+# Restarts: a service that crashes or is killed from outside the engine (OOM killer,
+# `kill -9` of its process) is restarted. `docker-compose kill` / `stop` are operator
+# stops: the engine never restarts those, whatever the policy (measured on 20.10 with
+# always, unless-stopped and on-failure); `docker-compose up -d` brings them back.
 
 x-soccer: &soccer
   image: soccer-host:0.1.0
-  build: .
+  build:
+    context: .
+    network: host  # RUN steps need the network (pip); nothing else is built in
   restart: unless-stopped
   init: true
   depends_on:
@@ -20,10 +31,11 @@ x-soccer: &soccer
       condition: service_healthy
 
 x-health: &health
-  interval: 10s
-  timeout: 8s
+  test: ["CMD-SHELL", "test $$(( $$(date +%s) - $$(stat -c %Y \"$$SOCCER_HEALTH_FILE\" 2>/dev/null || echo 0) )) -lt 10"]
+  interval: 5s
+  timeout: 3s
   retries: 3
-  start_period: 30s
+  start_period: 60s
 
 x-env: &env
   SOCCER_CONNECT: '["tcp/router:7447"]'
@@ -31,16 +43,23 @@ x-env: &env
 
 services:
   router:
-    # pinned to the eclipse-zenoh Python package the services use (1.10.2)
-    image: eclipse/zenoh:1.10.2
+    # `soccer-host router`: the Zenoh router in the project image, the eclipse-zenoh version
+    # the services use. Other hosts' routers: SOCCER_ROUTER_CONNECT="tcp/OTHER:7447 ..."
+    image: soccer-host:0.1.0
+    build:
+      context: .
+      network: host
     restart: unless-stopped
-    command: ["--listen", "tcp/0.0.0.0:7447", "--no-multicast-scouting", "--rest-http-port", "8000"]
+    init: true
+    command: ["router", "--listen", "tcp/0.0.0.0:7447"]
+    environment:
+      SOCCER_ROUTER_CONNECT: ${SOCCER_ROUTER_CONNECT:-}
+      SOCCER_LOG_LEVEL: ${SOCCER_LOG_LEVEL:-INFO}
     ports:
-      - "${SOCCER_ROUTER_BIND:-127.0.0.1}:7447:7447"
+      - "${SOCCER_ROUTER_BIND:-127.0.0.1}:${SOCCER_ROUTER_PORT:-7447}:7447"
     healthcheck:
-      test: ["CMD", "wget", "-q", "-O", "/dev/null", "http://127.0.0.1:8000/@/*/router"]
       <<: *health
-      start_period: 5s
+      start_period: 30s
 
   control:
     <<: *soccer
@@ -50,9 +69,7 @@ services:
       SOCCER_ROBOTS: ${SOCCER_CONTROL_ROBOTS:-0-2}
       SOCCER_DELAY_MS: ${SOCCER_DELAY_MS:-150}
       SOCCER_INSTANCE: "0"
-    healthcheck:
-      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "control", "--instance", "0"]
-      <<: *health
+    healthcheck: *health
 
   web:
     <<: *soccer
@@ -69,10 +86,8 @@ services:
     ports:
       - "${SOCCER_WEB_BIND:-127.0.0.1}:${SOCCER_WEB_PORT:-8000}:8000"
     volumes:
-      - web-data:/data
-    healthcheck:
-      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "web", "--instance", "0"]
-      <<: *health
+      - web-data:/data  # the goal database, kept across down/up (`down -v` deletes it)
+    healthcheck: *health
 
   # --- profile sim: simbot (robots + virtual camera), radio over UDP, vision on frames
   simbot:
@@ -85,9 +100,10 @@ services:
       SOCCER_RADIO: udp://0.0.0.0:47300
       SOCCER_DELAY_MS: ${SOCCER_DELAY_MS:-150}
       SOCCER_CAMERA: "true"
-    healthcheck:
-      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "simbot", "--instance", "0"]
-      <<: *health
+      # Zenoh shared memory only helps subscribers on the same host and IPC namespace;
+      # vision runs in another container, so frames go as plain bytes (and no warning)
+      SOCCER_SHM: "false"
+    healthcheck: *health
 
   radio-sim:
     <<: *soccer
@@ -97,9 +113,7 @@ services:
       <<: *env
       SOCCER_LINK: udp://simbot:47300
       SOCCER_TICK_MS: ${SOCCER_RADIO_TICK_MS:-16.667}  # keep-alive; commands go out on arrival
-    healthcheck:
-      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "radio", "--instance", "0"]
-      <<: *health
+    healthcheck: *health
 
   vision-sim:
     <<: *soccer
@@ -109,11 +123,9 @@ services:
       <<: *env
       SOCCER_CAMERA: "0"
       SOCCER_SOURCE: zenoh
-    healthcheck:
-      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "vision", "--instance", "0"]
-      <<: *health
+    healthcheck: *health
 
-  # --- profile hw: the real field (radio dongle on serial, a USB camera)
+  # --- profile hw: the real field (radio dongle on serial, a USB camera); README: "Containers"
   radio-hw:
     <<: *soccer
     profiles: ["hw"]
@@ -123,10 +135,9 @@ services:
       SOCCER_LINK: serial:///dev/ttyUSB0?baud=${SOCCER_BAUD:-1000000}
       SOCCER_TICK_MS: ${SOCCER_RADIO_TICK_MS:-16.667}  # keep-alive; commands go out on arrival
     devices:
+      # the host's dongle (e.g. /dev/serial/by-id/usb-...) appears as /dev/ttyUSB0 inside
       - "${SOCCER_RADIO_DEVICE:-/dev/ttyUSB0}:/dev/ttyUSB0"
-    healthcheck:
-      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "radio", "--instance", "0"]
-      <<: *health
+    healthcheck: *health
 
   vision-hw:
     <<: *soccer
@@ -136,15 +147,19 @@ services:
       <<: *env
       SOCCER_CAMERA: "0"
       SOCCER_SOURCE: device:0
-      # from `soccer-host vision calibrate-intrinsics` + `calibrate-field` (see docs/running.md)
+      # from `soccer-host vision calibrate-intrinsics` + `calibrate-field`, written to
+      # ./calibration/camera.json on the host (README, "Containers"; docs/running.md)
       SOCCER_CALIBRATION: /calibration/camera.json
     devices:
       - "${SOCCER_CAMERA_DEVICE:-/dev/video0}:/dev/video0"
     volumes:
-      - ./calibration:/calibration:ro
-    healthcheck:
-      test: ["CMD", "python", "-m", "soccer.tools.cli", "health", "--service", "vision", "--instance", "0"]
-      <<: *health
+      # long syntax: a missing ./calibration is an error naming it, not an empty
+      # root-owned directory made by the engine
+      - type: bind
+        source: ./calibration
+        target: /calibration
+        read_only: true
+    healthcheck: *health
 
 volumes:
   web-data:

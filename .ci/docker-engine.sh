@@ -4,7 +4,8 @@
 #   - dockerd with --iptables=false --ip-masq=false --bridge=none --storage-driver=vfs
 #     (no default bridge; compose's user-defined networks and published ports still work)
 #   - debian:bookworm     imported once from a debootstrap minbase rootfs
-#   - python:3.11-slim    a stand-in built FROM debian:bookworm (Debian's python3 in a venv)
+#   - python:3.11-slim-bookworm (also tagged python:3.11-slim): the Dockerfile's pinned base,
+#     a stand-in built FROM debian:bookworm (Debian bookworm's python3, 3.11, in a venv)
 # The router needs no stand-in: docker-compose.yml runs the project's own router
 # (`soccer-host router`) from the project image.
 #
@@ -107,9 +108,13 @@ else
   log "debian:bookworm imported"
 fi
 
-# --- 4. python:3.11-slim stand-in (Debian bookworm's python3, 3.11, in a venv) --------
-if have_image python:3.11-slim; then
-  log "python:3.11-slim exists"
+# --- 4. python:3.11-slim-bookworm stand-in (Debian bookworm's python3, 3.11, in a venv) --
+PY_IMAGE=python:3.11-slim-bookworm
+if have_image "$PY_IMAGE"; then
+  log "$PY_IMAGE exists"
+elif have_image python:3.11-slim; then
+  docker tag python:3.11-slim "$PY_IMAGE" || die "docker tag $PY_IMAGE failed"
+  log "tagged python:3.11-slim as $PY_IMAGE"
 else
   ctx=$(mktemp -d)
   # pip inside builds must trust what pip on this host trusts (e.g. an egress proxy's CA)
@@ -126,11 +131,11 @@ ENV PATH=/usr/local/python/bin:$PATH \
     PIP_CERT=/etc/ssl/certs/host-ca-bundle.crt \
     SSL_CERT_FILE=/etc/ssl/certs/host-ca-bundle.crt
 EOF
-  log "building the python:3.11-slim stand-in"
-  docker build -q --network host -t python:3.11-slim "$ctx" >"$ctx/build.log" 2>&1 \
-    || die "building the python:3.11-slim stand-in failed: $(tail -1 "$ctx/build.log" | cut -c1-200)"
+  log "building the $PY_IMAGE stand-in"
+  docker build -q --network host -t "$PY_IMAGE" -t python:3.11-slim "$ctx" >"$ctx/build.log" 2>&1 \
+    || die "building the $PY_IMAGE stand-in failed: $(tail -1 "$ctx/build.log" | cut -c1-200)"
   rm -rf "$ctx"
-  log "python:3.11-slim built"
+  log "$PY_IMAGE built"
 fi
 
 compose=""

@@ -35,6 +35,7 @@ from soccer.control.supervisor import STATE_NAMES, SupervisorParams
 from soccer.fabric import bus
 from soccer.fabric.bus import fetch_goals, keys
 from soccer.fabric.config import ServiceSettings, stop_event
+from soccer.fabric.health import declare_alive
 from soccer.kernel.messages import (
     Command,
     Estop,
@@ -208,7 +209,7 @@ class ControlService:
             for r in self.robot_ids
         ]
         self._decls.extend(self.cmd_pubs + self.tel_pubs)
-        self._decls.append(s.liveliness().declare_token(keys.alive("control", self.instance)))
+        self._decls.append(declare_alive(s, keys.alive("control", self.instance), st.health_file))
 
     def _resolve_simultaneous_claims(self) -> None:
         """Two instances that passed `check_claims` at the same moment both hold tokens now;

@@ -42,6 +42,8 @@ class ServiceSettings(BaseSettings):
     connect: list[str] = [DEFAULT_ENDPOINT]
     instance: str = "0"
     log_level: str = "INFO"
+    # heartbeat file for container healthchecks (soccer/fabric/health.py); None: off
+    health_file: Path | None = None
 
 
 def load_settings(

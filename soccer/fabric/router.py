@@ -1,13 +1,23 @@
-"""`soccer-host router`: a Zenoh router run in-process (used by `up` and by tests)."""
+"""`soccer-host router`: a Zenoh router run in-process (used by `up`, tests, containers).
+
+Routers mesh: `connect` lists other routers to join (`--connect tcp/OTHER:7447`,
+repeatable), so one router per host meshed with its neighbours needs no zenohd (which is
+not on PyPI); publications and queries cross the mesh. A router keeps retrying a neighbour
+that is not up yet.
+"""
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
 from collections.abc import Sequence
 
+import zenoh
+
 from soccer.fabric.bus import DEFAULT_ENDPOINT, keys, make_config
 from soccer.fabric.config import stop_event
+from soccer.fabric.health import declare_alive
 
 log = logging.getLogger(__name__)
 
@@ -15,15 +25,17 @@ log = logging.getLogger(__name__)
 class BackgroundRouter:
     """A router running in a thread of this process (benches, tests); `stop()` ends it."""
 
-    def __init__(self, listen: str | None = None, timeout_s: float = 10.0) -> None:
+    def __init__(
+        self, listen: str | None = None, timeout_s: float = 10.0, connect: Sequence[str] = (),
+        instance: str = "0",
+    ) -> None:
         from soccer.fabric.bus import free_port
 
         self.endpoint = listen or f"tcp/127.0.0.1:{free_port()}"
         self._stop, ready = threading.Event(), threading.Event()
-        self._thread = threading.Thread(
-            target=main, kwargs={"listen": [self.endpoint], "stop": self._stop, "ready": ready},
-            daemon=True,
-        )
+        kwargs = {"listen": [self.endpoint], "connect": list(connect), "stop": self._stop,
+                  "ready": ready, "instance": instance}
+        self._thread = threading.Thread(target=main, kwargs=kwargs, daemon=True)
         self._thread.start()
         if not ready.wait(timeout_s):
             self.stop()
@@ -34,19 +46,31 @@ class BackgroundRouter:
         self._thread.join(timeout_s)
 
 
+def router_config(listen: Sequence[str], connect: Sequence[str] = ()) -> zenoh.Config:
+    """A router's config: listen on `listen`, join the routers at `connect` (retrying them
+    for ever, so neighbours may start in any order)."""
+    cfg = make_config(connect=connect, listen=listen, mode="router")
+    if connect:
+        cfg.insert_json5("connect/timeout_ms", json.dumps(-1))
+        cfg.insert_json5("connect/exit_on_failure", json.dumps(False))
+    return cfg
+
+
 def main(
     listen: Sequence[str] = (DEFAULT_ENDPOINT,),
     stop: threading.Event | None = None,
     ready: threading.Event | None = None,
     duration_s: float | None = None,
+    connect: Sequence[str] = (),
+    health_file: str | None = None,
+    instance: str = "0",
 ) -> None:
     """Run a router until `stop` is set, SIGINT/SIGTERM, or `duration_s` passes."""
-    import zenoh
-
     stop = stop_event(stop)
-    with zenoh.open(make_config(connect=(), listen=listen, mode="router")) as session:
-        token = session.liveliness().declare_token(keys.alive("router", "0"))
-        log.info("router listening on %s", ", ".join(listen))
+    with zenoh.open(router_config(listen, connect)) as session:
+        token = declare_alive(session, keys.alive("router", instance), health_file, router=True)
+        log.info("router listening on %s%s", ", ".join(listen),
+                 f", joining {', '.join(connect)}" if connect else "")
         print(f"router ready on {', '.join(listen)}", flush=True)
         if ready is not None:
             ready.set()

@@ -16,6 +16,7 @@ from pydantic import field_validator
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
 from soccer.fabric.config import ServiceSettings, stop_event
+from soccer.fabric.health import declare_alive
 from soccer.kernel.messages import Cmd, Estop, Feedback, RadioStats
 from soccer.radio.faults import FaultConfig, FaultyTransport
 from soccer.radio.link import RadioCore
@@ -130,7 +131,7 @@ def main(
 
         rx = threading.Thread(target=receiver, name="radio-rx", daemon=True)
         rx.start()
-        token = session.liveliness().declare_token(keys.alive("radio", settings.instance))
+        token = declare_alive(session, keys.alive("radio", settings.instance), settings.health_file)
         log.info("radio ready: link %s, robots %s", settings.link, settings.robots)
         print(f"radio ready on {settings.link}", flush=True)
         if ready is not None:

@@ -21,6 +21,7 @@ from pydantic import field_validator
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
 from soccer.fabric.config import ServiceSettings, stop_event
+from soccer.fabric.health import declare_alive
 from soccer.kernel.field import FIELD
 from soccer.kernel.messages import FrameHeader, Truth, TruthBall, TruthRobot
 from soccer.kernel.robot import RobotParams
@@ -185,7 +186,9 @@ def main(
                 args=(settings, session, world.ids.copy(), history, lock, stop, camera_stats)))
         for t in threads:
             t.start()
-        token = session.liveliness().declare_token(keys.alive("simbot", settings.instance))
+        token = declare_alive(
+            session, keys.alive("simbot", settings.instance), settings.health_file
+        )
         print(f"simbot ready: {settings.robots} robots, radio {settings.radio}", flush=True)
         if ready is not None:
             ready.set()

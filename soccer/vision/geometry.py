@@ -101,6 +101,12 @@ class CameraModel:
         """Read and validate a calibration JSON; CalibrationError naming the file."""
         try:
             raw = json.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise CalibrationError(
+                f"calibration file {path} does not exist: make it with `soccer-host vision "
+                f"calibrate-intrinsics` and `soccer-host vision calibrate-field --out {path}` "
+                "(README, 'Real robots'; in compose: ./calibration/camera.json on the host)"
+            ) from None
         except OSError as exc:
             raise CalibrationError(f"cannot read calibration {path}: {exc}") from None
         except json.JSONDecodeError as exc:

@@ -167,6 +167,7 @@ def _run(
 
     from soccer.fabric import bus
     from soccer.fabric.bus import keys
+    from soccer.fabric.health import declare_alive
     from soccer.vision.sources import SourceError, open_source
 
     stats = ServiceStats()
@@ -178,7 +179,7 @@ def _run(
             raise ConfigError(str(exc)) from None
         pubs: dict[int, bus.Publisher[Pose]] = {}
         ball_pub: bus.Publisher[Ball] = bus.Publisher(session, keys.BALL)
-        token = session.liveliness().declare_token(keys.alive("vision", str(cam)))
+        token = declare_alive(session, keys.alive("vision", str(cam)), settings.health_file)
         log.info("vision camera %d ready: source %s, marker %s", cam, settings.source,
                  settings.marker)
         if ready is not None:

@@ -21,6 +21,7 @@ from pydantic import Field, SecretStr, field_validator
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
 from soccer.fabric.config import ConfigError, ServiceSettings, stop_event
+from soccer.fabric.health import declare_alive
 from soccer.kernel.messages import (
     MAX_ROBOTS,
     Ball,
@@ -169,7 +170,9 @@ def main(
         try:
             while not stop.is_set() and thread.is_alive():
                 if alive is None and server.started:
-                    alive = session.liveliness().declare_token(keys.alive("web", settings.instance))
+                    alive = declare_alive(
+                        session, keys.alive("web", settings.instance), settings.health_file
+                    )
                     port = server.servers[0].sockets[0].getsockname()[1] if server.servers else 0
                     log.info("web ready on http://%s:%s", settings.host, port)
                     print(f"web ready on http://{settings.host}:{port}", flush=True)

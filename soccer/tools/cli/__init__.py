@@ -30,12 +30,27 @@ def router(
     listen: list[str] = typer.Option(
         ["tcp/127.0.0.1:7447"], "--listen", help="endpoint to listen on (repeatable)"
     ),
+    connect: list[str] = typer.Option(
+        [], "--connect", envvar="SOCCER_ROUTER_CONNECT",
+        help="another router to mesh with, e.g. tcp/OTHER:7447 (repeatable; the variable "
+        "takes a space-separated list)",
+    ),
+    instance: str = typer.Option(
+        "0", "--instance", help="name in soccer/alive/router/<instance> (one per router)"
+    ),
     duration: float | None = typer.Option(None, help="stop after this many seconds"),
+    health_file: str | None = typer.Option(
+        None, "--health-file", envvar="SOCCER_HEALTH_FILE",
+        help="heartbeat file for container healthchecks",
+    ),
 ) -> None:
-    """Run a Zenoh router in-process."""
+    """Run a Zenoh router in-process; several routers mesh with --connect."""
     from soccer.fabric import router as router_mod
 
-    router_mod.main(listen=listen, duration_s=duration)
+    router_mod.main(
+        listen=listen, connect=connect, duration_s=duration, health_file=health_file,
+        instance=instance,
+    )
 
 
 @app.command()
