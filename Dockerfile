@@ -21,25 +21,25 @@ ENV PYTHONUNBUFFERED=1 \
 RUN apt-get update \
  && apt-get install -y --no-install-recommends libglib2.0-0 \
  && rm -rf /var/lib/apt/lists/*
-WORKDIR /build
-COPY constraints.txt pyproject.toml ./
+COPY constraints.txt pyproject.toml /tmp/deps/
 # only the dependency list of pyproject.toml, so this layer is cached until it or the
 # constraints change; setuptools is the build backend of the next stage
-RUN python -c "import tomllib; print('\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies']))" > requirements.txt \
- && pip install -c constraints.txt setuptools -r requirements.txt
+RUN cd /tmp/deps \
+ && python -c "import tomllib; print('\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies']))" > requirements.txt \
+ && pip install -c constraints.txt setuptools -r requirements.txt \
+ && rm -rf /tmp/deps
 
 FROM deps AS build
-COPY README.md ./
+WORKDIR /build
+COPY pyproject.toml README.md ./
 COPY soccer ./soccer
 RUN pip install --no-deps --no-build-isolation --root /staging .
 
 FROM deps
-COPY --from=build /staging/ /
 # an unprivileged user that may open serial radios and cameras; /data is where compose
 # mounts the named volume (it takes this directory's owner); no VOLUME here, so no
 # anonymous volumes are left behind
-RUN rm -rf /build \
- && useradd --create-home --groups dialout,video soccer \
+RUN useradd --create-home --groups dialout,video soccer \
  && mkdir -p /data && chown soccer /data
 USER soccer
 WORKDIR /home/soccer
@@ -47,3 +47,6 @@ WORKDIR /home/soccer
 ENV SOCCER_HEALTH_FILE=/dev/shm/soccer-health
 ENTRYPOINT ["soccer-host"]
 CMD ["--help"]
+# last, so that a code change rebuilds nothing after it (each step is a full copy of the
+# image on the vfs storage driver)
+COPY --from=build /staging/ /

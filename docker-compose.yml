@@ -20,10 +20,7 @@
 # always, unless-stopped and on-failure); `docker-compose up -d` brings them back.
 
 x-soccer: &soccer
-  image: soccer-host:0.1.0
-  build:
-    context: .
-    network: host  # RUN steps need the network (pip); nothing else is built in
+  image: soccer-host:0.1.0  # built by the router service (one build, not one per service)
   restart: unless-stopped
   init: true
   depends_on:
@@ -48,7 +45,7 @@ services:
     image: soccer-host:0.1.0
     build:
       context: .
-      network: host
+      network: host  # RUN steps need the network (pip); nothing else is built in
     restart: unless-stopped
     init: true
     command: ["router", "--listen", "tcp/0.0.0.0:7447"]

@@ -51,7 +51,11 @@ def test_two_meshed_routers_carry_puts_queries_and_liveliness() -> None:
         assert bus.wait_alive(on_b, keys.alive("test", "a"), timeout_s=10)
         goal = Goal(robot_id=2, x=1.0, y=0.5, theta=0.0)
         # the subscription crosses the mesh asynchronously: publish until it arrives
-        assert wait_until(lambda: (bus.put(on_a, keys.goal(2), goal), done.is_set())[1], 10, 0.1)
+        def delivered() -> bool:
+            bus.put(on_a, keys.goal(2), goal)
+            return done.is_set()
+
+        assert wait_until(delivered, 10, 0.1)
         assert got[0].x == 1.0 and got[0].robot_id == 2
         replies = list(on_b.get("soccer/test/echo", timeout=5.0))
         assert [r.ok.payload.to_bytes() for r in replies if r.ok] == [b"from a"]

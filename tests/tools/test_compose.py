@@ -4,7 +4,8 @@ No Docker engine runs here, so each compose service is run as a local process wi
 its own command line and environment; only what a container network would provide
 is substituted: the router hostname and ports (free loopback ports), the data volume
 (a temp dir) and the devices (a pty for the serial radio, a video file for the
-camera). The official router image is replaced by `soccer-host router` on the port.
+camera), and the image's heartbeat file (a temp file per service). The real thing, in
+a Docker engine: tests/tools/test_compose_engine.py.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from soccer.tools import up as up_mod
 from tests.conftest import REPO, Proc, free_port, wait_until
 
 COMPOSE = REPO / "docker-compose.yml"
+DOCKERFILE = REPO / "Dockerfile"
 _VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?:(:?[-?])([^}]*))?\}")
 
 
@@ -63,9 +65,11 @@ def services() -> dict[str, dict[str, Any]]:
 
 def test_compose_structure_pins_and_profiles() -> None:
     svc = services()
-    zenoh_version = importlib.metadata.version("eclipse-zenoh")
-    assert svc["router"]["image"] == f"eclipse/zenoh:{zenoh_version}"
-    assert "tcp/0.0.0.0:7447" in svc["router"]["command"]
+    # the router is the project's own (`soccer-host router`), from the project image: the
+    # eclipse-zenoh version the services use, and no registry image to pull
+    assert svc["router"]["image"] == f"soccer-host:{importlib.metadata.version('soccer-host')}"
+    assert svc["router"]["command"] == ["router", "--listen", "tcp/0.0.0.0:7447"]
+    assert svc["router"]["build"] == {"context": ".", "network": "host"}
     assert {n for n, s in svc.items() if "sim" in s.get("profiles", [])} == {
         "simbot", "radio-sim", "vision-sim",
     }
@@ -73,15 +77,23 @@ def test_compose_structure_pins_and_profiles() -> None:
     assert svc["radio-hw"]["environment"]["SOCCER_LINK"].startswith("serial:///dev/ttyUSB0")
     assert svc["radio-hw"]["devices"] == ["/dev/ttyUSB0:/dev/ttyUSB0"]
     assert svc["vision-hw"]["devices"] == ["/dev/video0:/dev/video0"]
-    assert svc["vision-hw"]["volumes"] == ["./calibration:/calibration:ro"]
+    # long syntax: a missing ./calibration is an error, not an empty root-owned directory
+    assert svc["vision-hw"]["volumes"] == [
+        {"type": "bind", "source": "./calibration", "target": "/calibration", "read_only": True}
+    ]
+    assert (REPO / "calibration").is_dir()
+    assert svc["simbot"]["environment"]["SOCCER_SHM"] == "false"  # no SHM across containers
     for name, s in svc.items():
         assert "healthcheck" in s, f"{name} has no healthcheck"
+        # cheap: a shell test of the heartbeat file's age, no Python started per check
+        test = s["healthcheck"]["test"]
+        assert test[0] == "CMD-SHELL" and "$SOCCER_HEALTH_FILE" in test[1], name
+        assert s["restart"] == "unless-stopped"
+        assert not re.search(r"^VOLUME", DOCKERFILE.read_text(), re.M)  # no anonymous volumes
         if name == "router":
             continue
         assert s["depends_on"]["router"]["condition"] == "service_healthy"
         assert s["environment"]["SOCCER_CONNECT"] == '["tcp/router:7447"]'
-        test = s["healthcheck"]["test"]
-        assert test[:5] == ["CMD", "python", "-m", "soccer.tools.cli", "health"]
         assert all(k.startswith("SOCCER_") for k in s["environment"])
 
 
@@ -175,6 +187,7 @@ class Localiser:
             if k == "SOCCER_DB":
                 v = str(self.tmp / "goals.sqlite3")
             out[k] = v
+        out["SOCCER_HEALTH_FILE"] = str(self.tmp / f"{name}.health")  # the image's ENV
         if name == "web":
             out["SOCCER_API_TOKEN"] = "compose-test-token"  # what .env provides
         if name == "vision-hw":  # the video file stands in for /dev/video0: play it like a camera
@@ -218,15 +231,13 @@ def test_every_compose_service_comes_up_locally(local: Localiser, tmp_path: Path
         return p
 
     def token(name: str) -> str:
-        test = svc[name]["healthcheck"]["test"]
-        return f"soccer/alive/{test[test.index('--service') + 1]}/0"
+        return f"soccer/alive/{svc[name]['command'][0]}/0"
 
     def healthy(name: str) -> bool:
+        """The compose healthcheck's shell command, with the service's environment."""
         env = {**_clean_env(), **local.env(name, svc[name]["environment"])}
-        r = subprocess.run(
-            [sys.executable, *svc[name]["healthcheck"]["test"][2:]],
-            env=env, capture_output=True, text=True, timeout=60, cwd=REPO,
-        )
+        test = svc[name]["healthcheck"]["test"]
+        r = subprocess.run(["sh", "-c", test[1]], env=env, capture_output=True, timeout=60)
         return r.returncode == 0
 
     try:
@@ -249,7 +260,7 @@ def test_every_compose_service_comes_up_locally(local: Localiser, tmp_path: Path
                     f"{name} did not come up:\n{started[name].output()[-3000:]}"
                 )
         for name in ["control", "web", "simbot", "radio-sim", "vision-sim"]:
-            assert healthy(name), f"healthcheck of {name} failed"
+            assert wait_until(lambda n=name: healthy(n), 10, 0.5), f"healthcheck of {name} failed"
         # the hardware profile replaces radio and vision: stop the sim ones first
         for name in ["radio-sim", "vision-sim"]:
             started[name].stop()

@@ -27,6 +27,7 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
@@ -111,7 +112,7 @@ class Stack:
         ).stdout.split()
         return out[0] if out else ""
 
-    def state(self, service: str) -> dict[str, object]:
+    def state(self, service: str) -> dict[str, Any]:
         cid = self.cid(service)
         if not cid:
             return {}
@@ -139,19 +140,32 @@ class Stack:
 
 
 class StaleWatch:
-    """Counts telemetry samples per state while `counting` is set."""
+    """Per-state telemetry counts and `stale` episodes while `counting` is set."""
 
     def __init__(self, session: zenoh.Session) -> None:
         self.counting = threading.Event()
         self.lock = threading.Lock()
         self.states: dict[str, int] = {}
+        self.starts: list[float] = []  # when a robot went stale
+        self._last: dict[int, str] = {}
         self.sub = session.declare_subscriber(keys.ALL_TELEMETRY, self._on)
 
     def _on(self, s: zenoh.Sample) -> None:
-        if self.counting.is_set():
-            t = decode(Telemetry, s.payload.to_bytes())
-            with self.lock:
+        t = decode(Telemetry, s.payload.to_bytes())
+        with self.lock:
+            went_stale = t.state == "stale" and self._last.get(t.robot_id) != "stale"
+            self._last[t.robot_id] = t.state
+            if self.counting.is_set():
                 self.states[t.state] = self.states.get(t.state, 0) + 1
+                if went_stale:
+                    self.starts.append(time.monotonic())
+
+    def events(self, gap_s: float = 0.5) -> int:
+        """Stale episodes, those of several robots within `gap_s` counted once (a stall of
+        the whole machine makes every robot stale at the same moment)."""
+        with self.lock:
+            starts = sorted(self.starts)
+        return sum(1 for i, t in enumerate(starts) if i == 0 or t - starts[i - 1] > gap_s)
 
 
 def readme_curl_lines() -> list[str]:
@@ -211,17 +225,20 @@ def test_sim_profile_in_a_real_engine(stack: Stack) -> None:
             stack.mark("robots at goals", t)
             assert all(watch.tel_count.get(r, 0) > 10 for r in GOALS), watch.tel_count
 
-            # robots hold while the healthchecks run: no `stale` in step with them
+            # robots hold while the healthchecks run. With a Python process per check every
+            # 10 s (the old healthchecks) all robots went stale together about every 6 s
+            # (10 events in 60 s); with the heartbeat file, 0-1 in 60 s (see the README)
             stale.counting.set()
-            window_s = 30.0  # six healthcheck intervals
+            window_s = 40.0  # eight healthcheck intervals
             threading.Event().wait(window_s)  # a measuring window, not a wait for a state
             stale.counting.clear()
             with stale.lock:
                 counts = dict(stale.states)
-            total = sum(counts.values())
-            stack.note(f"telemetry over {window_s:.0f} s at the goals: {counts}")
-            assert total > 3 * 30 * window_s * 0.5, counts  # ~60 Hz per robot
-            assert counts.get("stale", 0) <= 0.005 * total, counts
+            events = stale.events()
+            stack.note(f"telemetry over {window_s:.0f} s at the goals: {counts}, "
+                       f"stale events: {events}")
+            assert sum(counts.values()) > 3 * 30 * window_s, counts  # ~60 Hz per robot
+            assert events <= 2, (events, counts)
 
             # control restarted: the robots hold their goals, telemetry resumes
             t = time.monotonic()
@@ -239,10 +256,10 @@ def test_sim_profile_in_a_real_engine(stack: Stack) -> None:
             # goals kept (the named volume)
             before = stack.state("web")
             t = time.monotonic()
-            child = _main_child(int(before["pid"]))  # type: ignore[arg-type]
+            child = _main_child(int(before["pid"]))
             os.kill(child, 9)
             assert wait_until(
-                lambda: stack.state("web").get("restarts", 0) > before["restarts"]  # type: ignore[operator]
+                lambda: stack.state("web").get("restarts", 0) > before["restarts"]
                 and stack.healthy(["web"]),
                 120, 0.5,
             ), (stack.state("web"), stack.logs())
@@ -264,10 +281,12 @@ def test_sim_profile_in_a_real_engine(stack: Stack) -> None:
             for line in readme_curl_lines():
                 cmd = line.replace("127.0.0.1:8000", f"127.0.0.1:{stack.web_port}")
                 cmd = cmd.replace("curl ", "curl -fsS -o /dev/null ", 1)
-                r = subprocess.run(["sh", "-c", cmd], capture_output=True, text=True, timeout=30,
-                                   env={**os.environ, "SOCCER_API_TOKEN": stack.token})
-                stack.note(f"README: {line} -> {r.returncode}")
-                assert r.returncode == 0, (line, r.stderr)
+                done = subprocess.run(
+                    ["sh", "-c", cmd], capture_output=True, text=True, timeout=30,
+                    env={**os.environ, "SOCCER_API_TOKEN": stack.token},
+                )
+                stack.note(f"README: {line} -> {done.returncode}")
+                assert done.returncode == 0, (line, done.stderr)
             http.delete("/api/estop")  # the README's e-stop line stopped everything
     finally:
         watch.close()
