@@ -151,7 +151,8 @@ def test_wrong_size_frames_are_logged_and_skipped(router_endpoint: str, session,
 @pytest.mark.parametrize(
     "content, message",
     [
-        (None, "cannot read calibration"),
+        (None, "cal.json does not exist: make it with `soccer-host vision calibrate-"),
+        ("dir", "cannot read calibration"),
         ("{nope", "not valid JSON"),
         (json.dumps({"image_size": [1280, 1024]}), "camera_matrix"),
         (json.dumps({"image_size": [1280, 1024], "camera_matrix": [[1, 0], [0, 1]]}), "shape"),
@@ -162,7 +163,9 @@ def test_wrong_size_frames_are_logged_and_skipped(router_endpoint: str, session,
 def test_bad_calibration_fails_fast(tmp_path: Path, content: str | None, message: str,
                                     capsys) -> None:
     cal = tmp_path / "cal.json"
-    if content is not None:
+    if content == "dir":  # what an engine's bind mount of a missing path used to make
+        cal.mkdir()
+    elif content is not None:
         cal.write_text(content)
     with pytest.raises(ConfigError):
         main(VisionSettings(connect=["tcp/127.0.0.1:1"], calibration=cal), duration_s=1)
