@@ -105,7 +105,7 @@ class CameraModel:
             raise CalibrationError(
                 f"calibration file {path} does not exist: make it with `soccer-host vision "
                 f"calibrate-intrinsics` and `soccer-host vision calibrate-field --out {path}` "
-                "(README, 'Real robots'; in compose: ./calibration/camera.json on the host)"
+                "(README: 'Containers', 'Real robots'; in compose: ./calibration/camera.json)"
             ) from None
         except OSError as exc:
             raise CalibrationError(f"cannot read calibration {path}: {exc}") from None
