@@ -7,11 +7,11 @@ Invalid values fail fast with a message naming the field.
 
 from __future__ import annotations
 
+import json
 import os
-import signal
 import sys
-import threading
 import tomllib
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -36,14 +36,18 @@ class ServiceSettings(BaseSettings):
     """Fields every service has."""
 
     model_config = SettingsConfigDict(
-        env_prefix="SOCCER_", extra="forbid", env_nested_delimiter="__"
+        env_prefix="SOCCER_", extra="forbid", env_nested_delimiter="__",
+        use_attribute_docstrings=True,  # a field's docstring is its --help text
     )
 
     connect: list[str] = [DEFAULT_ENDPOINT]
+    """Zenoh endpoint to connect to (repeatable)."""
     instance: str = "0"
+    """Instance name (liveliness key soccer/alive/{service}/{instance})."""
     log_level: str = "INFO"
-    # heartbeat file for container healthchecks (soccer/fabric/health.py); None: off
     health_file: Path | None = None
+    """Heartbeat file kept fresh while connected, for container healthchecks (the image
+    sets /dev/shm/soccer-health; soccer/fabric/health.py); unset: none."""
 
 
 def load_settings(
@@ -72,9 +76,32 @@ def load_settings(
         return cls(**merged)
     except ValidationError as exc:
         errs = "; ".join(
-            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()
+            ".".join(str(p) for p in e["loc"]) + ": " * bool(e["loc"])
+            + e["msg"].removeprefix("Value error, ")
+            for e in exc.errors()
         )
         raise ConfigError(f"{cls.__name__}: {errs}") from None
+
+
+def settings_env(settings: ServiceSettings, fields: Iterable[str]) -> dict[str, str]:
+    """The `SOCCER_*` variables that make a child process read `fields` of `settings` as
+    they are here: strings as they are, numbers exactly (800.0 -> "800"), everything else
+    (bools, lists) as JSON, which pydantic-settings parses back (`up` hands settings to
+    its children this way)."""
+    prefix = str(settings.model_config.get("env_prefix", "SOCCER_")).upper()
+    data = settings.model_dump(mode="json", include=set(fields))
+    out = {}
+    for name, value in data.items():
+        if isinstance(value, str):
+            text = value
+        elif isinstance(value, float) and value.is_integer():
+            text = str(int(value))
+        elif isinstance(value, int | float) and not isinstance(value, bool):
+            text = repr(value)
+        else:
+            text = json.dumps(value)
+        out[f"{prefix}{name.upper()}"] = text
+    return out
 
 
 def _env_keys(cls: type[ServiceSettings]) -> set[str]:
@@ -82,17 +109,3 @@ def _env_keys(cls: type[ServiceSettings]) -> set[str]:
     prefix = str(cls.model_config.get("env_prefix", "SOCCER_")).upper()
     present = {k.upper() for k in os.environ}
     return {name for name in cls.model_fields if f"{prefix}{name.upper()}" in present}
-
-
-def stop_event(
-    stop: threading.Event | None = None,
-    signals: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM),
-) -> threading.Event:
-    """The event a service's `main` runs until: `stop`, or a new one. In the main thread,
-    `signals` set it (a clean exit on Ctrl-C / SIGTERM); elsewhere (tests, benches running
-    a service in a thread) the caller's event is the only way to stop."""
-    stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in signals:
-            signal.signal(sig, lambda *_: stop.set())
-    return stop

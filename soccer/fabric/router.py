@@ -15,9 +15,7 @@ from collections.abc import Sequence
 
 import zenoh
 
-from soccer.fabric.bus import DEFAULT_ENDPOINT, keys, make_config
-from soccer.fabric.config import stop_event
-from soccer.fabric.health import declare_alive
+from soccer.fabric.bus import DEFAULT_ENDPOINT, make_config
 
 log = logging.getLogger(__name__)
 
@@ -66,13 +64,14 @@ def main(
     instance: str = "0",
 ) -> None:
     """Run a router until `stop` is set, SIGINT/SIGTERM, or `duration_s` passes."""
-    stop = stop_event(stop)
-    with zenoh.open(router_config(listen, connect)) as session:
-        token = declare_alive(session, keys.alive("router", instance), health_file, router=True)
-        log.info("router listening on %s%s", ", ".join(listen),
-                 f", joining {', '.join(connect)}" if connect else "")
-        print(f"router ready on {', '.join(listen)}", flush=True)
-        if ready is not None:
-            ready.set()
-        stop.wait(duration_s)
-        token.undeclare()
+    from soccer.fabric.runner import Run, serve
+
+    def body(run: Run) -> None:
+        run.announce(f"router ready on {', '.join(listen)}")
+        if connect:
+            log.info("router joining %s", ", ".join(connect))
+        while not run.wait(3600.0):
+            pass
+
+    serve(router_config(listen, connect), "router", instance, body, stop=stop, ready=ready,
+          duration_s=duration_s, health_file=health_file, router=True)

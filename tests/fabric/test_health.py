@@ -106,3 +106,28 @@ def test_a_router_beats_while_it_runs(tmp_path: Path) -> None:
         assert wait_until(lambda: hb.beats >= 2, 5)
         hb.stop()
     assert not connected(session, router=True)  # closed
+
+
+def test_every_service_skeleton_beats_once_announced(tmp_path: Path) -> None:
+    """fabric/runner.serve (every service's main) starts the heartbeat with the token."""
+    import threading
+
+    from soccer.fabric.runner import Run, serve
+
+    f = tmp_path / "svc-beat"
+    router = BackgroundRouter()
+    seen: dict[str, bool] = {}
+
+    def body(run: Run) -> None:
+        assert wait_until(lambda: connected(run.session), 10)
+        seen["before_announce"] = f.exists()
+        run.announce()
+        seen["after_announce"] = wait_until(f.exists, 5)
+
+    try:
+        serve([router.endpoint], "test", "0", body, stop=threading.Event(), health_file=f,
+              signals=())
+    finally:
+        router.stop()
+    assert seen == {"before_announce": False, "after_announce": True}
+    assert not f.exists()  # the run ended: removed with the token

@@ -21,6 +21,7 @@ from soccer.fabric.bus import keys
 from soccer.fabric.router import BackgroundRouter
 from soccer.kernel.messages import Goal, Truth, decode
 from soccer.tools import up as up_mod
+from soccer.tools import up_plan
 from soccer.tools.up_plan import Child
 from tests.conftest import free_port, wait_until
 
@@ -77,11 +78,11 @@ def test_control_sharded_over_two_meshed_routers_every_robot_arrives(tmp_path: P
     radio, web, control robot 2. Goals over REST on B; every robot reaches its goal."""
     a_port, b_port, web_port, udp_port = free_port(), free_port(), free_port(), free_port()
     a_ep, b_ep = f"tcp/127.0.0.1:{a_port}", f"tcp/127.0.0.1:{b_port}"
-    opts = up_mod.UpOptions(
+    opts = up_plan.UpOptions(
         robots=3, port=web_port, listen=a_ep, radio_port=udp_port,
         data_dir=str(tmp_path / "data"),
     )
-    base = {c.name: c for c in up_mod.plan(opts)}
+    base = {c.name: c for c in up_plan.plan(opts)}
 
     def moved(name: str, ep: str, deps: tuple[str, ...], service: str | None = None,
               instance: str = "0", **env: str) -> Child:

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import os
 import socket
-import subprocess
-import sys
 import threading
 import time
 from bisect import bisect_left
@@ -26,7 +24,10 @@ import numpy as np
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
+from soccer.kernel.convert import truth_poses
+from soccer.kernel.kinematics import wrap_angle
 from soccer.kernel.messages import Pose, Truth
+from soccer.tools.launch import Launched
 
 
 def spread_poses(n: int) -> str:
@@ -50,10 +51,7 @@ def run_live(
     rt = router.BackgroundRouter()
     endpoint = rt.endpoint
     log_dir = log_dir or Path(os.environ.get("TMPDIR", "/tmp"))
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    repo = Path(__file__).resolve().parents[3]
-    procs: list[subprocess.Popen[bytes]] = []
-    logs = []
+    procs: list[Launched] = []
     truth_t: list[float] = []
     truth_p: list[dict[int, tuple[float, float, float]]] = []
     poses: list[Pose] = []
@@ -62,24 +60,23 @@ def run_live(
     def on_truth(_k: str, m: Truth) -> None:
         with lock:
             truth_t.append(m.t)
-            truth_p.append({r.robot_id: (r.x, r.y, r.theta) for r in m.robots})
+            truth_p.append(truth_poses(m))
 
     def on_pose(_k: str, m: Pose) -> None:
         with lock:
             poses.append(m)
 
-    def spawn(name: str, *args: str) -> None:
-        f = open(log_dir / f"vision-live-{name}.log", "wb")  # noqa: SIM115 - closed below
-        logs.append(f)
-        procs.append(subprocess.Popen([sys.executable, "-m", "soccer.tools.cli", *args], stdout=f,
-                                      stderr=subprocess.STDOUT, env=env, cwd=repo))
+    def spawn(name: str, *args: str) -> Launched:
+        procs.append(Launched(args, log_path=log_dir / f"vision-live-{name}.log"))
+        return procs[-1]
 
     session = bus.open_session([endpoint])
     try:
         subs = [bus.subscribe(session, keys.TRUTH, Truth, on_truth),
                 bus.subscribe(session, keys.ALL_POSES, Pose, on_pose)]
-        spawn("vision", "vision", "--camera", "0", "--source", "zenoh", "--connect", endpoint)
-        if not bus.wait_alive(session, keys.alive("vision", "0"), 60):
+        vision = spawn("vision", "vision", "--camera", "0", "--source", "zenoh",
+                       "--connect", endpoint)
+        if not vision.wait_alive(session, keys.alive("vision", "0"), 60):
             raise RuntimeError(f"vision did not become ready (log in {log_dir})")
         spawn("simbot", "simbot", "--robots", str(robots), "--connect", endpoint,
               "--radio", f"udp://127.0.0.1:{bus.free_port(socket.SOCK_DGRAM)}",
@@ -99,14 +96,7 @@ def run_live(
         bus.close_quietly(subs)
     finally:
         for p in reversed(procs):
-            p.terminate()
-        for p in reversed(procs):
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        for f in logs:
-            f.close()
+            p.stop()
         session.close()
         rt.stop()
     res = score(got, tt, tp, robots, delay_ms / 1000.0, seconds, fps)
@@ -140,7 +130,7 @@ def score(poses: list[Pose], truth_t: list[float],
             wrong += 1
             continue
         pos_err.append(e)
-        head_err.append(abs((p.theta - tr[2] + np.pi) % (2 * np.pi) - np.pi))
+        head_err.append(abs(float(wrap_angle(p.theta - tr[2]))))
     la = np.array(lat or [np.nan]) * 1e3
     pe = np.array(pos_err or [np.nan]) * 1e3
     he = np.degrees(np.array(head_err or [np.nan]))
