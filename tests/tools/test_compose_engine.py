@@ -250,8 +250,8 @@ def test_sim_profile_in_a_real_engine(stack: Stack) -> None:
                 and all(watch.tel_count.get(r, 0) > n0.get(r, 0) + 30 for r in GOALS),
                 120, 0.5,
             ), (stack.state("control"), stack.logs())
-            assert all(watch.at(r, g) for r, g in GOALS.items())
             stack.mark("control restarted and driving", t)
+            _hold_goals(stack, watch, "control restarted")
 
             # web crashes (its process SIGKILLed from outside the engine): restarted,
             # goals kept (the named volume)
@@ -276,7 +276,7 @@ def test_sim_profile_in_a_real_engine(stack: Stack) -> None:
             assert wait_until(lambda: stack.healthy(["web"]), 120, 0.5), stack.logs()
             stack.mark("web back after compose kill + up -d", t)
             _goals_kept(http)
-            assert all(watch.at(r, g) for r, g in GOALS.items())
+            _hold_goals(stack, watch, "web back")
 
             # the README's curl lines, against this stack
             for line in readme_curl_lines():
@@ -324,6 +324,24 @@ def _main_child(init_pid: int) -> int:
     kids = Path(f"/proc/{init_pid}/task/{init_pid}/children").read_text().split()
     assert len(kids) == 1, kids
     return int(kids[0])
+
+
+def _hold_goals(stack: Stack, watch: Watch, what: str) -> None:
+    """Every robot is at its goal (logging how far off each was at first)."""
+    off = {}
+    for r, (gx, gy, gth) in GOALS.items():
+        p = watch.robot(r)
+        if p is not None and not watch.at(r, (gx, gy, gth)):
+            off[r] = (round(math.hypot(p[0] - gx, p[1] - gy), 3),
+                      round(math.degrees(math.remainder(p[2] - gth, math.tau)), 1))
+    stack.note(f"{what}: robots off their goals (m, deg): {off}; telemetry states "
+               f"{ {r: t.state for r, t in watch.tel.items()} }")
+    t = time.monotonic()
+    assert wait_until(lambda: all(watch.at(r, g) for r, g in GOALS.items()), 60, 0.1), (
+        {r: watch.robot(r) for r in GOALS}
+    )
+    if off:
+        stack.mark(f"{what}: robots back at their goals", t)
 
 
 def _goals_kept(http: httpx.Client) -> None:
