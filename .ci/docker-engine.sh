@@ -63,9 +63,12 @@ else
   if [ -S /var/run/docker.sock ] && ! pgrep -x dockerd >/dev/null 2>&1; then
     rm -f /var/run/docker.sock /var/run/docker.pid  # left over from a dead daemon
   fi
+  started=""
   if ! pgrep -x dockerd >/dev/null 2>&1; then
     log "starting dockerd (log: $DOCKERD_LOG)"
     mkdir -p "$(dirname "$DOCKERD_LOG")"
+    : >"$DOCKERD_LOG"
+    started=yes
     # setsid + nohup: the daemon outlives this script and the CI step that ran it
     setsid nohup dockerd --iptables=false --ip-masq=false --bridge=none \
       --storage-driver=vfs >>"$DOCKERD_LOG" 2>&1 </dev/null &
@@ -73,11 +76,15 @@ else
   deadline=$((SECONDS + WAIT_S))
   until engine_up; do
     if [ $SECONDS -ge $deadline ]; then
-      reason=$(grep -iE 'level=(fatal|error)|failed' "$DOCKERD_LOG" 2>/dev/null | tail -1 | cut -c1-200)
+      reason=""
+      [ -n "$started" ] && reason=$(grep -E 'level=(fatal|error)' "$DOCKERD_LOG" 2>/dev/null \
+        | tail -1 | sed -E 's/.*msg="?([^"]*).*/\1/' | cut -c1-200)
+      [ -z "$started" ] && reason="a dockerd runs but does not answer on ${DOCKER_HOST:-/var/run/docker.sock}"
       die "dockerd did not answer within ${WAIT_S}s${reason:+: $reason}"
     fi
     if ! pgrep -x dockerd >/dev/null 2>&1; then
-      reason=$(tail -1 "$DOCKERD_LOG" 2>/dev/null | cut -c1-200)
+      reason=$(grep -E 'level=(fatal|error)' "$DOCKERD_LOG" 2>/dev/null | tail -1 \
+        | sed -E 's/.*msg="?([^"]*).*/\1/' | cut -c1-200)
       die "dockerd exited${reason:+: $reason}"
     fi
     sleep 1
