@@ -388,7 +388,8 @@ def main(
     Raises ClaimError (before declaring anything) if one of the robots is already claimed.
     """
     serve(settings.connect, "control", settings.instance_name(),
-          functools.partial(_run, settings), stop=stop, ready=ready, duration_s=duration_s)
+          functools.partial(_run, settings), stop=stop, ready=ready, duration_s=duration_s,
+          health_file=settings.health_file)
 
 
 def _run(settings: ControlSettings, run: Run) -> None:

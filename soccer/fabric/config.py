@@ -45,6 +45,9 @@ class ServiceSettings(BaseSettings):
     instance: str = "0"
     """Instance name (liveliness key soccer/alive/{service}/{instance})."""
     log_level: str = "INFO"
+    health_file: Path | None = None
+    """Heartbeat file kept fresh while connected, for container healthchecks (the image
+    sets /dev/shm/soccer-health; soccer/fabric/health.py); unset: none."""
 
 
 def load_settings(

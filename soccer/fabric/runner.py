@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
 import signal
 import threading
 import time
@@ -26,6 +27,7 @@ import zenoh
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
+from soccer.fabric.health import declare_alive
 
 log = logging.getLogger(__name__)
 
@@ -73,8 +75,12 @@ class Run:
         alive_key: str,
         duration_s: float | None = None,
         ready: threading.Event | None = None,
+        health_file: str | os.PathLike[str] | None = None,
+        router: bool = False,
     ) -> None:
         self.session = session
+        self.health_file = health_file  # the heartbeat for healthchecks (fabric/health.py)
+        self.router = router
         self.stop = stop
         self.alive_key = alive_key
         self.start = time.monotonic()
@@ -110,7 +116,9 @@ class Run:
         Only the first call counts."""
         if self._token is not None:
             return
-        self._token = self.session.liveliness().declare_token(self.alive_key)
+        self._token = declare_alive(
+            self.session, self.alive_key, self.health_file, router=self.router
+        )
         if line:
             log.info("%s", line)
             print(line, flush=True)
@@ -138,13 +146,18 @@ def serve(
     ready: threading.Event | None = None,
     duration_s: float | None = None,
     signals: Sequence[signal.Signals] = SIGNALS,
+    health_file: str | os.PathLike[str] | None = None,
+    router: bool = False,
 ) -> T:
     """Run `body` as the service `service`/`instance` until stop, a signal or
-    `duration_s`; `connect` is the list of endpoints (or a full zenoh.Config)."""
+    `duration_s`; `connect` is the list of endpoints (or a full zenoh.Config).
+    `health_file`: once announced, keep it fresh while connected (`router`: while open)
+    for container healthchecks (soccer/fabric/health.py)."""
     stop = stop or threading.Event()
     config = connect if isinstance(connect, zenoh.Config) else bus.make_config(list(connect))
     with signals_set(stop, signals), zenoh.open(config) as session:
-        run = Run(session, stop, keys.alive(service, instance), duration_s, ready)
+        run = Run(session, stop, keys.alive(service, instance), duration_s, ready,
+                  health_file, router)
         try:
             return body(run)
         finally:

@@ -256,4 +256,4 @@ def main(
     """Run the radio adapter until `stop`, SIGINT/SIGTERM or `duration_s`."""
     svc = RadioService(settings, transport)
     return serve(settings.connect, "radio", settings.instance, svc.run, stop=stop, ready=ready,
-                 duration_s=duration_s)
+                 duration_s=duration_s, health_file=settings.health_file)

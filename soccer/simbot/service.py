@@ -273,7 +273,7 @@ def main(
     """Run the simulated robots and camera until `stop`, SIGINT/SIGTERM or `duration_s`."""
     svc = SimbotService(settings, transport)
     return serve(settings.connect, "simbot", settings.instance, svc.run, stop=stop,
-                 ready=ready, duration_s=duration_s)
+                 ready=ready, duration_s=duration_s, health_file=settings.health_file)
 
 
 def _pose_at(history: collections.deque, t: float) -> tuple[np.ndarray, np.ndarray | None] | None:

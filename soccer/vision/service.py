@@ -150,7 +150,7 @@ def main(
         raise ConfigError(str(exc)) from None
     return serve(settings.connect, "vision", str(settings.camera),
                  functools.partial(_run, settings, factory), stop=stop, ready=ready,
-                 duration_s=duration_s)
+                 duration_s=duration_s, health_file=settings.health_file)
 
 
 def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> ServiceStats:
