@@ -2,8 +2,12 @@
 
 - `zenoh`: simbot's virtual camera on `soccer/vision/{camera}/frame` (FrameHeader JSON in
   the attachment, raw pixels in the payload); t_capture from the header.
-- `device:N` / `file:PATH`: `cv2.VideoCapture`; t_capture = wall clock at grab.
-- `dir:PATH`: a folder of images replayed in name order; t_capture = wall clock at read.
+- `device:N`: `cv2.VideoCapture`; t_capture = wall clock right after `grab()` (the
+  closest a driver gets to the exposure; `retrieve()` converts afterwards).
+- `file:PATH`: `cv2.VideoCapture` on a video file; t_capture = wall clock once the frame
+  is decoded (a file has no exposure time, and its decoding is not the camera's delay).
+- `dir:PATH`: a folder of images replayed in name order; t_capture = wall clock once the
+  image is decoded (docs/vision.md, "Running").
 
 Malformed input (bad header, wrong payload size, unreadable image) is logged, counted
 in `stats` and dropped; the source keeps going.
@@ -214,8 +218,12 @@ class CaptureSource:
             if self._is_file or self._fails > 50:
                 self.ended = True
             return None
-        t = self._clock()
+        # a device: right after grab(), as near the exposure as we get; a file: once
+        # decoded, so decoding is not counted as camera delay
+        t = 0.0 if self._is_file else self._clock()
         ok, img = self._cap.retrieve()
+        if self._is_file:
+            t = self._clock()
         if not ok or img is None:
             self.stats.bad += 1
             log.warning("could not decode a frame from the capture device")
@@ -260,8 +268,8 @@ class DirSource:
             return None
         path = self.files[self._i]
         self._i += 1
-        t = self._clock()
         img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        t = self._clock()  # after decoding: the decode time is not the camera's delay
         if img is None:
             self.stats.bad += 1
             log.warning("skipped unreadable image %s", path)
