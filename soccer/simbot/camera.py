@@ -2,15 +2,17 @@
 
 `render_frame(poses, ids, ball_xy, model, rng, params)` -> BGR uint8 (H, W, 3).
 Geometry comes from a `CameraModel` (the same JSON format vision loads, see
-soccer/vision/geometry.py); markers from soccer/vision/marker.py. Effects: pose noise (drawn pose
-= true pose + N(0, sigma)), a lighting gradient with vignetting, Gaussian blur of the
-robot and ball regions, additive pixel noise.
+soccer/vision/geometry.py); markers from soccer/vision/marker.py (any MarkerSpec).
+Effects: pose noise (drawn pose = true pose + N(0, sigma)), a lighting gradient with
+vignetting, an overall light gain, Gaussian blur of the robot and ball regions,
+additive pixel noise.
 
 Fast by construction: the lit, blurred background and a bank of pixel noise are
 made once per (model, params); a frame is a copy of the background, a few dozen
 anti-aliased `cv2.fillPoly` calls (circles as polygons projected through the camera
-model, so any homography or distortion is honoured), per-robot ROI blurs and two
-saturating adds of a randomly shifted window of the noise bank. No clocks, no I/O.
+model at their own height -- plates at the homography plane, the ball at its centre,
+lines on the carpet -- so any tilt, homography or distortion is honoured), per-robot
+ROI blurs and two saturating adds of a randomly shifted window of the noise bank. No clocks, no I/O.
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ class RenderParams:
     """Gaussian blur of robots and ball (focus / motion), pixels; 0 = off."""
     lighting_gradient: float = 0.25
     """Brightness falls by up to this fraction across the image (plus vignetting)."""
+    light_gain: float = 1.0
+    """Overall brightness factor (0.45 = a dim hall), on top of the gradient."""
     pose_noise_m: float = 0.0
     """Std of the position noise added to each drawn pose, metres."""
     pose_noise_rad: float = 0.0
@@ -48,6 +52,8 @@ class RenderParams:
     field_lines: bool = True
     marker: str = "color"
     """"color" (soccer/vision/marker.py) or "aruco" (soccer/vision/aruco.py, printed markers)."""
+    pattern: str = "project"
+    """Colour pattern drawn: a name of soccer.vision.marker.PATTERNS ("project", "ssl2010")."""
     noise_seed: int = 0
     """Seed of the pixel-noise bank (made once per renderer)."""
 
@@ -57,13 +63,19 @@ def _circle(n: int = _CIRCLE_VERTS) -> NDArray[np.float64]:
     return np.stack([np.cos(a), np.sin(a)], axis=1)
 
 
-def _marker_shapes() -> tuple[NDArray[np.float64], list[slice]]:
-    """All marker polygons in the marker frame: plate, centre, 4 spots (stacked)."""
-    h = marker.PLATE_SIZE_M / 2
-    plate = np.array([[h, h], [-h, h], [-h, -h], [h, -h]])
+def _marker_shapes(
+    spec: marker.MarkerSpec = marker.PROJECT,
+) -> tuple[NDArray[np.float64], list[slice]]:
+    """All marker polygons in the marker frame: plate, centre, spots (stacked)."""
+    h = spec.plate_size_m / 2
+    if spec.plate_shape == "circle":  # an SSL robot: round, flat at the front
+        a = np.linspace(math.radians(45), math.radians(315), 40)
+        plate = h * np.stack([np.cos(a), np.sin(a)], axis=1)
+    else:
+        plate = np.array([[h, h], [-h, h], [-h, -h], [h, -h]])
     circ = _circle()
-    parts = [plate, marker.CENTER_RADIUS_M * circ]
-    parts += [off + marker.SPOT_RADIUS_M * circ for off in marker.spot_offsets()]
+    parts = [plate, spec.center_radius_m * circ]
+    parts += [off + spec.spot_radius_m * circ for off in spec.spot_offsets()]
     slices, i = [], 0
     for p in parts:
         slices.append(slice(i, i + len(p)))
@@ -71,7 +83,6 @@ def _marker_shapes() -> tuple[NDArray[np.float64], list[slice]]:
     return np.vstack(parts), slices
 
 
-_SHAPES, _SLICES = _marker_shapes()
 _BALL = marker.BALL_RADIUS_M * _circle(32)
 
 
@@ -81,12 +92,15 @@ class Renderer:
     def __init__(self, model: CameraModel, params: RenderParams | None = None) -> None:
         self.model = model
         self.params = params or RenderParams()
+        self.pattern = marker.load_pattern(self.params.pattern)
+        self._shapes, self._slices = _marker_shapes(self.pattern)
         w, h = model.width, model.height
         g = float(self.params.lighting_gradient)
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
         xn, yn = xx / max(w - 1, 1), yy / max(h - 1, 1)
         r2 = (xn - 0.5) ** 2 + (yn - 0.5) ** 2
-        self.gain = (1.0 + g * (0.35 - 0.6 * xn - 0.4 * yn - 0.4 * r2)).astype(np.float32)
+        self.gain = (self.params.light_gain
+                     * (1.0 + g * (0.35 - 0.6 * xn - 0.4 * yn - 0.4 * r2))).astype(np.float32)
         self.background = self._background()
         rng = np.random.default_rng(self.params.noise_seed)
         if self.params.pixel_noise_std > 0:
@@ -113,7 +127,7 @@ class Renderer:
             polys.append(np.array([cx, cy]) + 0.4 * _circle(64))
             thick = max(1, round(0.01 * m.pixels_per_metre()))
             for p in polys:
-                pts = np.round(m.field_to_pixel(p) * (1 << _SHIFT)).astype(np.int32)
+                pts = np.round(m.field_to_pixel(p, 0.0) * (1 << _SHIFT)).astype(np.int32)
                 closed = len(p) > 2
                 cv2.polylines(lines, [pts], closed, 255, thick, cv2.LINE_AA, _SHIFT)
             a = (lines.astype(np.float32) / 255.0)[..., None]
@@ -155,7 +169,7 @@ class Renderer:
         if len(p):
             c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
             rot = np.stack([np.stack([c, -s], 1), np.stack([s, c], 1)], 1)  # (N, 2, 2)
-            world = np.einsum("nij,kj->nki", rot, _SHAPES) + p[:, None, :2]
+            world = np.einsum("nij,kj->nki", rot, self._shapes) + p[:, None, :2]
             px = m.field_to_pixel(world.reshape(-1, 2)).reshape(len(p), -1, 2)
             shapes = list(px)
         centre_px = m.field_to_pixel(p[:, :2]) if len(p) else np.zeros((0, 2))
@@ -163,21 +177,22 @@ class Renderer:
             if self.params.marker == "aruco":
                 rois.append(self._draw_aruco(img, p[i], int(rid)))
                 continue
-            team, spots = marker.encode_id(int(rid))
+            team, spots = self.pattern.encode_id(int(rid))
             pts = shapes[i]
             cu, cv = centre_px[i]
             gain = float(self.gain[min(max(int(cv), 0), h - 1), min(max(int(cu), 0), w - 1)])
             fixed = np.round(pts * (1 << _SHIFT)).astype(np.int32)
             cols = [np.array(marker.BACKGROUND_BGR["plate"], float), self._team[team]]
             cols += [self._team[sc] for sc in spots]
-            for sl, col in zip(_SLICES, cols, strict=True):
+            for sl, col in zip(self._slices, cols, strict=True):
                 colour = tuple(float(v) for v in np.clip(col * gain, 0, 255))
                 cv2.fillPoly(img, [fixed[sl]], colour, cv2.LINE_AA, _SHIFT)
             rois.append(_bbox(pts, w, h))
         if ball_xy is not None:
             b = np.asarray(ball_xy, dtype=float).reshape(2)
-            bpx = m.field_to_pixel(_BALL + b)
-            bc = m.field_to_pixel(b[None])[0]
+            # the ball's outline is drawn at its centre's height (a sphere seen from ~3 m)
+            bpx = m.field_to_pixel(_BALL + b, marker.BALL_RADIUS_M)
+            bc = m.field_to_pixel(b[None], marker.BALL_RADIUS_M)[0]
             gain = float(self.gain[min(max(int(bc[1]), 0), h - 1), min(max(int(bc[0]), 0), w - 1)])
             colour = tuple(float(v) for v in np.clip(self._team[marker.ORANGE] * gain, 0, 255))
             cv2.fillPoly(img, [np.round(bpx * (1 << _SHIFT)).astype(np.int32)], colour,
@@ -267,12 +282,15 @@ def render_frame(
     return r.render(poses, ids, ball_xy, rng)
 
 
-def visible(poses: ArrayLike, model: CameraModel, margin_px: float = 1.0) -> NDArray[np.bool_]:
+def visible(
+    poses: ArrayLike, model: CameraModel, margin_px: float = 1.0,
+    spec: marker.MarkerSpec = marker.PROJECT,
+) -> NDArray[np.bool_]:
     """(N,) True where a robot's whole top plate lies inside the image."""
     p = np.asarray(poses, dtype=float).reshape(-1, 3)
     if not len(p):
         return np.zeros(0, bool)
-    h = marker.PLATE_SIZE_M / 2 * math.sqrt(2)
+    h = spec.plate_size_m / 2 * (math.sqrt(2) if spec.plate_shape == "square" else 1.0)
     ring = h * _circle(8)
     pts = (p[:, None, :2] + ring[None]).reshape(-1, 2)
     uv = model.field_to_pixel(pts).reshape(len(p), -1, 2)

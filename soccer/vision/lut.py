@@ -8,11 +8,16 @@ Mahalanobis distance, or NONE if that distance is too large or the winner is a
 "background" class (carpet, top plate, lines). For the virtual camera the samples
 are derived from the marker colours under the renderer's lighting range.
 
+`GainAdaptiveLut` is the marker-derived table that follows the light: it estimates the
+frame's brightness from the carpet (a sparse median) and uses the table built for that
+gain (cached per 10 % step), so a dim hall (gain 0.45) classifies like a bright one.
+
 Pure: numpy in, numpy out. File format: `.npz` with `table`, `bits`, `names`.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -138,3 +143,40 @@ def marker_lut(bits: int = 6, gain_range: tuple[float, float] = (0.65, 1.15)) ->
     """The table for the virtual camera, derived from the marker definition."""
     cls, bg = marker_samples(gain_range)
     return build_lut(cls, bg, bits=bits)
+
+
+class GainAdaptiveLut:
+    """Marker-derived tables for the frame's light level (an exposure compensation).
+
+    The light level g is the median green of the carpet over a sparse grid divided by
+    the nominal carpet green; the table covers `gain_range * g / reference_gain`.
+    Within `step` of `reference_gain` the default table is used unchanged.
+    """
+
+    def __init__(
+        self, bits: int = 6, gain_range: tuple[float, float] = (0.65, 1.15),
+        reference_gain: float = 0.95, step: float = 0.10, grid_px: int = 32,
+    ) -> None:
+        self.bits, self.gain_range = bits, gain_range
+        self.reference_gain, self.step, self.grid_px = reference_gain, step, grid_px
+        self._tables: dict[int, ColorLut] = {0: marker_lut(bits, gain_range)}
+        self.base = self._tables[0]
+
+    def light_level(self, img: NDArray[np.uint8]) -> float:
+        """Median carpet brightness of the frame relative to the nominal carpet."""
+        g = img[:: self.grid_px, :: self.grid_px, 1]
+        nominal = marker.BACKGROUND_BGR["field"][1]
+        return max(float(np.median(g)), 1.0) / nominal
+
+    def for_gain(self, gain: float) -> ColorLut:
+        k = int(round(math.log(max(gain, 1e-3) / self.reference_gain) / math.log1p(self.step)))
+        k = max(-12, min(6, k))
+        t = self._tables.get(k)
+        if t is None:
+            f = (1 + self.step) ** k
+            lo, hi = self.gain_range
+            t = self._tables[k] = marker_lut(self.bits, (lo * f, hi * f))
+        return t
+
+    def for_frame(self, img: NDArray[np.uint8]) -> ColorLut:
+        return self.for_gain(self.light_level(img))

@@ -19,7 +19,7 @@ from soccer.simbot.camera import Renderer, RenderParams, visible
 from soccer.tools.bench.naive_vision import NaiveDetector
 from soccer.vision.detect import ColorDetector, Detections
 from soccer.vision.geometry import CameraModel
-from soccer.vision.lut import marker_lut
+from soccer.vision.lut import GainAdaptiveLut
 
 
 @dataclass
@@ -30,9 +30,11 @@ class Scene:
 
 
 def make_scene(
-    rng: np.random.Generator, n: int = 22, fld: Field = FIELD, edge_robots: int = 2
+    rng: np.random.Generator, n: int = 22, fld: Field = FIELD, edge_robots: int = 2,
+    spacing_m: float = 0.09, n_ids: int = 32,
 ) -> Scene:
-    """n robots >= 9 cm apart with distinct ids; `edge_robots` of them straddle the edge."""
+    """n robots >= `spacing_m` apart with distinct ids of 0..n_ids-1; `edge_robots` of
+    them straddle the edge."""
     lo = np.array([fld.x_min, fld.y_min])
     hi = np.array([fld.x_max, fld.y_max])
     pts: list[NDArray[np.float64]] = []
@@ -42,14 +44,14 @@ def make_scene(
             axis = int(rng.integers(0, 2))
             p[axis] = (lo if rng.random() < 0.5 else hi)[axis] + rng.uniform(-0.03, 0.03)
         else:
-            p = rng.uniform(lo + 0.045, hi - 0.045)
-        if all(np.hypot(*(p - q)) > 0.09 for q in pts):
+            p = rng.uniform(lo + spacing_m / 2, hi - spacing_m / 2)
+        if all(np.hypot(*(p - q)) > spacing_m for q in pts):
             pts.append(p)
     poses = np.column_stack([np.array(pts), rng.uniform(-np.pi, np.pi, n)])
-    ids = rng.permutation(32)[:n].astype(np.int64)
+    ids = rng.permutation(n_ids)[:n].astype(np.int64)
     while True:
         ball = rng.uniform(lo + 0.03, hi - 0.03)
-        if min(np.hypot(*(ball - q)) for q in pts) > 0.065:
+        if min(np.hypot(*(ball - q)) for q in pts) > spacing_m / 2 + 0.02:
             return Scene(poses, ids, ball)
 
 
@@ -117,23 +119,28 @@ class Score:
 
 def accuracy(
     frames: int = 1000, width: int = 1280, height: int = 1024, seed: int = 1,
-    params: RenderParams | None = None, fld: Field = FIELD,
+    params: RenderParams | None = None, fld: Field = FIELD, model: CameraModel | None = None,
 ) -> dict[str, float | int]:
-    """Detections vs the true poses over `frames` seeded scenes (drawn = true + pose noise)."""
+    """Detections vs the true poses over `frames` seeded scenes (drawn = true + pose noise).
+
+    `model`: the camera (default: the ideal virtual one; `CameraModel.mounted()` is a
+    tilted, distorted camera 3 m up)."""
     prm = params or RenderParams()
-    model = CameraModel.virtual(width, height, fld)
+    model = model or CameraModel.virtual(width, height, fld)
     noisy = Renderer(model, prm)  # only for its pose-noise model
     rend = Renderer(model, replace(prm, pose_noise_m=0.0, pose_noise_rad=0.0))
-    det = ColorDetector(model, marker_lut())
+    spec = rend.pattern
+    det = ColorDetector(model, GainAdaptiveLut(), pattern=spec, fld=fld)
     rng = np.random.default_rng(seed)
     score = Score()
+    spacing = 0.09 if spec.plate_shape == "square" else spec.plate_size_m + 0.01
     for _ in range(frames):
-        sc = make_scene(rng, fld=fld)
+        sc = make_scene(rng, fld=fld, spacing_m=spacing, n_ids=spec.max_id + 1)
         drawn = noisy.drawn_poses(sc.poses, rng)
         img = rend.render(drawn, sc.ids, sc.ball, rng)
         # score against the true pose (what soccer/sim/truth says), which with pose noise
         # differs from the drawn one; visibility is judged on what was drawn
-        score.add(det.detect(img), sc, visible(drawn, model))
+        score.add(det.detect(img), sc, visible(drawn, model, spec=spec))
     return score.summary()
 
 
@@ -144,7 +151,7 @@ def timing(
     cv2.setNumThreads(1)
     model = CameraModel.virtual(width, height, fld)
     rend = Renderer(model, RenderParams())
-    det = ColorDetector(model, marker_lut())
+    det = ColorDetector(model, GainAdaptiveLut(), fld=fld)
     naive = NaiveDetector(det)
     rng = np.random.default_rng(seed)
     imgs = []
@@ -173,6 +180,18 @@ def timing(
     return out
 
 
+SCENARIOS: dict[str, dict[str, object]] = {
+    "tilted": {"model": CameraModel.mounted(1280, 1024)},
+    "dim": {"params": RenderParams(light_gain=0.45)},
+    "blur": {"params": RenderParams(blur_sigma_px=1.5)},
+    "dim_blur_tilted": {"params": RenderParams(light_gain=0.45, blur_sigma_px=1.5),
+                        "model": CameraModel.mounted(1280, 1024)},
+    "ssl2010": {"params": RenderParams(pattern="ssl2010")},
+}
+"""Harder cameras (issue 14): 3 m up, tilted 4 deg, rolled 1.5 deg, barrel lens; a dim
+hall (gain 0.45); a soft focus (blur sigma 1.5 px)."""
+
+
 def run(frames: int = 200, accuracy_frames: int = 1000, seed: int = 1) -> dict[str, object]:
     """Everything `bench vision` prints."""
     view_640 = Field(0.0, 2.0, 0.0, 1.5)  # a 640x480 camera over 2.0 x 1.5 m: 320 px/m
@@ -186,4 +205,6 @@ def run(frames: int = 200, accuracy_frames: int = 1000, seed: int = 1) -> dict[s
             accuracy_frames, seed=seed + 1,
             params=RenderParams(pose_noise_m=0.002, pose_noise_rad=0.01),
         )
+        for key, kw in SCENARIOS.items():
+            res[f"accuracy_1280x1024_{key}"] = accuracy(accuracy_frames, seed=seed + 2, **kw)
     return res

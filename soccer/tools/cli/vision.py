@@ -217,7 +217,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
                 f"robots/frame LUT {t['lut_robots_per_frame']:.2f} "
                 f"naive {t['naive_robots_per_frame']:.2f}"
             )
-        for key in ("accuracy_1280x1024", "accuracy_1280x1024_pose_noise"):
+        for key in [k for k in res if k.startswith("accuracy_")]:
             if key in res:
                 typer.echo(f"{key}: " + json.dumps(res[key]))
         if json_path is not None:
