@@ -71,6 +71,13 @@ class keys:  # noqa: N801 - a namespace of key-expression helpers
     def frame(camera: int) -> str:
         return f"soccer/vision/{int(camera)}/frame"
 
+    ALL_UNIDENTIFIED = "soccer/vision/*/unidentified"
+
+    @staticmethod
+    def unidentified(camera: int) -> str:
+        """Robots vision saw without an id (`UnidentifiedRobots`), one message a frame."""
+        return f"soccer/vision/{int(camera)}/unidentified"
+
     @staticmethod
     def alive(service: str, instance: str) -> str:
         return f"soccer/alive/{service}/{instance}"

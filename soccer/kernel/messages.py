@@ -116,6 +116,27 @@ class Ball(Message):
     frame: int = Field(ge=0)
 
 
+class UnknownRobot(Message):
+    """A robot seen without an id: its team's centre colour, spots that do not decode."""
+
+    team: Literal["blue", "yellow"]
+    x: float = Field(description="m")
+    y: float = Field(description="m")
+    theta: float | None = Field(default=None, description="rad, (-pi, pi]; null if unknown")
+    confidence: float = Field(default=0.0, ge=0.0, le=1.0)
+
+
+class UnidentifiedRobots(Message):
+    """`soccer/vision/{camera}/unidentified`, published by vision once per frame in which
+    it saw robots it could not identify (so control can avoid them, SSL-Vision style)."""
+
+    camera: int = Field(ge=0)
+    frame: int = Field(ge=0)
+    t_capture: Stamp
+    t_sent: Stamp
+    robots: list[UnknownRobot] = Field(max_length=64)
+
+
 class Goal(Message):
     """`soccer/robot/{id}/goal`, published and served by web."""
 
@@ -247,6 +268,7 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
     for cls in (
         Pose,
         Ball,
+        UnidentifiedRobots,
         Goal,
         Cmd,
         Telemetry,

@@ -8,8 +8,8 @@ Pure: blobs and an explicit time in, a position out.
   a margin), and not on a robot's top plate (a pink spot that looks orange under a
   brightness change lies there); best size match first.
 - `BallTracker`: keeps the ball's track and takes, among the candidates, the nearest one
-  to the predicted position within a gate that grows with the time since the last fix;
-  after `lost_after_s` without a fix it takes the best candidate again.
+  to the predicted position (a lone candidate is taken as it is: it already passed every
+  test above); after `lost_after_s` without a fix it takes the best candidate again.
 """
 
 from __future__ import annotations
@@ -62,11 +62,8 @@ def ball_candidates(
 class BallTracker:
     """Nearest plausible candidate to the predicted position (explicit time, seconds)."""
 
-    def __init__(
-        self, max_speed_mps: float = 8.0, gate_m: float = 0.15, lost_after_s: float = 0.5
-    ) -> None:
+    def __init__(self, max_speed_mps: float = 8.0, lost_after_s: float = 0.5) -> None:
         self.max_speed_mps = max_speed_mps
-        self.gate_m = gate_m
         self.lost_after_s = lost_after_s
         self.xy: NDArray[np.float64] | None = None
         self.v = np.zeros(2)
@@ -79,8 +76,7 @@ class BallTracker:
 
     def update(self, candidates: NDArray[np.float64], t: float) -> NDArray[np.float64] | None:
         """The ball among `candidates` ((B, >=2) metres, best first) at time `t`, or None."""
-        cand = np.asarray(candidates, float).reshape(-1, candidates.shape[-1] if
-                                                     np.ndim(candidates) == 2 else 3)
+        cand = np.atleast_2d(np.asarray(candidates, float))
         if not len(cand):
             return None
         pred = self.predict(t)
@@ -89,10 +85,7 @@ class BallTracker:
             self.v = np.zeros(2)
         else:
             dt = max(t - self.t, 0.0)
-            d = np.linalg.norm(cand[:, :2] - pred, axis=1)
-            j = int(np.argmin(d))
-            if d[j] > self.gate_m + self.max_speed_mps * dt:
-                return None
+            j = int(np.argmin(np.linalg.norm(cand[:, :2] - pred, axis=1)))
             pick = cand[j, :2]
             if dt > 0 and self.xy is not None:
                 v = (pick - self.xy) / dt

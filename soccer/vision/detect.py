@@ -74,6 +74,7 @@ class Detections:
     """(U,) team colour class (marker.BLUE / marker.YELLOW) of robots seen without an id."""
     unknown_poses: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
     """(U, 3) x, y (m), theta (rad, NaN when the spots do not fix the heading)."""
+    unknown_confidence: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     ball_uv: NDArray[np.float64] | None = None
     """(2,) pixel of `ball`."""
     robot_uv: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
@@ -176,20 +177,23 @@ def match_markers(
     si = np.take_along_axis(si, seq, axis=1)
     pts = np.concatenate([c[:, None], blobs_xy[si]], axis=1)
     fits = fit_template(pts, pattern)
+    rms = fits[:, 3]
+    conf = np.exp(-((rms / params.residual_scale_m) ** 2))
+    good = (rms <= params.max_residual_m) & clear_front
+    pink = blobs_cls[si] == marker.PINK
+    code = pattern.code_table[(pink << np.arange(n_spots)).sum(axis=1)]
+    team = blobs_cls[ti_arr]
     out: list[Match] = []
-    for j in range(len(ti_arr)):
-        x, y, th, rms = (float(v) for v in fits[j])
-        conf = math.exp(-((rms / params.residual_scale_m) ** 2))
+    for j in np.flatnonzero(~good):
         tb = int(ti_arr[j])
-        if rms > params.max_residual_m or not clear_front[j]:
-            unknown.append((-1, *(float(v) for v in blobs_xy[tb]), math.nan, 0.0, tb))
+        unknown.append((-1, *(float(v) for v in blobs_xy[tb]), math.nan, 0.0, tb))
+    for j in np.flatnonzero(good):
+        x, y, th = (float(v) for v in fits[j, :3])
+        if code[j] < 0:  # geometry fine, colours no code: team and heading, no id
+            unknown.append((-1, x, y, th, float(conf[j]), int(ti_arr[j])))
             continue
-        try:
-            rid = pattern.decode_id(int(blobs_cls[tb]), [int(v) for v in blobs_cls[si[j]]])
-        except ValueError:
-            unknown.append((-1, x, y, th, conf, tb))
-            continue
-        out.append((rid, x, y, th, conf, tb))
+        rid = marker.TEAM_CLASSES.index(int(team[j])) * pattern.ids_per_team + int(code[j])
+        out.append((rid, x, y, th, float(conf[j]), int(ti_arr[j])))
     return out, len(team_idx) - len(out), unknown
 
 
@@ -352,6 +356,7 @@ class ColorDetector:
         if unknown:
             det.unknown_team = np.array([int(b.cls[f[5]]) for f in unknown], np.int64)
             det.unknown_poses = np.array([f[1:4] for f in unknown], float)
+            det.unknown_confidence = np.array([f[4] for f in unknown], float)
             det.unknown_uv = b.uv[[f[5] for f in unknown]]
         robots = np.vstack([det.poses[:, :2], det.unknown_poses[:, :2]])
         cand, idx = ball_candidates(
@@ -389,6 +394,8 @@ def merge_boxes(boxes: list[tuple[int, int, int, int]]) -> list[tuple[int, int, 
 def _dedupe(found: list[Match]) -> tuple[list[Match], list[Match]]:
     """Same marker seen from two overlapping regions -> once; same id far apart -> no id
     for either (returned second: a robot is there, which one is not known)."""
+    if len({f[0] for f in found}) == len(found):
+        return found, []
     by_id: dict[int, list[Match]] = {}
     for f in found:
         by_id.setdefault(f[0], []).append(f)

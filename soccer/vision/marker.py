@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -161,6 +161,13 @@ class MarkerSpec:
                 raise PatternError(f"pattern {self.name}: code {c} must give {n} spot "
                                    "colours, each green or pink")
         object.__setattr__(self, "_lookup", {tuple(c): k for k, c in enumerate(self.codes)})
+        table = np.full(1 << n, -1, np.int64)
+        for k, c in enumerate(self.codes):
+            table[sum(1 << j for j, v in enumerate(c) if v == PINK)] = k
+        object.__setattr__(self, "code_table", table)
+
+    code_table: NDArray[np.int64] = field(init=False, repr=False, compare=False)
+    """code_table[sum(pink_j << j)] = id within a team, or -1: a vectorised decode_id."""
 
     @property
     def n_spots(self) -> int:
@@ -209,6 +216,7 @@ class MarkerSpec:
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
+        d.pop("code_table", None)
         d["codes"] = ["".join("P" if v == PINK else "G" for v in c) for c in self.codes]
         return d
 

@@ -21,10 +21,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from soccer.fabric.config import ConfigError, ServiceSettings
-from soccer.kernel.messages import Ball, Pose
+from soccer.kernel.messages import Ball, Pose, UnidentifiedRobots, UnknownRobot
+from soccer.vision import marker as marker_spec
+from soccer.vision.ball import BallTracker
 from soccer.vision.detect import Detections
 from soccer.vision.geometry import CalibrationError, CameraModel
-from soccer.vision.lut import ColorLut, LutError
+from soccer.vision.lut import ColorLut, GainAdaptiveLut, LutError
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +41,8 @@ class VisionSettings(ServiceSettings):
     colors: Path | None = None
     """Colour table .npz (calibrate-colors); default: derived from the marker definition."""
     marker: Literal["color", "aruco"] = "color"
+    pattern: str = "project"
+    """Colour pattern: "project", "ssl2010" or a JSON MarkerSpec file (soccer/vision/marker.py)."""
     aruco_dict: str = "DICT_4X4_50"
     fps: float = 0.0
     """Pacing for dir: replay (0 = as fast as possible)."""
@@ -77,22 +81,38 @@ def pose_messages(
     return out
 
 
+def unidentified_message(
+    det: Detections, t_capture: float, t_sent: float, camera: int, frame: int,
+) -> UnidentifiedRobots | None:
+    """The frame's robots without an id (pure); None when there are none."""
+    if not len(det.unknown_team):
+        return None
+    robots = [
+        UnknownRobot(team="blue" if int(t) == marker_spec.BLUE else "yellow", x=float(p[0]),
+                     y=float(p[1]), theta=None if np.isnan(p[2]) else float(p[2]),
+                     confidence=float(np.clip(c, 0.0, 1.0)))
+        for t, p, c in zip(det.unknown_team, det.unknown_poses, det.unknown_confidence,
+                           strict=True)
+    ][:64]
+    return UnidentifiedRobots(camera=camera, frame=frame, t_capture=t_capture, t_sent=t_sent,
+                              robots=robots)
+
+
 class DetectorFactory:
     """Builds (and caches per frame size) the detector for the configured marker type."""
 
     def __init__(self, settings: VisionSettings) -> None:
         self.settings = settings
         self.model: CameraModel | None = None
-        self.lut: ColorLut | None = None
+        self.lut: ColorLut | GainAdaptiveLut | None = None
+        self.pattern = marker_spec.load_pattern(settings.pattern)
         if settings.calibration is not None:
             self.model = CameraModel.load(settings.calibration)
         if settings.marker == "color":
             if settings.colors is not None:
                 self.lut = ColorLut.load(settings.colors)
-            else:
-                from soccer.vision.lut import marker_lut
-
-                self.lut = marker_lut()
+            else:  # the marker-derived table, following the frame's light level
+                self.lut = GainAdaptiveLut()
         else:
             from soccer.vision.aruco import dictionary
 
@@ -125,7 +145,9 @@ class DetectorFactory:
             from soccer.vision.detect import ColorDetector
 
             assert self.lut is not None
-            d = ColorDetector(model, self.lut)
+            from soccer.kernel.field import FIELD
+
+            d = ColorDetector(model, self.lut, pattern=self.pattern, fld=FIELD)
             ppm = model.pixels_per_metre()
             if ppm < 250:
                 log.warning("camera scale %.0f px/m: colour markers need >= 250 px/m to be "
@@ -145,7 +167,7 @@ def main(
 ) -> ServiceStats:
     try:
         factory = DetectorFactory(settings)
-    except (CalibrationError, LutError) as exc:
+    except (CalibrationError, LutError, marker_spec.PatternError) as exc:
         raise ConfigError(str(exc)) from None
     stop = stop or threading.Event()
     previous = {}
@@ -178,6 +200,9 @@ def _run(
             raise ConfigError(str(exc)) from None
         pubs: dict[int, bus.Publisher[Pose]] = {}
         ball_pub: bus.Publisher[Ball] = bus.Publisher(session, keys.BALL)
+        unknown_pub: bus.Publisher[UnidentifiedRobots] = bus.Publisher(
+            session, keys.unidentified(cam))
+        tracker = BallTracker()  # the ball is the nearest plausible candidate to its track
         token = session.liveliness().declare_token(keys.alive("vision", str(cam)))
         log.info("vision camera %d ready: source %s, marker %s", cam, settings.source,
                  settings.marker)
@@ -221,8 +246,13 @@ def _run(
                     stats.poses += 1
                 own.append(t_sent - frame.t_received)
                 total.append(t_sent - frame.t_capture)
-                if det.ball is not None:
-                    ball_pub.put(Ball(x=float(det.ball[0]), y=float(det.ball[1]),
+                unknown = unidentified_message(det, frame.t_capture, t_sent, cam, frame.frame)
+                if unknown is not None:
+                    unknown_pub.put(unknown)
+                cands = det.balls if len(det.balls) or det.ball is None else det.ball[None]
+                ball = tracker.update(cands, frame.t_capture)
+                if ball is not None:
+                    ball_pub.put(Ball(x=float(ball[0]), y=float(ball[1]),
                                       t_capture=frame.t_capture, t_sent=t_sent, camera=cam,
                                       frame=frame.frame))
                     stats.balls += 1
@@ -230,7 +260,7 @@ def _run(
             stats.latency_ms = _percentiles(own, total)
             source.close()
             token.undeclare()
-            bus.close_quietly([*pubs.values(), ball_pub])
+            bus.close_quietly([*pubs.values(), ball_pub, unknown_pub])
             log.info("vision camera %d stopped: %s, source %s", cam, stats, source.stats)
     stats.bad_frames += source.stats.bad
     return stats
