@@ -180,3 +180,100 @@ class GainAdaptiveLut:
 
     def for_frame(self, img: NDArray[np.uint8]) -> ColorLut:
         return self.for_gain(self.light_level(img))
+
+
+# ---- colour calibration from a user's clicks (issue 16.1) ------------------------------
+
+CLICK_CLASSES: dict[str, int] = {
+    "ball": marker.ORANGE, "orange": marker.ORANGE, "yellow": marker.YELLOW,
+    "blue": marker.BLUE, "green": marker.GREEN, "pink": marker.PINK,
+    "field": marker.NONE, "line": marker.NONE, "other": marker.NONE,
+}
+"""Sample classes a user clicks; field, line and other are modelled as classes of their
+own (so a line pixel is not "the closest colour") and all classify as NONE."""
+
+
+def samples_from_clicks(
+    img: NDArray[np.uint8], clicks: list[tuple[float, float, str]], radius_px: int = 3,
+) -> dict[str, NDArray[np.float64]]:
+    """BGR pixels in a disc of `radius_px` around each click (u, v, class) -> {class: (N, 3)}.
+
+    LutError names the first click outside the image or with an unknown class."""
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise LutError("clicks need a BGR colour image")
+    h, w = img.shape[:2]
+    r = int(radius_px)
+    if not 0 <= r <= 50:
+        raise LutError(f"click radius must be 0..50 px, got {radius_px}")
+    dy, dx = np.mgrid[-r : r + 1, -r : r + 1]
+    disc = dx**2 + dy**2 <= r * r
+    out: dict[str, list[NDArray[np.float64]]] = {}
+    for n, (u, v, name) in enumerate(clicks, 1):
+        cls = str(name).strip().lower()
+        if cls not in CLICK_CLASSES:
+            raise LutError(f"click {n}: class {name!r} is not one of {', '.join(CLICK_CLASSES)}")
+        if not (math.isfinite(u) and math.isfinite(v) and 0 <= u <= w - 1 and 0 <= v <= h - 1):
+            raise LutError(f"click {n}: pixel ({u}, {v}) is outside the {w}x{h} image")
+        cu, cv = int(round(u)), int(round(v))
+        ys, xs = cv + dy[disc], cu + dx[disc]
+        ok = (ys >= 0) & (ys < h) & (xs >= 0) & (xs < w)
+        out.setdefault("ball" if cls == "orange" else cls, []).append(
+            img[ys[ok], xs[ok]].astype(float))
+    return {k: np.vstack(v) for k, v in out.items()}
+
+
+def build_lut_clusters(
+    samples: dict[str, NDArray[Any]], bits: int = 6, max_clusters: int = 3,
+    quantile: float = 0.995, margin: float = 1.5, reg_std: float = 3.0, seed: int = 0,
+) -> ColorLut:
+    """Table from named samples ({class name of CLICK_CLASSES: (N, 3) BGR}).
+
+    Each class is split into up to `max_clusters` clusters (k-means; one per ~30
+    samples), each a Gaussian (covariance + `reg_std` grey levels). A cluster's reach
+    is learned from its own samples: the `quantile` of their Mahalanobis distances times
+    `margin`. A cell takes the cluster nearest in units of that reach; beyond every
+    reach, or nearest to a field / line / other cluster, it is NONE.
+    """
+    import cv2
+
+    models: list[tuple[int, NDArray[Any], NDArray[Any], float]] = []
+    rng = np.random.default_rng(seed)
+    for name, pts_any in samples.items():
+        if name not in CLICK_CLASSES:
+            raise LutError(f"unknown sample class {name!r}")
+        pts = np.asarray(pts_any, float).reshape(-1, 3)
+        if len(pts) < 4:
+            raise LutError(f"class {name}: need >= 4 samples, got {len(pts)}")
+        k = int(max(1, min(max_clusters, len(pts) // 30)))
+        labels = np.zeros(len(pts), np.int32)
+        if k > 1:
+            cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
+            crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.5)
+            _c, lab, _ = cv2.kmeans(pts.astype(np.float32), k, None, crit, 3,
+                                    cv2.KMEANS_PP_CENTERS)
+            labels = lab.ravel()
+        for j in range(k):
+            p = pts[labels == j]
+            if len(p) < 4:
+                continue
+            mean = p.mean(axis=0)
+            icov = np.linalg.inv(np.cov(p.T) + np.eye(3) * reg_std**2)
+            d = np.sqrt(np.einsum("ni,ij,nj->n", p - mean, icov, p - mean))
+            reach = max(float(np.quantile(d, quantile)) * margin, 2.0)
+            models.append((CLICK_CLASSES[name], mean, icov, reach))
+    if not any(c != marker.NONE for c, *_ in models):
+        raise LutError("no samples of any marker colour (ball, yellow, blue, green, pink)")
+    n = 1 << bits
+    centres = (np.arange(n) + 0.5) * (256 / n)
+    b, g, r = np.meshgrid(centres, centres, centres, indexing="ij")
+    cells = np.stack([b.ravel(), g.ravel(), r.ravel()], axis=1)
+    best = np.full(len(cells), np.inf)
+    label = np.zeros(len(cells), np.uint8)
+    for cls, mean, icov, reach in models:
+        d = cells - mean
+        score = np.sqrt(np.einsum("ni,ij,nj->n", d, icov, d)) / reach
+        better = score < best
+        best[better] = score[better]
+        label[better] = cls
+    label[best > 1.0] = marker.NONE
+    return ColorLut(label, bits)
