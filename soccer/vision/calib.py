@@ -136,3 +136,63 @@ def calibrate_field(
     out = model.with_homography(np.asarray(hom, float))
     err = out.pixel_to_field(px) - fx
     return out, float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+
+
+@dataclass
+class LineLensResult:
+    model: CameraModel
+    """Intrinsics guess (principal point at the centre) with the fitted k1, k2."""
+    rms_before_px: float
+    rms_after_px: float
+    """RMS distance of the clicked points from their straight lines, px."""
+
+
+def _line_rms(pts_list: list[NDArray[np.float64]]) -> float:
+    res = []
+    for p in pts_list:
+        q = p - p.mean(axis=0)
+        res.append(np.linalg.svd(q, compute_uv=False)[-1] ** 2 / len(p))
+    return float(np.sqrt(np.mean(res)))
+
+
+def distortion_from_lines(
+    lines: Sequence[NDArray[np.float64]], width: int, height: int,
+    focal_px: float | None = None, k2: bool = True,
+) -> LineLensResult:
+    """Radial distortion from points clicked along straight field lines (issue 16.6).
+
+    Lines straight on the field are straight in an ideal image; k1 (and k2) are fitted so
+    that the undistorted points of each line lie on one straight line (least squares of
+    the point-to-line distances). Without intrinsics the principal point is taken at the
+    image centre and the focal length as `focal_px` (default: the larger image side); the
+    k's are relative to it, which is all the undistortion needs.
+    """
+    from scipy.optimize import least_squares
+
+    pts = [np.asarray(p, float).reshape(-1, 2) for p in lines]
+    pts = [p for p in pts if len(p) >= 3]
+    if len(pts) < 2 or sum(len(p) for p in pts) < 10:
+        raise CalibrationError("need >= 2 lines of >= 3 points each (>= 10 points)")
+    f = float(focal_px or max(width, height))
+    k = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1.0]])
+
+    def undist(ks: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+        d = np.array([ks[0], ks[1] if k2 else 0.0, 0.0, 0.0, 0.0])
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-10)
+        return [cv2.undistortPoints(p.reshape(-1, 1, 2), k, d, None, None, k, crit).reshape(-1, 2)
+                for p in pts]
+
+    def residuals(ks: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = []
+        for q in undist(ks):
+            c = q - q.mean(axis=0)
+            _u, _s, vt = np.linalg.svd(c, full_matrices=False)
+            out.append(c @ vt[-1])  # signed distances from the best line
+        return np.concatenate(out)
+
+    x0 = np.zeros(2)
+    fit = least_squares(residuals, x0, bounds=([-1.0, -1.0], [1.0, 1.0]), x_scale=0.1)
+    ks = fit.x
+    dist = np.array([ks[0], ks[1] if k2 else 0.0, 0.0, 0.0, 0.0])
+    model = CameraModel(int(width), int(height), k, dist)
+    return LineLensResult(model, _line_rms(pts), _line_rms(undist(ks)))

@@ -20,6 +20,9 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         invoke_without_command=True,
     )
     app.add_typer(vision, name="vision")
+    from soccer.tools.cli import vision_detect
+
+    vision_detect.register(vision)
 
     @vision.callback(invoke_without_command=True)
     def service(
@@ -30,6 +33,8 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         calibration: Path | None = typer.Option(None, help="camera calibration JSON"),
         colors: Path | None = typer.Option(None, help="colour table .npz (calibrate-colors)"),
         marker: str | None = typer.Option(None, help="color | aruco"),
+        pattern: str | None = typer.Option(None, help="colour pattern: project | ssl2010 | "
+                                           "pattern JSON file"),
         aruco_dict: str | None = typer.Option(None, help="ArUco dictionary, e.g. DICT_4X4_50"),
         fps: float | None = typer.Option(None, help="pacing of dir: replay"),
         loop: bool | None = typer.Option(None, "--loop/--no-loop", help="replay dir: forever"),
@@ -45,7 +50,8 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
 
         settings = load_settings(
             svc.VisionSettings, config, "vision", camera=camera, source=source, connect=connect,
-            calibration=calibration, colors=colors, marker=marker, aruco_dict=aruco_dict,
+            calibration=calibration, colors=colors, marker=marker, pattern=pattern,
+            aruco_dict=aruco_dict,
             fps=fps, loop=loop, min_confidence=min_confidence,
         )
         svc.main(settings, duration_s=duration)
@@ -99,6 +105,11 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         points: Path | None = typer.Option(None, help="JSON [[u, v, x, y], ...] or CSV rows"),
         size: str | None = typer.Option(None, help="WxH without intrinsics (ideal lens)"),
         virtual: bool = typer.Option(False, help="write the ideal virtual camera for --size"),
+        height: float = typer.Option(0.07, help="height of the measured points above the "
+                                     "carpet, m (0.07: the robots' top plates; 0: lines)"),
+        line_points: Path | None = typer.Option(
+            None, help="CSV 'line,u,v': points clicked along straight field lines; without "
+            "--intrinsics the lens distortion is fitted to straighten them"),
     ) -> None:
         """Pixel -> field homography from four or more known field points."""
         import numpy as np
@@ -118,6 +129,8 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
                     typer.echo(f"wrote the virtual {w}x{h} camera to {out}")
                     return
                 base = CameraModel(w, h)
+                if line_points is not None:
+                    base = _lens_from_lines(line_points, w, h)
             else:
                 base = CameraModel.load(intrinsics, require_field=False)
             rows = [[float(v) for v in p.split(",")] for p in point]
@@ -130,6 +143,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
                              if ln.strip() and not ln.lstrip().startswith("#")]
             arr = np.array(rows, float).reshape(-1, 4)
             model, rms = fit(base, arr[:, :2], arr[:, 2:])
+            model = model.with_homography(model.homography, height)  # type: ignore[arg-type]
         except (CalibrationError, ValueError, OSError) as exc:
             _fail(str(exc))
             return
@@ -140,55 +154,33 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
     @vision.command("calibrate-colors")
     def calibrate_colors(
         out: Path = typer.Option(..., "--out", help="colour table .npz to write"),
-        samples: Path | None = typer.Option(None, help="CSV rows 'class,b,g,r'"),
-        image: list[Path] = typer.Option([], "--image", help="frame with a --mask (repeatable)"),
+        samples: Path | None = typer.Option(
+            None, help="CSV of clicks 'u,v,class' on --image (class: ball, yellow, blue, green, "
+            "pink, field, line, other), or of colours 'class,b,g,r'"),
+        image: list[Path] = typer.Option([], "--image", help="the clicked frame, or a frame "
+                                         "with a --mask (repeatable)"),
         mask: list[Path] = typer.Option([], "--mask", help="PNG of class indices, 255 = skip"),
+        click_radius: int = typer.Option(3, help="px: the disc sampled around each click"),
         bits: int = typer.Option(6, help="bits per channel of the table"),
         gain_min: float = typer.Option(0.65, help="darkest lighting (marker-derived table)"),
         gain_max: float = typer.Option(1.15, help="brightest lighting (marker-derived table)"),
     ) -> None:
-        """Build the colour lookup table (from samples, or from the marker definition)."""
-        import cv2
+        """Build the colour lookup table (from clicks, samples, masks or the marker)."""
         import numpy as np
 
         from soccer.vision import marker
-        from soccer.vision.lut import LutError, build_lut, marker_samples
+        from soccer.vision.lut import LutError
 
         names = list(marker.CLASS_NAMES)
-        groups: dict[int, list[np.ndarray]] = {}
-        if len(image) != len(mask):
-            _fail("give one --mask per --image")
         try:
-            if samples is not None:
-                for ln in samples.read_text().splitlines():
-                    if not ln.strip() or ln.lstrip().startswith("#"):
-                        continue
-                    name, *bgr = [v.strip() for v in ln.split(",")]
-                    if name.lower() in ("class", "name"):
-                        continue
-                    k = int(name) if name.isdigit() else names.index(name)
-                    groups.setdefault(k, []).append(np.array([float(v) for v in bgr[:3]]))
-            for ip, mp in zip(image, mask, strict=True):
-                im = cv2.imread(str(ip), cv2.IMREAD_COLOR)
-                mk = cv2.imread(str(mp), cv2.IMREAD_GRAYSCALE)
-                if im is None or mk is None or im.shape[:2] != mk.shape:
-                    _fail(f"cannot use {ip} with mask {mp} (unreadable or sizes differ)")
-                for k in np.unique(mk):
-                    if k < len(names):
-                        groups.setdefault(int(k), []).extend(im[mk == k].astype(float))
-        except (OSError, ValueError) as exc:
-            _fail(f"bad samples: {exc}")
-        try:
-            if groups:
-                cls = {k: np.array(v) for k, v in groups.items() if k != marker.NONE}
-                bg = [np.array(groups[marker.NONE])] if marker.NONE in groups else []
-                lut = build_lut(cls, bg, bits=bits)
+            rows = _csv_rows(samples) if samples is not None else []
+            clicks = [r for r in rows if _is_click(r)]
+            if clicks:
+                lut = _lut_from_clicks(clicks, rows, image, mask, click_radius, bits)
             else:
-                c, b = marker_samples((gain_min, gain_max))
-                lut = build_lut(c, b, bits=bits)
-        except LutError as exc:
-            _fail(str(exc))
-            return
+                lut = _lut_from_samples(rows, image, mask, bits, (gain_min, gain_max))
+        except (OSError, ValueError) as exc:  # LutError is a ValueError
+            _fail(str(exc) if isinstance(exc, LutError) else f"bad samples: {exc}")
         lut.save(out)
         counts = np.bincount(lut.table, minlength=len(names))
         typer.echo("table cells per class: " + ", ".join(
@@ -241,3 +233,94 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         typer.echo(json.dumps(res, indent=2))
         if json_path is not None:
             json_path.write_text(json.dumps(res, indent=2))
+
+
+def _csv_rows(path: Path) -> list[list[str]]:
+    rows = []
+    for ln in path.read_text().splitlines():
+        if not ln.strip() or ln.lstrip().startswith("#"):
+            continue
+        r = [v.strip() for v in ln.split(",")]
+        if r[0].lower() in ("class", "name", "u"):
+            continue  # a header
+        rows.append(r)
+    return rows
+
+
+def _is_click(row: list[str]) -> bool:
+    """'u,v,class' (two numbers, a name) rather than 'class,b,g,r'."""
+    try:
+        float(row[0]), float(row[1])
+    except (ValueError, IndexError):
+        return False
+    return len(row) == 3 and not row[2].replace(".", "", 1).isdigit()
+
+
+def _lut_from_clicks(clicks, rows, image, mask, radius, bits):  # noqa: ANN001, ANN202
+    import cv2
+
+    from soccer.vision.lut import LutError, build_lut_clusters, samples_from_clicks
+
+    if len(clicks) != len(rows):
+        raise LutError("a samples file holds either clicks 'u,v,class' or colours "
+                       "'class,b,g,r', not both")
+    if len(image) != 1 or mask:
+        raise LutError("clicks need exactly one --image (the clicked frame) and no --mask")
+    img = cv2.imread(str(image[0]), cv2.IMREAD_COLOR)
+    if img is None:
+        raise LutError(f"cannot read image {image[0]}")
+    parsed = []
+    for n, (u, v, name) in enumerate(clicks, 1):
+        try:
+            parsed.append((float(u), float(v), name))
+        except ValueError:
+            raise LutError(f"click {n}: u, v must be numbers") from None
+    return build_lut_clusters(samples_from_clicks(img, parsed, radius), bits=bits)
+
+
+def _lut_from_samples(rows, image, mask, bits, gains):  # noqa: ANN001, ANN202
+    import cv2
+    import numpy as np
+
+    from soccer.vision import marker
+    from soccer.vision.lut import LutError, build_lut, marker_samples
+
+    names = list(marker.CLASS_NAMES)
+    groups: dict[int, list[np.ndarray]] = {}
+    if len(image) != len(mask):
+        raise LutError("give one --mask per --image")
+    for r in rows:
+        name, *bgr = r
+        k = int(name) if name.isdigit() else names.index(name)
+        groups.setdefault(k, []).append(np.array([float(v) for v in bgr[:3]]))
+    for ip, mp in zip(image, mask, strict=True):
+        im = cv2.imread(str(ip), cv2.IMREAD_COLOR)
+        mk = cv2.imread(str(mp), cv2.IMREAD_GRAYSCALE)
+        if im is None or mk is None or im.shape[:2] != mk.shape:
+            raise LutError(f"cannot use {ip} with mask {mp} (unreadable or sizes differ)")
+        for k in np.unique(mk):
+            if k < len(names):
+                groups.setdefault(int(k), []).extend(im[mk == k].astype(float))
+    if groups:
+        cls = {k: np.array(v) for k, v in groups.items() if k != marker.NONE}
+        bg = [np.array(groups[marker.NONE])] if marker.NONE in groups else []
+        return build_lut(cls, bg, bits=bits)
+    c, b = marker_samples(gains)
+    return build_lut(c, b, bits=bits)
+
+
+def _lens_from_lines(path: Path, w: int, h: int):  # noqa: ANN202
+    import numpy as np
+
+    from soccer.vision.calib import distortion_from_lines
+
+    groups: dict[str, list[list[float]]] = {}
+    for r in _csv_rows(path):
+        if len(r) != 3:
+            raise ValueError(f"{path}: rows must be 'line,u,v', got {','.join(r)}")
+        groups.setdefault(r[0], []).append([float(r[1]), float(r[2])])
+    res = distortion_from_lines([np.array(v) for v in groups.values()], w, h)
+    typer.echo(f"lens from {len(groups)} lines: k1={res.model.dist_coeffs[0]:.5f} "
+               f"k2={res.model.dist_coeffs[1]:.5f}; line residual {res.rms_before_px:.2f} -> "
+               f"{res.rms_after_px:.2f} px")
+    return res.model
