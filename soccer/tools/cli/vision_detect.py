@@ -31,6 +31,7 @@ def register(vision: typer.Typer) -> None:
     ) -> None:
         """Detect robots (with or without id) and the ball in one image; print JSON."""
         import cv2
+        import numpy as np
 
         from soccer.kernel.field import FIELD
         from soccer.vision.detect import ColorDetector
@@ -38,8 +39,6 @@ def register(vision: typer.Typer) -> None:
         from soccer.vision.lut import ColorLut, GainAdaptiveLut, LutError
         from soccer.vision.marker import PatternError, load_pattern
         from soccer.vision.report import detections_json, draw_overlay
-
-        import numpy as np
 
         try:
             raw = np.fromfile(image, np.uint8)
