@@ -224,7 +224,7 @@ def samples_from_clicks(
 
 def build_lut_clusters(
     samples: dict[str, NDArray[Any]], bits: int = 6, max_clusters: int = 3,
-    quantile: float = 0.995, margin: float = 1.5, reg_std: float = 3.0, seed: int = 0,
+    quantile: float = 0.995, margin: float = 1.5, reg_std: float = 4.0, seed: int = 0,
 ) -> ColorLut:
     """Table from named samples ({class name of CLICK_CLASSES: (N, 3) BGR}).
 
@@ -259,7 +259,7 @@ def build_lut_clusters(
             mean = p.mean(axis=0)
             icov = np.linalg.inv(np.cov(p.T) + np.eye(3) * reg_std**2)
             d = np.sqrt(np.einsum("ni,ij,nj->n", p - mean, icov, p - mean))
-            reach = max(float(np.quantile(d, quantile)) * margin, 2.0)
+            reach = max(float(np.quantile(d, quantile)) * margin, 3.0)
             models.append((CLICK_CLASSES[name], mean, icov, reach))
     if not any(c != marker.NONE for c, *_ in models):
         raise LutError("no samples of any marker colour (ball, yellow, blue, green, pink)")
