@@ -377,5 +377,8 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
     def index() -> FileResponse:
         return FileResponse(STATIC / "index.html")
 
+    from soccer.web.calibrate import router as calibrate_router  # the colour-sample page
+
+    app.include_router(calibrate_router)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     return app
