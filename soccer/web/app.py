@@ -105,7 +105,8 @@ class Broadcaster:
     def frame(self, robots: list[dict[str, Any]]) -> dict[str, Any]:
         est = self.state.estop
         return {"type": "telemetry", "seq": self.seq, "t": time.time(), "robots": robots,
-                "ball": self.state.ball_json(), "estop": bool(est and est.active)}  # fmt: skip
+                "ball": self.state.ball_json(), "estop": bool(est and est.active),
+                "unidentified": self.state.unidentified_json(time.monotonic())}  # fmt: skip
 
     async def run(self) -> None:
         loop = asyncio.get_running_loop()

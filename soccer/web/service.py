@@ -30,6 +30,7 @@ from soccer.kernel.messages import (
     RadioStats,
     Telemetry,
     Truth,
+    UnidentifiedRobots,
     encode,
 )
 from soccer.web.app import AppConfig, create_app
@@ -94,6 +95,8 @@ class ZenohBackend:
             bus.subscribe(session, keys.ALL_FEEDBACK, Feedback,
                           lambda _k, m: s.on_feedback(m, mono())),
             bus.subscribe(session, keys.BALL, Ball, lambda _k, m: s.on_ball(m)),
+            bus.subscribe(session, keys.ALL_UNIDENTIFIED, UnidentifiedRobots,
+                          lambda _k, m: s.on_unidentified(m, mono())),
             bus.subscribe(session, keys.TRUTH, Truth, lambda _k, m: s.on_truth(m)),
             bus.subscribe(session, keys.RADIO_STATS, RadioStats, lambda _k, m: s.on_radio_stats(m)),
             bus.subscribe(session, keys.ESTOP, Estop, lambda _k, m: s.on_estop(m)),

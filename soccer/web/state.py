@@ -28,6 +28,7 @@ from soccer.kernel.messages import (
     RadioStats,
     Telemetry,
     Truth,
+    UnidentifiedRobots,
 )
 
 HISTORY_COLUMNS = (
@@ -166,6 +167,8 @@ class WebState:
     robots: dict[int, RobotView] = field(default_factory=dict)
     ball: tuple[float, float, float] | None = None  # x m, y m, t_capture s
     ball_source: str | None = None
+    unidentified: dict[int, tuple[UnidentifiedRobots, float]] = field(default_factory=dict)
+    """Per camera: the latest robots vision saw without an id, and when (monotonic s)."""
     truth_t: float | None = None
     estop: Estop | None = None
     radio: RadioStats | None = None
@@ -211,6 +214,18 @@ class WebState:
     def on_ball(self, msg: Ball) -> None:
         with self._lock:
             self.ball, self.ball_source = (msg.x, msg.y, msg.t_capture), "vision"
+
+    def on_unidentified(self, msg: UnidentifiedRobots, mono: float) -> None:
+        with self._lock:
+            if len(self.unidentified) < 64 or msg.camera in self.unidentified:
+                self.unidentified[msg.camera] = (msg, mono)
+
+    def unidentified_json(self, mono: float, max_age_s: float = 0.5) -> list[dict[str, Any]]:
+        """Robots seen without an id in the last `max_age_s` (team, x, y, theta | null)."""
+        with self._lock:
+            return [{"team": r.team, "x": r.x, "y": r.y, "theta": r.theta}
+                    for msg, t in self.unidentified.values() if mono - t <= max_age_s
+                    for r in msg.robots]
 
     def on_truth(self, msg: Truth) -> None:
         with self._lock:

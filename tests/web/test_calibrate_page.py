@@ -21,3 +21,17 @@ def test_calibrate_page_is_served() -> None:
     for name in ("ball", "yellow", "blue", "green", "pink", "field", "line", "other"):
         assert f'"{name}"' in js
     assert "innerHTML" not in js
+
+
+def test_unidentified_robots_reach_the_dashboard_state() -> None:
+    from soccer.kernel.messages import UnidentifiedRobots, UnknownRobot
+    from soccer.web.state import WebState
+
+    st = WebState()
+    msg = UnidentifiedRobots(camera=1, frame=3, t_capture=1.0, t_sent=1.01, robots=[
+        UnknownRobot(team="yellow", x=0.5, y=0.25), UnknownRobot(team="blue", x=1, y=2, theta=1)])
+    st.on_unidentified(msg, mono=10.0)
+    assert st.unidentified_json(10.2) == [
+        {"team": "yellow", "x": 0.5, "y": 0.25, "theta": None},
+        {"team": "blue", "x": 1.0, "y": 2.0, "theta": 1.0}]
+    assert st.unidentified_json(11.0) == []  # stale after 0.5 s

@@ -90,7 +90,7 @@ function connect() {
     const msg = JSON.parse(ev.data);
     dash.frames += 1;
     dash.clockOffset = msg.t - Date.now() / 1000;  // server wall clock minus ours, s
-    dash.ball = msg.ball; setEstop(msg.estop);
+    dash.ball = msg.ball; dash.unidentified = msg.unidentified || []; setEstop(msg.estop);
     for (const r of msg.robots) ingest(r);
   };
 }
@@ -223,6 +223,15 @@ function draw() {
       ctx.beginPath(); ctx.arc(rx, ry, 3.5 * view.dpr, 0, 2 * Math.PI); ctx.fill();
     }
     if (drawRobot(r, r.id === sel)) drawn += 1;
+  }
+  for (const u of dash.unidentified || []) {  // robots vision saw without an id
+    const [ux, uy] = toPx(u.x, u.y);
+    ctx.strokeStyle = u.team === "yellow" ? "#ffd400" : "#3b82f6"; ctx.lineWidth = 2 * view.dpr;
+    ctx.setLineDash([4 * view.dpr, 3 * view.dpr]);
+    ctx.beginPath(); ctx.arc(ux, uy, Math.max(0.04 * view.s, 7 * view.dpr), 0, 2 * Math.PI);
+    ctx.stroke(); ctx.setLineDash([]);
+    ctx.fillStyle = "#fff"; ctx.font = `700 ${11 * view.dpr}px system-ui`;
+    ctx.fillText("?", ux - 3 * view.dpr, uy + 4 * view.dpr);
   }
   if (dash.ball) {
     const [bx, by] = toPx(dash.ball.x, dash.ball.y);
