@@ -236,3 +236,45 @@ def test_two_cameras_side_by_side(router_endpoint: str, session) -> None:
     for stop, thread, _ in runs:
         stop.set()
         thread.join(20)
+
+
+def test_ssl_pattern_and_unidentified_robots_over_zenoh(router_endpoint: str, session) -> None:
+    """`--pattern ssl2010`: ids read from the SSL pattern; a robot whose spots are covered is
+    published on soccer/vision/{camera}/unidentified with its team and no id (issue 16.3)."""
+    from soccer.kernel.messages import UnidentifiedRobots
+    from soccer.vision import marker
+
+    cam = 5
+    stop, thread, result = _start(
+        VisionSettings(connect=[router_endpoint], camera=cam, source="zenoh", pattern="ssl2010"))
+    got: list[UnidentifiedRobots] = []
+    sub = bus.subscribe(session, keys.unidentified(cam), UnidentifiedRobots,
+                        lambda _k, m: got.append(m))
+    col = Collector(session)
+    model = CameraModel.virtual(W, H)
+    rend = Renderer(model, RenderParams(pattern="ssl2010"))
+    img = rend.render([[0.0, 0.5, 0.4], [2.0, 1.5, -1.0]], [5, 27], None,
+                      np.random.default_rng(1))
+    off = marker.SSL2010.spot_offsets()[0]
+    c, s = np.cos(-1.0), np.sin(-1.0)
+    spot = model.field_to_pixel([[2.0 + c * off[0] - s * off[1], 1.5 + s * off[0] + c * off[1]]])
+    cv2.circle(img, tuple(int(v) for v in spot[0]), 8, marker.BACKGROUND_BGR["plate"], -1)
+    try:
+        assert _put_until(lambda: bool(got) and 0 in col.frames(),
+                          lambda: _put_frame(session, img, cam, 0, time.time()))
+    finally:
+        stop.set()
+        thread.join(20)
+        sub.undeclare()
+    assert {p.robot_id for p, _ in col.poses} == {5}
+    msg = got[0]
+    assert msg.camera == cam and msg.frame == 0 and len(msg.robots) == 1
+    r = msg.robots[0]
+    assert r.team == "yellow" and np.hypot(r.x - 2.0, r.y - 1.5) < 0.01
+
+
+def test_bad_pattern_is_a_config_error(tmp_path) -> None:
+    (tmp_path / "p.json").write_text('{"name": "x"}')
+    for spec in ("nosuch", str(tmp_path / "p.json")):
+        with pytest.raises(ConfigError, match="pattern"):
+            main(VisionSettings(pattern=spec), duration_s=0.1)
