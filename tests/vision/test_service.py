@@ -276,5 +276,6 @@ def test_ssl_pattern_and_unidentified_robots_over_zenoh(router_endpoint: str, se
 def test_bad_pattern_is_a_config_error(tmp_path) -> None:
     (tmp_path / "p.json").write_text('{"name": "x"}')
     for spec in ("nosuch", str(tmp_path / "p.json")):
-        with pytest.raises(ConfigError, match="pattern"):
+        with pytest.raises(ConfigError) as err:
             main(VisionSettings(pattern=spec), duration_s=0.1)
+        assert "pattern" in err.value.message
