@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from soccer.kernel.field import Field
+from soccer.kernel.kinematics import wrap_angle
 from soccer.vision import marker
 from soccer.vision.ball import ball_candidates
 from soccer.vision.geometry import CameraModel
@@ -92,11 +93,6 @@ class Blobs:
     """(K, 2) bounding-box width and height, px."""
 
 
-def _wrap(a: NDArray[np.float64] | float) -> NDArray[np.float64]:
-    w = np.mod(np.asarray(a, float) + np.pi, 2 * np.pi) - np.pi
-    return np.asarray(np.where(w == -np.pi, np.pi, w))
-
-
 def fit_template(
     points: NDArray[np.float64], pattern: marker.MarkerSpec = marker.PROJECT
 ) -> NDArray[np.float64]:
@@ -117,7 +113,7 @@ def fit_template(
     trans = pm - np.einsum("kij,j->ki", rot, t.mean(0))
     model = np.einsum("kij,nj->kni", rot, t) + trans[:, None]
     rms = np.sqrt(np.mean(np.sum((pts - model) ** 2, axis=2), axis=1))
-    return np.column_stack([trans, _wrap(th), rms])
+    return np.column_stack([trans, wrap_angle(th), rms])
 
 
 Match = tuple[int, float, float, float, float, int]
