@@ -53,6 +53,7 @@ RECORD_KEYS = (
     "soccer/*/*/*/*/**",
     "soccer/robot/*/*",
     "soccer/vision/*/detections",
+    "soccer/vision/*/unidentified",
     "soccer/control/*/cmds",
 )
 FRAME_KEYS = "soccer/vision/*/frame"
@@ -62,6 +63,7 @@ STAMP_FIELDS: dict[str, str] = {
     "Pose": "t_sent",
     "Ball": "t_sent",
     "DetectionFrame": "t_sent",
+    "UnidentifiedRobots": "t_sent",
     "CmdBatch": "t_issue",
     "Goal": "t_set",
     "Cmd": "t_issue",
@@ -104,6 +106,8 @@ def message_type(key: str) -> type[Message] | None:
         }.get(parts[3])
     if len(parts) == 4 and parts[0] == "soccer" and parts[1:4:2] == ["vision", "detections"]:
         return MESSAGE_TYPES["detectionframe"]
+    if len(parts) == 4 and parts[0] == "soccer" and parts[1:4:2] == ["vision", "unidentified"]:
+        return MESSAGE_TYPES["unidentifiedrobots"]
     if len(parts) == 4 and parts[0] == "soccer" and parts[1:4:2] == ["control", "cmds"]:
         return MESSAGE_TYPES["cmdbatch"]
     return {

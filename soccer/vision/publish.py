@@ -35,12 +35,17 @@ FRAME, POSE, BALL = codec(DetectionFrame), codec(Pose), codec(Ball)
 _Robot, _Ball = codec(DetectedRobot).struct, codec(DetectedBall).struct
 
 
+_DETECTED: Any = object()
+
+
 def detection_frame(
     det: Detections, t_capture: float, t_sent: float, camera: int, frame: int,
-    min_confidence: float = 0.0,
+    min_confidence: float = 0.0, ball: Any = _DETECTED,
 ) -> Any:
     """The `DetectionFrame` struct of one frame's detections (pure). Detections below
-    `min_confidence` are left out; of two with the same id the more confident stays."""
+    `min_confidence` are left out; of two with the same id the more confident stays.
+    `ball`: the ball's field (x, y) to send (the service passes its tracked ball,
+    soccer/vision/ball.py) or None; by default the detector's own `det.ball`."""
     best: dict[int, tuple[float, Any]] = {}
     for rid, (x, y, th), conf in zip(det.ids, det.poses, det.confidence, strict=True):
         c = float(np.clip(conf, 0.0, 1.0))
@@ -48,9 +53,10 @@ def detection_frame(
             continue
         best[int(rid)] = (c, _Robot(robot_id=int(rid), x=float(x), y=float(y),
                                     theta=float(th), confidence=c))
-    ball = None if det.ball is None else _Ball(x=float(det.ball[0]), y=float(det.ball[1]))
+    xy = det.ball if ball is _DETECTED else ball
+    b = None if xy is None else _Ball(x=float(xy[0]), y=float(xy[1]))
     return FRAME.struct(camera=camera, frame=frame, t_capture=t_capture, t_sent=t_sent,
-                        robots=[r for _, r in best.values()], ball=ball)
+                        robots=[r for _, r in best.values()], ball=b)
 
 
 def derived(frame: Any) -> tuple[list[Any], Any]:
