@@ -43,6 +43,21 @@ class keys:  # noqa: N801 - a namespace of key-expression helpers
     ALL_TELEMETRY = "soccer/robot/*/telemetry"
     ALL_FEEDBACK = "soccer/robot/*/feedback"
     ALL_ALIVE = "soccer/alive/**"
+    ALL_DETECTIONS = "soccer/vision/*/detections"
+    ALL_CMD_BATCHES = "soccer/control/*/cmds"
+    DERIVED = b"derived"
+    """Attachment of a per-robot `pose`/`cmd` derived from a `detections`/`cmds` message
+    (published after it, for tools): the hot-path consumers skip these."""
+
+    @staticmethod
+    def detections(camera: int) -> str:
+        """One camera's `DetectionFrame`s."""
+        return f"soccer/vision/{int(camera)}/detections"
+
+    @staticmethod
+    def cmd_batch(instance: str) -> str:
+        """One control instance's `CmdBatch` per tick."""
+        return f"soccer/control/{instance}/cmds"
 
     @staticmethod
     def robot(robot_id: int, topic: str) -> str:
@@ -71,6 +86,13 @@ class keys:  # noqa: N801 - a namespace of key-expression helpers
     @staticmethod
     def frame(camera: int) -> str:
         return f"soccer/vision/{int(camera)}/frame"
+
+    ALL_UNIDENTIFIED = "soccer/vision/*/unidentified"
+
+    @staticmethod
+    def unidentified(camera: int) -> str:
+        """Robots vision saw without an id (`UnidentifiedRobots`), one message a frame."""
+        return f"soccer/vision/{int(camera)}/unidentified"
 
     @staticmethod
     def alive(service: str, instance: str) -> str:

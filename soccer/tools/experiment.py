@@ -1,6 +1,8 @@
 """The paper's experiment, offline: pure simulation of controllers x delays x seeds.
 
-Every run of one call is simulated side by side (one vectorised plant for all runs, one
+Every run of one call is a slot of one `soccer.control.loop.ControlLoop`, the loop the
+control service runs (supervisor, planner, predictors, controllers; parameters from
+soccer/control/params.py), simulated side by side (one vectorised plant for all runs, one
 vectorised controller per controller name), so the default experiment takes seconds.
 Time is simulated: nothing here reads a clock.
 
@@ -14,13 +16,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
-from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
-from soccer.control.reference import plan_reference
+from soccer.control.controllers import CONTROLLER_NAMES, ControlParams
+from soccer.control.loop import ControlLoop, LoopParams
+from soccer.control.params import LONG_DELAY_S, loop_params
 from soccer.kernel.kinematics import wrap_angle
 from soccer.kernel.robot import RobotParams, initial_state, plant_step
 from soccer.simbot.sensor import SensorModel
@@ -47,9 +50,17 @@ class Scenario:
     plant_hz: float = 500.0
     ref_max_speed: float = 0.8  # m/s
     ref_max_accel: float = 1.0  # m/s^2
-    settle_s: float = 3.0  # simulated time after the reference has reached the goal
-    goal_tol_m: float = 0.02
+    settle_s: float = 3.0  # simulated time after the reference has reached the goal (see
+    # `settle_time`: at delays over params.LONG_DELAY_S at least 2 x delay + 2 s)
+    goal_tol_m: float = 0.02  # "at goal" in the results
     goal_tol_rad: float = math.radians(5.0)
+    # the supervisor's holding tolerance: 0 keeps controlling while the robot settles (the
+    # live bench tightens the service's 3 cm the same way, soccer/tools/bench/live.py)
+    hold_tol_m: float = 0.0
+    hold_tol_rad: float = 0.0
+    stale_age_s: float = 0.25  # the supervisor's staleness margin beyond the delay, s
+    reapproach_m: float = 0.02  # the supervisor's re-approach distance (SupervisorParams), m
+    slow_down: bool = True  # cap the reference speed at long delays (params.delay_speed_cap)
     robot: RobotParams = field(default_factory=RobotParams)
 
     def to_json(self) -> dict[str, Any]:
@@ -59,36 +70,118 @@ class Scenario:
         return d
 
 
-def run_experiment(
-    sc: Scenario, params: ControlParams | None = None, *, keep_series: bool = True
-) -> list[dict[str, Any]]:
-    """Simulate every (controller, delay, seed) and return one result dict per run."""
+def experiment_params(
+    sc: Scenario, params: ControlParams | None = None, delay_s: float | None = None
+) -> LoopParams:
+    """The loop parameters of the scenario at one delay (default its largest), from the same
+    function the control service uses (soccer/control/params.py): the robot model, the
+    delay, the scenario's reference limits and holding tolerance."""
     robot = replace(sc.robot, slip=sc.slip)
     base = params or ControlParams()
-    hist = max(base.history_s, max(sc.delays_s) + 0.25)
-    cp = replace(base, period_s=sc.control_period_s, robot=robot, history_s=hist)
-    if params is None and sc.actuation_known:
-        cp = replace(cp, actuation_delay_s=sc.actuation_delay_s)
+    act = sc.actuation_delay_s if sc.actuation_known else 0.0
+    if params is not None and not sc.actuation_known:
+        act = params.actuation_delay_s
+    if not 0.0 <= sc.actuation_delay_s < sc.control_period_s:
+        raise ValueError(f"actuation delay must be in [0, T), got {sc.actuation_delay_s}")
+    return loop_params(
+        robot,
+        period_s=sc.control_period_s,
+        expected_delay_s=max(sc.delays_s) if delay_s is None else delay_s,
+        stale_age_s=sc.stale_age_s,
+        goal_tol_m=sc.hold_tol_m,
+        goal_tol_rad=sc.hold_tol_rad,
+        controller=sc.controllers[0],
+        actuation_delay_s=act,
+        ref_max_speed=sc.ref_max_speed,
+        ref_max_accel=sc.ref_max_accel,
+        control=base,
+        slow_down=sc.slow_down,
+        reapproach_m=sc.reapproach_m,
+    )
+
+
+class CommonNoise:
+    """Common random numbers: a Generator stand-in whose draws for N = copies x M rows are M
+    draws repeated `copies` times, so every controller's run of one (delay, seed) sees the
+    same wheel slip, pose noise and command loss (rows ci * M + j). Controllers are then
+    compared on equal terms, not through different noise draws (docs/control.md)."""
+
+    def __init__(self, rng: np.random.Generator, copies: int) -> None:
+        self.rng, self.copies = rng, copies
+
+    def _shape(self, shape: tuple[int, ...]) -> tuple[int, ...]:
+        if shape[0] % self.copies:
+            raise ValueError(f"{shape[0]} rows are not {self.copies} equal copies")
+        return (shape[0] // self.copies, *shape[1:])
+
+    def _tile(self, z: FloatArray) -> FloatArray:
+        return np.tile(z, (self.copies,) + (1,) * (z.ndim - 1))
+
+    def standard_normal(self, shape: tuple[int, ...]) -> FloatArray:
+        return self._tile(self.rng.standard_normal(self._shape(tuple(shape))))
+
+    def random(self, n: int) -> FloatArray:
+        return self._tile(self.rng.random(self._shape((n,))))
+
+
+def settle_time(sc: Scenario) -> float:
+    """Simulated time after the (slowest) reference has ended, s: `settle_s`, and beyond
+    `LONG_DELAY_S` at least 2 x delay + 2 s, long enough for the camera to show where the
+    robot stopped, a re-approach to run (SupervisorParams.reapproach_m) and the camera to
+    show its result."""
+    d = max(sc.delays_s)
+    return sc.settle_s if d <= LONG_DELAY_S else max(sc.settle_s, 2.0 * d + 2.0)
+
+
+def experiment_loops(
+    sc: Scenario, params: ControlParams | None = None
+) -> list[tuple[NDArray[np.int64], ControlLoop]]:
+    """The experiment's `ControlLoop`s, one per delay, each as the control service would run
+    at that delay (`SOCCER_DELAY_MS`). Result row r = (controller ci, delay di, seed si) in
+    that nesting order; loop di holds rows (ci, di, *) as its slots, each on its own field
+    (world), the scenario's goal set for every slot. Returns [(rows, loop)] per delay."""
     names, D, S = list(sc.controllers), len(sc.delays_s), int(sc.seeds)
-    n_c = D * S
-    N = len(names) * n_c
-    delay_rows = np.tile(np.repeat(np.asarray(sc.delays_s, float), S), len(names))
+    out = []
+    for di, d in enumerate(sc.delays_s):
+        rows = np.array([ci * D * S + di * S + si for ci in range(len(names))
+                         for si in range(S)], dtype=np.int64)
+        loop = ControlLoop(rows.tolist(), experiment_params(sc, params, d), world=rows.tolist())
+        loop.set_goals(np.tile(np.asarray(sc.goal, float), (rows.size, 1)),
+                       [nm for nm in names for _ in range(S)])
+        out.append((rows, loop))
+    return out
+
+
+def run_experiment(
+    sc: Scenario, params: ControlParams | None = None, *, keep_series: bool = True,
+    keep_trace: bool = False,
+) -> list[dict[str, Any]]:
+    """Simulate every (controller, delay, seed) and return one result dict per run.
+
+    The runs are the slots of `ControlLoop`s (one per delay; the loop the control service
+    runs: the supervisor, the planner from the measured pose, the predictors, the
+    controllers), fed by the simulated camera (soccer.simbot.sensor) and driving the
+    simulated plant (soccer.kernel.robot.plant_step). keep_trace: add "trace" (per tick:
+    t, the measured pose and t_capture fed to the loop, the wheel commands it returned) to
+    every result.
+    """
+    loops = experiment_loops(sc, params)
+    robot = loops[0][1].control_params.robot
+    N = len(sc.controllers) * len(sc.delays_s) * int(sc.seeds)
+    delay_rows = np.empty(N)
+    for (rows, _), d in zip(loops, sc.delays_s, strict=True):
+        delay_rows[rows] = d
     start = np.asarray(sc.start, float)
     goal = np.asarray(sc.goal, float)
-    traj = plan_reference(
-        start, goal, 0.0, sc.ref_max_speed, sc.ref_max_accel,
-        wheel_rim_speed=robot.max_speed, wheel_base=robot.wheel_base,
-    )
+    t_end = max(lp.params.planner.plan(start, goal, 0.0).t_end for _, lp in loops)
     T = sc.control_period_s
-    K = int(math.ceil((traj.t_end + sc.settle_s) / T)) + 1
+    K = int(math.ceil((t_end + settle_time(sc)) / T)) + 1
     times = np.arange(K) * T
-    ref_now, _ = traj.sample_array(times)
-    ref_next, ref_vel = traj.sample_array(times + T)
-    ctls = [make_controller(nm, n_c, cp) for nm in names]
-    rng = np.random.default_rng(sc.seed)
+    C = len(sc.controllers)
+    rng = cast(np.random.Generator, CommonNoise(np.random.default_rng(sc.seed), C))
     sensor = SensorModel(
         sc.camera_fps, delay_rows, sc.noise_xy_m, sc.noise_theta_rad,
-        np.random.default_rng(sc.seed + 7919),
+        cast(np.random.Generator, CommonNoise(np.random.default_rng(sc.seed + 7919), C)),
         capacity=int((max(sc.delays_s) + 0.5) * max(sc.plant_hz, sc.camera_fps)) + 16,
     )
     plant = initial_state(np.tile(start, (N, 1)))
@@ -96,32 +189,20 @@ def run_experiment(
     dt = T / sub
     applied = np.zeros((N, 2))
     held = applied  # what the wheels run on until the newest command arrives
-    if not 0.0 <= sc.actuation_delay_s < T:
-        raise ValueError(f"actuation delay must be in [0, T), got {sc.actuation_delay_s}")
-    err = np.empty((K, N))
-    meas_err = np.empty((K, N))
-    head_err = np.empty((K, N))
-    goal_pos_err = np.empty((K, N))
-    pred_err = np.empty((K, N))  # |true position at t + T - Y_c(k+1)|: the estimate's error
-    yc = np.empty((N, 3))
-    goal_rows = np.tile(goal, (n_c, 1))
+    series = {k: np.empty((K, N)) for k in ("err", "meas", "head", "goal", "pred")}
+    trace: dict[str, list[Any]] = {"t": [], "pose": [], "t_capture": [], "cmd": []}
     for k, t in enumerate(times):
+        t = float(t)
         sensor.record(t, plant.pose)
         meas, tcap, _ = sensor.read(t)
-        err[k] = np.hypot(*(ref_now[k, :2] - plant.pose[:, :2]).T)
-        ref_cap, _ = traj.sample_array(tcap)
-        meas_err[k] = np.hypot(*(ref_cap[:, :2] - meas[:, :2]).T)
-        goal_pos_err[k] = np.hypot(*(goal[:2] - plant.pose[:, :2]).T)
-        head_err[k] = wrap_angle(goal[2] - plant.pose[:, 2])
-        cmd = np.empty((N, 2))
-        rn = np.broadcast_to(ref_next[k], (n_c, 3))
-        rv = np.broadcast_to(ref_vel[k], (n_c, 2))
-        for ci, ctl in enumerate(ctls):
-            rows = slice(ci * n_c, (ci + 1) * n_c)
-            out = ctl.step(float(t), meas[rows], tcap[rows], rn, rv, goal_rows)
-            cmd[rows, 0] = out.omega_left
-            cmd[rows, 1] = out.omega_right
-            yc[rows] = out.compensated
+        cmd, ref_now, ref_cap, yc = _tick_all(loops, t, meas, tcap)
+        if keep_trace:
+            for key, val in (("t", t), ("pose", meas), ("t_capture", tcap), ("cmd", cmd)):
+                trace[key].append(val)
+        series["err"][k] = np.hypot(*(ref_now[:, :2] - plant.pose[:, :2]).T)
+        series["meas"][k] = np.hypot(*(ref_cap[:, :2] - meas[:, :2]).T)
+        series["goal"][k] = np.hypot(*(goal[:2] - plant.pose[:, :2]).T)
+        series["head"][k] = wrap_angle(goal[2] - plant.pose[:, 2])
         if sc.cmd_loss > 0:
             lost = rng.random(N) < sc.cmd_loss
             applied = np.where(lost[:, None], applied, cmd)  # robot keeps the last command
@@ -133,11 +214,41 @@ def run_experiment(
             plant = plant_step(plant, wheels, dt, robot, rng)
             if j < sub - 1:
                 sensor.record(t + (j + 1) * dt, plant.pose)
-        pred_err[k] = np.hypot(*(plant.pose[:, :2] - yc[:, :2]).T)
+        # |true position at t + T - Y_c(k+1)|: the estimate's error
+        series["pred"][k] = np.hypot(*(plant.pose[:, :2] - yc[:, :2]).T)
         held = applied
+    return _results(sc, times, series, trace if keep_trace else None, keep_series, t_end)
+
+
+def _tick_all(
+    loops: list[tuple[NDArray[np.int64], ControlLoop]], t: float, meas: FloatArray,
+    tcap: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """One tick of every loop on its rows: (wheel commands (N,2), reference at t (N,3),
+    reference at each frame's capture time (N,3), Y_c(k+1) (N,3))."""
+    n = len(meas)
+    cmd = np.empty((n, 2))
+    ref_now, ref_cap, yc = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    for rows, loop in loops:
+        res = loop.tick(t, meas[rows], tcap[rows], False)
+        cmd[rows, 0], cmd[rows, 1] = res.omega_left, res.omega_right
+        yc[rows] = res.compensated
+        ref_now[rows] = loop.refs.sample(t)[0]
+        ref_cap[rows] = loop.refs.sample(tcap[rows])[0]
+    return cmd, ref_now, ref_cap, yc
+
+
+def _results(
+    sc: Scenario, times: FloatArray, ser: dict[str, FloatArray],
+    trace: dict[str, list[Any]] | None, keep_series: bool, t_end: float,
+) -> list[dict[str, Any]]:
+    """One result dict per slot (see run_experiment)."""
     results = []
+    err, meas_err, head_err, goal_pos_err = ser["err"], ser["meas"], ser["head"], ser["goal"]
     at_goal = (goal_pos_err <= sc.goal_tol_m) & (np.abs(head_err) <= sc.goal_tol_rad)
-    for ci, nm in enumerate(names):
+    S = int(sc.seeds)
+    n_c = len(sc.delays_s) * S
+    for ci, nm in enumerate(sc.controllers):
         for di, d in enumerate(sc.delays_s):
             for si in range(S):
                 r = ci * n_c + di * S + si
@@ -158,13 +269,21 @@ def run_experiment(
                     "time_to_goal_s": ttg,
                     "measured_max_error_m": float(meas_err[:, r].max()),
                     "measured_rms_error_m": float(np.sqrt(np.mean(meas_err[:, r] ** 2))),
-                    "prediction_max_error_m": float(np.nanmax(pred_err[:, r])),
+                    "prediction_max_error_m": float(np.nanmax(ser["pred"][:, r])),
+                    "reference_end_s": t_end,
                 }
                 if keep_series:
                     res["series"] = {
                         "t": np.round(times, 5).tolist(),
                         "error_m": np.round(err[:, r], 6).tolist(),
                         "measured_error_m": np.round(meas_err[:, r], 6).tolist(),
+                    }
+                if trace is not None:
+                    res["trace"] = {
+                        "t": list(trace["t"]),
+                        "pose": np.array([p[r] for p in trace["pose"]]),
+                        "t_capture": np.array([c[r] for c in trace["t_capture"]]),
+                        "cmd": np.array([c[r] for c in trace["cmd"]]),
                     }
                 results.append(res)
     return results

@@ -17,7 +17,10 @@ recorded schemaless (`json` if it parses as JSON, else raw bytes).
 
 Replay publishes the messages back in log-time order with the original gaps between
 them (divided by `speed`); the payloads are republished byte for byte, so their stamps
-are the recorded ones.
+are the recorded ones. MCAP keeps no Zenoh attachment, so when a recording holds
+detection frames (command batches), replay marks its per-robot `pose` (`cmd`) as derived
+again (`keys.DERIVED`), as vision (control) did: control (radio) then reads each frame
+(batch) once, not twice.
 """
 
 from __future__ import annotations
@@ -40,7 +43,8 @@ log = logging.getLogger(__name__)
 # Key expressions the recorder subscribes to: everything under `soccer/` except the raw
 # frames (`soccer/vision/{camera}/frame`), which would otherwise be shipped to the
 # recorder at 60 x 3.9 MB/s even when dropped. Zenoh has no "all but" expression, so
-# four-chunk keys are covered per second chunk: today only `soccer/robot/{id}/{topic}`;
+# four-chunk keys are covered per second chunk: `soccer/robot/{id}/{topic}`, a camera's
+# detection frames and a control instance's command batches;
 # a new four-chunk topic elsewhere needs adding here (tests/tools/test_record.py checks
 # the catalogue of docs/topics.md). Liveliness tokens (`soccer/alive/**`) are not samples.
 RECORD_KEYS = (
@@ -48,6 +52,9 @@ RECORD_KEYS = (
     "soccer/*/*",
     "soccer/*/*/*/*/**",
     "soccer/robot/*/*",
+    "soccer/vision/*/detections",
+    "soccer/vision/*/unidentified",
+    "soccer/control/*/cmds",
 )
 FRAME_KEYS = "soccer/vision/*/frame"
 
@@ -55,6 +62,9 @@ FRAME_KEYS = "soccer/vision/*/frame"
 STAMP_FIELDS: dict[str, str] = {
     "Pose": "t_sent",
     "Ball": "t_sent",
+    "DetectionFrame": "t_sent",
+    "UnidentifiedRobots": "t_sent",
+    "CmdBatch": "t_issue",
     "Goal": "t_set",
     "Cmd": "t_issue",
     "Telemetry": "t",
@@ -94,6 +104,12 @@ def message_type(key: str) -> type[Message] | None:
             "telemetry": MESSAGE_TYPES["telemetry"],
             "feedback": MESSAGE_TYPES["feedback"],
         }.get(parts[3])
+    if len(parts) == 4 and parts[0] == "soccer" and parts[1:4:2] == ["vision", "detections"]:
+        return MESSAGE_TYPES["detectionframe"]
+    if len(parts) == 4 and parts[0] == "soccer" and parts[1:4:2] == ["vision", "unidentified"]:
+        return MESSAGE_TYPES["unidentifiedrobots"]
+    if len(parts) == 4 and parts[0] == "soccer" and parts[1:4:2] == ["control", "cmds"]:
+        return MESSAGE_TYPES["cmdbatch"]
     return {
         "soccer/ball": MESSAGE_TYPES["ball"],
         "soccer/estop": MESSAGE_TYPES["estop"],
@@ -333,6 +349,19 @@ def replay_offsets_s(log_times_ns: list[int], speed: float) -> list[float]:
     return [(t - t0) / 1e9 / speed for t in log_times_ns]
 
 
+def derived_topics(topics: set[str] | list[str]) -> set[str]:
+    """The recorded per-robot topics that replay marks derived: `pose` when the recording
+    has detection frames, `cmd` when it has command batches."""
+    kinds = {message_type(t) for t in topics}
+    tails = ({"pose"} if MESSAGE_TYPES["detectionframe"] in kinds else set()) | (
+        {"cmd"} if MESSAGE_TYPES["cmdbatch"] in kinds else set()
+    )
+    return {
+        t for t in topics
+        if len(p := t.split("/")) == 4 and p[:2] == ["soccer", "robot"] and p[3] in tails
+    }
+
+
 def replay(
     session: Any,
     path: Path | str,
@@ -349,6 +378,7 @@ def replay(
         raise ValueError(f"speed must be within 0.01..100, got {speed}")
     stop = stop or threading.Event()
     sent: dict[str, int] = {}
+    marked = derived_topics(list(summary_counts(path)))
     start = clock()
     t0: int | None = None
     for m in read_messages(path):
@@ -370,6 +400,7 @@ def replay(
                 continue
             session.put(m.topic, pixels, attachment=header)
         else:
-            session.put(m.topic, m.data, encoding=bus.JSON)
+            att = bus.keys.DERIVED if m.topic in marked else None
+            session.put(m.topic, m.data, encoding=bus.JSON, attachment=att)
         sent[m.topic] = sent.get(m.topic, 0) + 1
     return sent

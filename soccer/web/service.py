@@ -33,6 +33,7 @@ from soccer.kernel.messages import (
     RadioStats,
     Telemetry,
     Truth,
+    UnidentifiedRobots,
     encode,
 )
 from soccer.web.goals import GoalServer, GoalStore
@@ -133,6 +134,8 @@ class ZenohBackend:
             bus.subscribe(session, keys.ALL_FEEDBACK, Feedback,
                           lambda _k, m: s.on_feedback(m, mono())),
             bus.subscribe(session, keys.BALL, Ball, lambda _k, m: s.on_ball(m)),
+            bus.subscribe(session, keys.ALL_UNIDENTIFIED, UnidentifiedRobots,
+                          lambda _k, m: s.on_unidentified(m, mono())),
             bus.subscribe(session, keys.TRUTH, Truth, lambda _k, m: s.on_truth(m)),
             bus.subscribe(session, keys.RADIO_STATS, RadioStats, lambda _k, m: s.on_radio_stats(m)),
             bus.subscribe(session, keys.ESTOP, Estop, lambda _k, m: s.on_estop(m)),
@@ -204,7 +207,7 @@ def main(
     """Serve until `stop`, SIGINT/SIGTERM or `duration_s`."""
     check_bind(settings)
     serve(settings.connect, "web", settings.instance, functools.partial(_run, settings),
-          stop=stop, ready=ready, duration_s=duration_s)
+          stop=stop, ready=ready, duration_s=duration_s, health_file=settings.health_file)
 
 
 def _run(settings: WebSettings, run: Run) -> None:
