@@ -265,7 +265,11 @@ def test_sim_profile_in_a_real_engine(stack: Stack) -> None:
                 120, 0.5,
             ), (stack.state("web"), stack.logs())
             stack.mark("web restarted after its process was SIGKILLed", t)
-            _goals_kept(http)
+            # restored from the volume, shown, but not driven until armed (start disarmed)
+            _goals_kept(http, armed=False)
+            r = http.post("/api/goals/arm")
+            assert r.status_code == 200 and len(r.json()["armed"]) == len(GOALS), r.text
+            _goals_kept(http, armed=True)
 
             # the operator's `kill -s SIGKILL web` is a stop (the engine never restarts it,
             # under any policy); `up -d` brings it back, goals kept
@@ -275,7 +279,8 @@ def test_sim_profile_in_a_real_engine(stack: Stack) -> None:
             stack.compose("up", "-d", "web", timeout=300)
             assert wait_until(lambda: stack.healthy(["web"]), 120, 0.5), stack.logs()
             stack.mark("web back after compose kill + up -d", t)
-            _goals_kept(http)
+            _goals_kept(http, armed=False)
+            assert http.post("/api/goals/arm").status_code == 200
             _hold_goals(stack, watch, "web back")
 
             # the README's curl lines, against this stack
@@ -344,10 +349,11 @@ def _hold_goals(stack: Stack, watch: Watch, what: str) -> None:
         stack.mark(f"{what}: robots back at their goals", t)
 
 
-def _goals_kept(http: httpx.Client) -> None:
+def _goals_kept(http: httpx.Client, armed: bool) -> None:
     for rid, (x, y, th) in GOALS.items():
         r = http.get(f"/api/robots/{rid}/goal")
         assert r.status_code == 200, r.text
         got = r.json()
+        assert got["armed"] is armed, got
         assert math.isclose(got["x"], x) and math.isclose(got["y"], y), got
         assert math.isclose(got["theta"], th, abs_tol=1e-9), got
