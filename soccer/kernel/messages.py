@@ -221,6 +221,20 @@ class RadioStats(Message):
     packets_received: int = Field(ge=0)
     corrupt: int = Field(ge=0, description="received packets dropped as malformed")
     robots: list[RadioRobotStats]
+    link_up: bool = Field(
+        default=True,
+        description="False from a failed send (or byte-stream read) until one succeeds again",
+    )
+    send_errors: int = Field(
+        default=0, ge=0, description="link operations (sends, byte-stream reads) that failed"
+    )
+    link_errors: dict[str, int] = Field(
+        default_factory=dict,
+        description="failed link operations by cause (errno name, e.g. EINVAL; `resolve`)",
+    )
+    link_error: str | None = Field(
+        default=None, max_length=300, description="the latest failure's message, if any"
+    )
 
 
 class FrameHeader(Message):

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from soccer.radio.transport import Transport
+from soccer.radio.transport import LinkErrors, Transport
 
 
 @dataclass(frozen=True)
@@ -154,6 +154,10 @@ class FaultyTransport:
     @property
     def bad_frames(self) -> int:
         return self.inner.bad_frames
+
+    @property
+    def errors(self) -> LinkErrors:
+        return self.inner.errors
 
     def _flush_tx(self, now: float) -> None:
         while self._tx_q and self._tx_q[0][0] <= now:

@@ -139,7 +139,12 @@ class RadioCore:
             flags=pkt.status,
         )
 
-    def stats(self, wall: float, extra_corrupt: int = 0) -> RadioStats:
+    def stats(
+        self, wall: float, extra_corrupt: int = 0, *, link_up: bool = True,
+        link_errors: dict[str, int] | None = None, link_error: str | None = None,
+    ) -> RadioStats:
+        """Stats as of `wall`; the link_* arguments are the transport's (its `errors`)."""
+        errors = dict(link_errors or {})
         return RadioStats(
             t=wall,
             link=self.link_name,
@@ -151,4 +156,8 @@ class RadioCore:
                                 corrupt=max(0, s.corrupt))
                 for i, s in self.robots.items()
             ],
+            link_up=link_up,
+            send_errors=sum(errors.values()),
+            link_errors=errors,
+            link_error=None if link_error is None else link_error[:300],
         )

@@ -11,6 +11,7 @@ import threading
 import time
 from typing import Literal
 
+import zenoh
 from pydantic import field_validator
 
 from soccer.fabric import bus
@@ -59,6 +60,35 @@ def make_transport(url: str, role: str, faults: str, seed: int) -> Transport:
         cfg = FaultConfig.parse(faults)
         return FaultyTransport(t, tx=cfg, rx=cfg, seed=seed)
     return t
+
+
+def link_stats(core: RadioCore, link: Transport) -> RadioStats:
+    """The core's stats with the transport's link health (caller holds the core's lock)."""
+    err = link.errors
+    return core.stats(time.time(), extra_corrupt=link.bad_frames, link_up=err.link_up,
+                      link_errors=err.counts, link_error=err.last)
+
+
+class AliveWhileLinkUp:
+    """The radio's liveliness token, declared while its link is up: a link whose sends fail
+    makes `soccer-host health --service radio` (and docker's healthcheck) fail."""
+
+    def __init__(self, session: zenoh.Session, key: str) -> None:
+        self.session = session
+        self.key = key
+        self.token: zenoh.LivelinessToken | None = None
+
+    def update(self, link_up: bool) -> None:
+        if link_up and self.token is None:
+            self.token = self.session.liveliness().declare_token(self.key)
+        elif not link_up and self.token is not None:
+            log.error("radio link down: liveliness %s withdrawn until it is up", self.key)
+            self.close()
+
+    def close(self) -> None:
+        if self.token is not None:
+            self.token.undeclare()
+            self.token = None
 
 
 def main(
@@ -130,7 +160,8 @@ def main(
 
         rx = threading.Thread(target=receiver, name="radio-rx", daemon=True)
         rx.start()
-        token = session.liveliness().declare_token(keys.alive("radio", settings.instance))
+        token = AliveWhileLinkUp(session, keys.alive("radio", settings.instance))
+        token.update(link.errors.link_up)
         log.info("radio ready: link %s, robots %s", settings.link, settings.robots)
         print(f"radio ready on {settings.link}", flush=True)
         if ready is not None:
@@ -157,8 +188,9 @@ def main(
                     log.exception("link send failed")
             if now >= next_stats:
                 with lock:
-                    st = core.stats(time.time(), extra_corrupt=link.bad_frames)
+                    st = link_stats(core, link)
                 stats_pub.put(st)
+                token.update(st.link_up)
                 next_stats = now + settings.stats_period_s
             if burst:
                 # commands are flowing: the keep-alive tick waits until they stop
@@ -173,11 +205,11 @@ def main(
                 wake.wait(until - time.monotonic())
             wake.clear()
         with lock:
-            final = core.stats(time.time(), extra_corrupt=link.bad_frames)
+            final = link_stats(core, link)
         stats_pub.put(final)
         stop.set()
         rx.join(2)
-        token.undeclare()
+        token.close()
         bus.close_quietly(subs)
         link.close()
         log.info("radio stopped; malformed %s", core.malformed)

@@ -109,6 +109,16 @@ class ServiceOut(BaseModel):
     lag_s: float | None
 
 
+class RadioLinkOut(BaseModel):
+    """The radio link's state from the latest `soccer/radio/stats`."""
+
+    up: bool
+    link: str
+    send_errors: int
+    error: str | None
+    t: float
+
+
 class HealthOut(BaseModel):
     status: Literal["ok"]
     services: list[ServiceOut]
@@ -120,6 +130,9 @@ class HealthOut(BaseModel):
     pose_delay_s: float | None
     estop: bool
     telemetry_received: int
+    radio_link: RadioLinkOut | None = Field(
+        default=None, description="radio link state from soccer/radio/stats (None: no stats yet)"
+    )
 
 
 class FieldOut(BaseModel):

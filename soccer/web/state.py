@@ -321,6 +321,11 @@ class WebState:
                 "pose_delay_s": max(delays) if delays else None,
                 "estop": self.estop.active if self.estop else False,
                 "telemetry_received": self.telemetry_count,
+                "radio_link": None if self.radio is None else {
+                    "up": self.radio.link_up, "link": self.radio.link,
+                    "send_errors": self.radio.send_errors, "error": self.radio.link_error,
+                    "t": self.radio.t,
+                },
             }
 
     def ball_json(self) -> dict[str, Any] | None:

@@ -25,3 +25,17 @@ def test_bad_options_fail_clearly(args: list[str], needle: str) -> None:
                        text=True, timeout=60)
     assert p.returncode == 2, p.stdout + p.stderr
     assert needle in p.stderr, p.stderr
+
+
+def test_a_device_that_is_not_a_serial_port_fails_once_naming_it(tmp_path) -> None:  # noqa: ANN001
+    # issue 13: the hw profile with a wrong device looped on "Could not configure port:
+    # (25, 'Inappropriate ioctl for device')" without naming it; a non-tty is a bad setting
+    dev = tmp_path / "ttyUSB0"
+    dev.write_bytes(b"")
+    p = subprocess.run([sys.executable, "-m", "soccer.tools.cli", "radio", "--link",
+                        f"serial://{dev}?baud=1000000"], cwd=REPO, capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 2, p.stdout + p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("configuration error: "), p.stderr
+    assert str(dev) in lines[0] and "not" in lines[0] and "serial port" in lines[0]

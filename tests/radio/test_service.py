@@ -12,13 +12,15 @@ import time
 from collections.abc import Iterator
 
 import pytest
+import zenoh
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
-from soccer.kernel.messages import Cmd, Estop
+from soccer.kernel.messages import Cmd, Estop, RadioStats
 from soccer.radio import codec
 from soccer.radio.service import RadioSettings, main
 from soccer.radio.transport import MemoryTransport
+from tests.radio.e2e_helpers import Recorder
 
 pytestmark = pytest.mark.timeout(60)
 TICK_MS = {"cmd": 5000.0, "tick": 3000.0}
@@ -122,3 +124,58 @@ def test_tick_mode_waits_for_the_tick(session: object, radio: MemoryTransport) -
         pkt = codec.decode(data) if data else None
         estopped = isinstance(pkt, codec.CommandPacket) and pkt.estop_all
     assert estopped and time.monotonic() - t_stop < 2.5
+
+
+def test_failed_sends_show_in_stats_and_take_the_radio_health_down(
+    router_endpoint: str, session: zenoh.Session,
+) -> None:
+    # issue 13: a loopback-bound socket sending to another host failed with EINVAL, was
+    # swallowed, and every health check stayed ok. Here the bind is pinned to loopback and
+    # the peer is TEST-NET-3, so every sendto fails with EINVAL (nothing leaves the host).
+    alive_key = keys.alive("radio", "linkdown")
+    events: list[str] = []
+    lock = threading.Lock()
+
+    def on_alive(sample: zenoh.Sample) -> None:
+        with lock:
+            events.append("up" if sample.kind == zenoh.SampleKind.PUT else "down")
+
+    watch = session.liveliness().declare_subscriber(alive_key, on_alive, history=True)
+    stats = Recorder()
+    sub = bus.subscribe(session, keys.RADIO_STATS, RadioStats, stats)
+    st = RadioSettings(connect=[router_endpoint], robots="0", tick_ms=20.0,
+                       link="udp://203.0.113.7:47300?bind=127.0.0.1", instance="linkdown",
+                       stats_period_s=0.1)
+    stop, ready = threading.Event(), threading.Event()
+    t = threading.Thread(target=main, args=(st,), kwargs={"stop": stop, "ready": ready},
+                         daemon=True)
+    t.start()
+    try:
+        assert ready.wait(20)
+        end = time.monotonic() + 15.0
+        down: RadioStats | None = None
+        while down is None and time.monotonic() < end:
+            bus.put(session, keys.cmd(0), Cmd(robot_id=0, seq=1, omega_left=1.0, omega_right=1.0,
+                                              v=0.0, omega=0.0, t_issue=time.time(),
+                                              t_capture=None))
+            time.sleep(0.05)  # pacing of the command stream, not a wait for a result
+            down = next((m for m in stats.snapshot() if not m.link_up), None)
+        assert down is not None, stats.snapshot()[-3:]
+        assert down.send_errors >= 1 and down.link_errors.get("EINVAL", 0) >= 1
+        assert down.link_error is not None and "Invalid argument" in down.link_error
+        assert down.link == st.link
+        # the liveliness token (what `soccer-host health --service radio` checks) goes away
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end:
+            with lock:
+                if "down" in events:
+                    break
+            time.sleep(0.02)
+        with lock:
+            assert events[:1] == ["up"] and "down" in events, events
+        assert bus.alive_tokens(session, alive_key, timeout_s=1.0) == []
+    finally:
+        stop.set()
+        t.join(10)
+        sub.undeclare()
+        watch.undeclare()

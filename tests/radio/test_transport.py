@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from soccer.radio import codec
@@ -125,3 +127,98 @@ def test_fault_spec_parse() -> None:
         FaultConfig.parse("loss=2")
     with pytest.raises(ValueError):
         FaultConfig.parse("bogus=1")
+
+
+# --- issue 13 item 1: bind where the peer can be reached; failed sends are visible -------
+# 203.0.113.0/24 is TEST-NET-3 (RFC 5737): never a real peer; the tests below send nothing
+# to it (a loopback-bound socket cannot, and the other test only looks at the binding).
+FAR = "203.0.113.7"
+
+
+def test_host_end_with_a_remote_peer_is_not_bound_to_loopback() -> None:
+    link = open_link(f"udp://{FAR}:47300", role="host")
+    try:
+        assert isinstance(link, UdpTransport)
+        assert link.sock.getsockname()[0] == "0.0.0.0"  # was 127.0.0.1: EINVAL to any peer
+    finally:
+        link.close()
+    pinned = open_link(f"udp://{FAR}:47300?bind=127.0.0.1", role="host")
+    try:
+        assert isinstance(pinned, UdpTransport)
+        assert pinned.sock.getsockname()[0] == "127.0.0.1"  # configured: kept
+    finally:
+        pinned.close()
+    with pytest.raises(ValueError, match="bind"):
+        open_link(f"udp://{FAR}:47300?bind=127.0.0.1:x", role="host")
+
+
+def test_failed_sends_are_counted_logged_once_and_mark_the_link_down(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    link = open_link(f"udp://{FAR}:47300?bind=127.0.0.1", role="host")
+    try:
+        with caplog.at_level("ERROR", logger="soccer.radio.transport"):
+            assert link.errors.link_up
+            for p in PKTS[:5]:
+                link.send(p)  # never raises
+        assert link.errors.counts == {"EINVAL": 5}
+        assert not link.errors.link_up
+        assert link.errors.last is not None and "Invalid argument" in link.errors.last
+        assert len([r for r in caplog.records if "EINVAL" in r.getMessage()]) == 1
+    finally:
+        link.close()
+
+
+def test_a_peer_name_that_does_not_resolve_is_a_counted_failure() -> None:
+    link = open_link("udp://no-such-robot.invalid:47300", role="host")  # .invalid: RFC 6761
+    try:
+        link.send(PKTS[0])
+        link.send(PKTS[1])  # within the 1 s re-resolve hold-off: counted, not looked up
+        assert link.errors.counts == {"resolve": 2} and not link.errors.link_up
+        assert "no-such-robot.invalid" in (link.errors.last or "")
+    finally:
+        link.close()
+
+
+def test_link_comes_back_up_after_a_successful_send() -> None:
+    port = free_port(2)
+    robot = open_link(f"udp://127.0.0.1:{port}", role="robot")
+    host = open_link(f"udp://127.0.0.1:{port}", role="host")
+    try:
+        host.errors.failed("EINVAL", "injected")  # as after a failed sendto
+        assert not host.errors.link_up
+        host.send(PKTS[0])
+        assert robot.recv(2.0) == PKTS[0]
+        assert host.errors.link_up and host.errors.counts == {"EINVAL": 1}
+    finally:
+        robot.close()
+        host.close()
+
+
+def test_a_file_that_is_not_a_serial_port_fails_naming_it(tmp_path) -> None:  # noqa: ANN001
+    plain = tmp_path / "ttyUSB0"
+    plain.write_bytes(b"")
+    for dev in (str(plain), "/dev/null", str(tmp_path / "missing")):
+        with pytest.raises(OSError, match=f"serial link '{dev}'"):
+            open_link(f"serial://{dev}", role="host")
+
+
+def test_serial_read_failure_is_counted_once_and_reopened(caplog) -> None:  # noqa: ANN001
+    bridge = PtyBridge()
+    link = SerialTransport(bridge.paths[0])
+    try:
+        link.ser.close()  # the port goes away under the transport (an unplugged dongle)
+        with caplog.at_level("ERROR", logger="soccer.radio.transport"):
+            for _ in range(5):
+                assert link.recv(0.02) is None  # no traceback, no busy loop
+        assert not link.errors.link_up and link.errors.total >= 1
+        assert len(caplog.records) == 1
+        # a second later it reopens the device; the next successful write brings it up
+        end = time.monotonic() + 5.0
+        while not link.errors.link_up and time.monotonic() < end:
+            link.send(PKTS[0])
+            link.recv(0.05)
+        assert link.errors.link_up
+    finally:
+        link.close()
+        bridge.close()

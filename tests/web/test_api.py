@@ -12,7 +12,7 @@ import zenoh
 from soccer.fabric import bus
 from soccer.fabric.bus import fetch_goals, keys
 from soccer.kernel.field import FIELD, ROBOT_RADIUS_M
-from soccer.kernel.messages import Estop, Goal
+from soccer.kernel.messages import Estop, Goal, RadioStats
 from tests.conftest import wait_until
 from tests.web.conftest import AUTH
 from tests.web.helpers import feedback, publish_telemetry
@@ -317,3 +317,21 @@ def test_cors_is_off_by_default(web):
     assert "access-control-allow-origin" not in r.headers
     r = web.client.get("/api/robots", headers={"Origin": "http://evil.example"})
     assert "access-control-allow-origin" not in r.headers
+
+
+def test_health_shows_the_radio_link_state_from_radio_stats(web):
+    # issue 13 item 1: a radio whose sends fail says so in soccer/radio/stats; /api/health
+    # (and the dashboard's chip) show it
+    def stats(up: bool) -> RadioStats:
+        return RadioStats(t=time.time(), link="udp://simbot:47300", packets_sent=5,
+                          packets_received=0, corrupt=0, robots=[], link_up=up,
+                          send_errors=0 if up else 5, link_errors={} if up else {"EINVAL": 5},
+                          link_error=None if up else "EINVAL: sendto: [Errno 22] Invalid argument")
+
+    bus.put(web.peer, keys.RADIO_STATS, stats(False))
+    link = lambda: web.client.get("/api/health").json()["radio_link"]  # noqa: E731
+    assert wait_until(lambda: link() is not None and link()["up"] is False, 10)
+    assert link()["send_errors"] == 5 and "EINVAL" in link()["error"]
+    assert link()["link"] == "udp://simbot:47300"
+    bus.put(web.peer, keys.RADIO_STATS, stats(True))
+    assert wait_until(lambda: link()["up"] is True, 10)

@@ -393,6 +393,10 @@ async function pollHealth() {
     });
     const html = chips.join("") || '<span class="chip down">no services</span>';
     if ($("services").innerHTML !== html) $("services").innerHTML = html;
+    const rl = h.radio_link, link = $("radiolink");  // text only: the error comes off the bus
+    link.hidden = !rl || rl.up;
+    link.textContent = rl && !rl.up ? `radio link down (${rl.send_errors} failed)` : "";
+    link.title = rl && rl.error ? rl.error : "";
     setEstop(h.estop);
   } catch (e) { $("services").innerHTML = '<span class="chip down">web unreachable</span>'; }
 }
