@@ -62,8 +62,8 @@ FB_WHEEL_LSB: Final = 0.01
 FB_WHEEL_MAX: Final = 32767 * FB_WHEEL_LSB
 FB_WHEEL_SCALE: Final = 100.0
 
-MAX_ENTRIES_PLAIN: Final = (MAX_PACKET - HEADER_LEN - CRC_LEN) // ENTRY_LEN  # 5
-MAX_ENTRIES_AUTH: Final = (MAX_PACKET - HEADER_LEN - SEQ_HI_LEN - MAC_LEN - CRC_LEN) // ENTRY_LEN
+MAX_ENTRIES_PLAIN: Final = (MAX_PACKET - HEADER_LEN - CRC_LEN) // ENTRY_LEN  # 6
+MAX_ENTRIES_AUTH: Final = (MAX_PACKET - HEADER_LEN - SEQ_HI_LEN - MAC_LEN - CRC_LEN) // ENTRY_LEN  # 4
 
 
 def crc32(data: bytes | bytearray | memoryview) -> int:
@@ -83,7 +83,9 @@ def mac4(key: bytes, data: bytes | bytearray | memoryview) -> bytes:
 
 @dataclass(frozen=True)
 class WheelEntry:
-    """One robot's command in a command packet. Speeds in rad/s (quantised to 0.01)."""
+    """One robot's command in a command packet. Speeds in rad/s, quantised to 0.05 rad/s
+    (`WHEEL_LSB`) on the wire; with `stop` or `estop` they are sent as 0 whatever is given
+    here and ignored on receipt (decoded as 0)."""
 
     robot_id: int
     omega_left: float
@@ -159,8 +161,11 @@ def encode_command(pkt: CommandPacket, key: bytes | None = None) -> bytes:
         if not 0 <= e.robot_id <= ID_MASK:
             raise ValueError(f"robot id {e.robot_id} outside 0..31")
         b0 = e.robot_id | (ENTRY_STOP if e.stop else 0) | (ENTRY_ESTOP if e.estop else 0)
-        wl = wheel_to_counts(e.omega_left) & 0xFFF
-        wr = wheel_to_counts(e.omega_right) & 0xFFF
+        if e.stop or e.estop:
+            wl = wr = 0  # STOP / ESTOP: wheel fields sent as 0, ignored on receipt
+        else:
+            wl = wheel_to_counts(e.omega_left) & 0xFFF
+            wr = wheel_to_counts(e.omega_right) & 0xFFF
         body += struct.pack("<BHB", b0, wl | (wr & 0xF) << 12, wr >> 4)
     flags = len(pkt.entries) | (FLAG_ESTOP_ALL if pkt.estop_all else 0)
     return _frame(TYPE_COMMAND, flags, pkt.seq, bytes(body), key)
@@ -249,10 +254,10 @@ def _decode_command(flags: int, seq: int, body: bytes, auth: bool) -> CommandPac
         if seen & (1 << rid):
             return Malformed("duplicate-id")
         seen |= 1 << rid
-        entries.append(
-            WheelEntry(rid, cl / WHEEL_SCALE, cr / WHEEL_SCALE, bool(b0 & ENTRY_STOP),
-                       bool(b0 & ENTRY_ESTOP))
-        )
+        stop, estop = bool(b0 & ENTRY_STOP), bool(b0 & ENTRY_ESTOP)
+        if stop or estop:
+            cl = cr = 0  # the wheel fields of a STOP / ESTOP entry are ignored on receipt
+        entries.append(WheelEntry(rid, cl / WHEEL_SCALE, cr / WHEEL_SCALE, stop, estop))
     return CommandPacket(seq, tuple(entries), bool(flags & FLAG_ESTOP_ALL))
 
 

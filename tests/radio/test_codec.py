@@ -26,12 +26,18 @@ def entries(draw: st.DrawFn, max_n: int = codec.MAX_ENTRIES_PLAIN) -> tuple[code
     )
 
 
+def stops_zeroed(es: tuple[codec.WheelEntry, ...]) -> tuple[codec.WheelEntry, ...]:
+    """What the receiver sees: a STOP / ESTOP entry's wheel fields are sent as 0."""
+    return tuple(codec.WheelEntry(e.robot_id, 0.0, 0.0, e.stop, e.estop) if e.stop or e.estop
+                 else e for e in es)
+
+
 @given(entries(), st.integers(0, 0xFFFF), st.booleans())
 def test_command_round_trip(es: tuple[codec.WheelEntry, ...], seq: int, estop: bool) -> None:
     pkt = codec.CommandPacket(seq, es, estop)
     data = codec.encode_command(pkt)
     assert len(data) <= codec.MAX_PACKET
-    assert codec.decode(data) == pkt
+    assert codec.decode(data) == codec.CommandPacket(seq, stops_zeroed(es), estop)
 
 
 @given(entries(codec.MAX_ENTRIES_AUTH), st.integers(0, 0xFFFFFFFF))
@@ -39,7 +45,7 @@ def test_command_round_trip_auth(es: tuple[codec.WheelEntry, ...], seq: int) -> 
     pkt = codec.CommandPacket(seq, es)
     data = codec.encode_command(pkt, KEY)
     assert len(data) <= codec.MAX_PACKET
-    assert codec.decode(data, KEY) == pkt
+    assert codec.decode(data, KEY) == codec.CommandPacket(seq, stops_zeroed(es))
     assert codec.decode(data) == codec.Malformed("auth")
     assert codec.decode(data, b"other key") == codec.Malformed("mac")
 
@@ -202,3 +208,27 @@ def test_auth_wrong_mac_and_replay_rejected_then_next_accepted() -> None:
     assert fw.on_decoded(codec.decode(cmd(1002, 7.0), KEY), 0.51)
     assert np.allclose(fw.target, [7.0, 7.0])
     assert fw.rx_bad == 2
+
+
+@given(st.integers(0, 31), speeds, speeds, st.sampled_from([(True, False), (False, True),
+                                                             (True, True)]))
+def test_stop_and_estop_entries_carry_zero_wheels(rid, wl, wr, flags) -> None:  # noqa: ANN001
+    # issue 14 item 11: the caller's speeds used to go on the wire with STOP / ESTOP
+    stop, estop = flags
+    data = codec.encode_command(codec.CommandPacket(1, (codec.WheelEntry(rid, wl, wr, stop,
+                                                                         estop),)))
+    assert data[5:8] == b"\x00\x00\x00"  # the 24-bit wheel word of the only entry
+    for key in (None, KEY):
+        pkt = codec.decode(codec.encode_command(
+            codec.CommandPacket(7, (codec.WheelEntry(rid, wl, wr, stop, estop),)), key), key)
+        assert isinstance(pkt, codec.CommandPacket)
+        assert (pkt.entries[0].omega_left, pkt.entries[0].omega_right) == (0.0, 0.0)
+
+
+def test_nonzero_wheel_fields_of_a_stop_entry_are_ignored_on_receipt() -> None:
+    # a sender that does not zero them (an older host): the packet is valid, fields unused
+    body = bytes([5 | codec.ENTRY_STOP, 0xC8, 0x80, 0xF3])  # robot 5, STOP, left 10 right -10
+    raw = bytes([0x11, 1, 3, 0]) + body
+    raw += codec.crc32(raw).to_bytes(4, "little")
+    pkt = codec.decode(raw)
+    assert pkt == codec.CommandPacket(3, (codec.WheelEntry(5, 0.0, 0.0, stop=True),))
