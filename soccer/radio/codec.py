@@ -7,7 +7,8 @@ Packets fit a 32-byte nRF24L01-class payload. All multi-byte integers are little
                 bits 5-7 reserved (0)
     bytes 2-3   seq, uint16 (low half of the 32-bit sequence number)
     [2 bytes    seq_hi, uint16, only with AUTH: the high half]
-    body        command: count x 4-byte entries; feedback: 12 bytes
+    body        command: count x 4-byte entries; feedback: 12 bytes, 14 with AUTH (the
+                last 2: last_seq_hi, the high half of the acknowledged command seq)
     [4 bytes    MAC: HMAC-SHA256(key, every byte before it) truncated, only with AUTH]
     4 bytes     CRC-32/ISO-HDLC of every byte before it
 
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import math
 import struct
 import zlib
 from dataclasses import dataclass
@@ -36,6 +38,7 @@ MAC_LEN: Final = 4
 CRC_LEN: Final = 4
 ENTRY_LEN: Final = 4
 FEEDBACK_BODY_LEN: Final = 12
+FEEDBACK_ACK_HI_LEN: Final = 2  # AUTH only: high half of the acknowledged command seq
 
 FLAG_COUNT_MASK: Final = 0x07
 FLAG_AUTH: Final = 0x08
@@ -51,6 +54,7 @@ STATUS_WATCHDOG: Final = 0x01  # feedback: wheels forced to zero by the command 
 STATUS_ESTOP: Final = 0x02  # feedback: e-stop active
 STATUS_STOP: Final = 0x04  # feedback: last applied command had STOP
 STATUS_LOW_BATTERY: Final = 0x08
+STATUS_RESERVED: Final = 0xF0  # bits 4-7: sent as 0, ignored on receipt
 
 WHEEL_LSB: Final = 0.05
 """rad/s per count of a commanded wheel-speed field (12-bit, two's complement)."""
@@ -63,7 +67,8 @@ FB_WHEEL_MAX: Final = 32767 * FB_WHEEL_LSB
 FB_WHEEL_SCALE: Final = 100.0
 
 MAX_ENTRIES_PLAIN: Final = (MAX_PACKET - HEADER_LEN - CRC_LEN) // ENTRY_LEN  # 6
-MAX_ENTRIES_AUTH: Final = (MAX_PACKET - HEADER_LEN - SEQ_HI_LEN - MAC_LEN - CRC_LEN) // ENTRY_LEN  # 4
+# 4 with AUTH:
+MAX_ENTRIES_AUTH: Final = (MAX_PACKET - HEADER_LEN - SEQ_HI_LEN - MAC_LEN - CRC_LEN) // ENTRY_LEN
 
 
 def crc32(data: bytes | bytearray | memoryview) -> int:
@@ -74,6 +79,22 @@ def crc32(data: bytes | bytearray | memoryview) -> int:
     `Crc32.CRC32` is checked by the tests.
     """
     return zlib.crc32(data)
+
+
+KEY_MIN_LEN: Final = 16
+KEY_MAX_LEN: Final = 64
+
+
+def parse_key(key_hex: str) -> bytes:
+    """A link key from hex: 16..64 bytes (128-512 bits); ValueError saying why not."""
+    try:
+        key = bytes.fromhex(key_hex)
+    except ValueError:
+        raise ValueError("key must be hex digits (e.g. from `openssl rand -hex 16`)") from None
+    if not KEY_MIN_LEN <= len(key) <= KEY_MAX_LEN:
+        raise ValueError(f"key must be {KEY_MIN_LEN}..{KEY_MAX_LEN} bytes "
+                         f"({2 * KEY_MIN_LEN}..{2 * KEY_MAX_LEN} hex digits), got {len(key)}")
+    return key
 
 
 def mac4(key: bytes, data: bytes | bytearray | memoryview) -> bytes:
@@ -103,10 +124,10 @@ class CommandPacket:
 
 @dataclass(frozen=True)
 class FeedbackPacket:
-    seq: int  # the robot's own feedback counter (32-bit with AUTH, else 16-bit)
+    seq: int  # the robot's own feedback counter, from 1 at boot (32-bit with AUTH, else 16)
     robot_id: int
     status: int  # STATUS_* bits
-    last_seq: int  # uint16: low half of the seq of the last command packet applied
+    last_seq: int  # seq of the last command packet applied: 16-bit, the full 32 with AUTH
     omega_left: float  # measured wheel speeds, rad/s
     omega_right: float
     battery_v: float  # volts, 1 mV resolution
@@ -122,20 +143,27 @@ Packet = CommandPacket | FeedbackPacket
 
 
 def _counts(omega: float, lsb: float, top: int) -> int:
+    """round(omega / lsb) with ties away from zero (C `lround`, in IEEE double),
+    saturated to +-top; NaN -> 0."""
     if omega != omega:  # NaN
         return 0
     if abs(omega) >= top * lsb:
         return top if omega > 0 else -top
-    return max(-top, min(top, round(omega / lsb)))
+    q = abs(omega / lsb)
+    n = math.floor(q)
+    n += 1 if q - n >= 0.5 else 0  # q - n is exact: no double rounding
+    return max(-top, min(top, n if omega >= 0 else -n))
 
 
 def wheel_to_counts(omega: float) -> int:
-    """Commanded rad/s -> 12-bit counts of 0.05 rad/s, rounded, saturated (NaN -> 0)."""
+    """Commanded rad/s -> 12-bit counts of 0.05 rad/s, rounded (ties away from zero),
+    saturated (NaN -> 0)."""
     return _counts(omega, WHEEL_LSB, WHEEL_COUNTS)
 
 
 def fb_wheel_to_counts(omega: float) -> int:
-    """Measured rad/s -> int16 counts of 0.01 rad/s, rounded, saturated (NaN -> 0)."""
+    """Measured rad/s -> int16 counts of 0.01 rad/s, rounded (ties away from zero),
+    saturated (NaN -> 0)."""
     return _counts(omega, FB_WHEEL_LSB, 32767)
 
 
@@ -178,13 +206,15 @@ def encode_feedback(pkt: FeedbackPacket, key: bytes | None = None) -> bytes:
     body = struct.pack(
         "<BBHhhHH",
         pkt.robot_id,
-        pkt.status & 0xFF,
+        pkt.status & ~STATUS_RESERVED & 0xFF,  # bits 4-7 sent as 0
         pkt.last_seq & 0xFFFF,
         fb_wheel_to_counts(pkt.omega_left),
         fb_wheel_to_counts(pkt.omega_right),
         mv,
         pkt.rx_bad & 0xFFFF,
     )
+    if key is not None:  # the full acknowledged seq: the host's freshness proof
+        body += struct.pack("<H", (pkt.last_seq >> 16) & 0xFFFF)
     return _frame(TYPE_FEEDBACK, 0, pkt.seq, body, key)
 
 
@@ -230,7 +260,7 @@ def decode(data: bytes | bytearray | memoryview, key: bytes | None = None) -> Pa
     if ptype == TYPE_COMMAND:
         return _decode_command(flags, seq, body, auth)
     if ptype == TYPE_FEEDBACK:
-        return _decode_feedback(flags, seq, body)
+        return _decode_feedback(flags, seq, body, auth)
     return Malformed("type")
 
 
@@ -261,16 +291,19 @@ def _decode_command(flags: int, seq: int, body: bytes, auth: bool) -> CommandPac
     return CommandPacket(seq, tuple(entries), bool(flags & FLAG_ESTOP_ALL))
 
 
-def _decode_feedback(flags: int, seq: int, body: bytes) -> FeedbackPacket | Malformed:
+def _decode_feedback(flags: int, seq: int, body: bytes, auth: bool) -> FeedbackPacket | Malformed:
     if flags & (FLAG_COUNT_MASK | FLAG_ESTOP_ALL):
         return Malformed("reserved")
-    if len(body) != FEEDBACK_BODY_LEN:
+    if len(body) != FEEDBACK_BODY_LEN + (FEEDBACK_ACK_HI_LEN if auth else 0):
         return Malformed("length")
-    rid, status, last, cl, cr, mv, bad = struct.unpack("<BBHhhHH", body)
+    rid, status, last, cl, cr, mv, bad = struct.unpack_from("<BBHhhHH", body)
+    if auth:
+        last |= struct.unpack_from("<H", body, FEEDBACK_BODY_LEN)[0] << 16
     if rid > ID_MASK:
         return Malformed("range")
     if cl == -32768 or cr == -32768:
         return Malformed("range")
+    status &= ~STATUS_RESERVED  # bits 4-7 ignored on receipt (reserved for later use)
     return FeedbackPacket(seq, rid, status, last, cl / FB_WHEEL_SCALE, cr / FB_WHEEL_SCALE,
                           mv / 1000.0, bad)
 

@@ -1,8 +1,9 @@
 """Pure COBS framing for byte streams (serial): each packet COBS-encoded, then one 0x00.
 
 `StreamDecoder` resynchronises after garbage: bytes up to the next 0x00 are one frame
-candidate; a candidate that is not valid COBS, is empty, or is longer than a packet can
-be is counted and dropped.
+candidate; a candidate that is not valid COBS or is longer than a packet can be is counted
+(`bad_frames`) and dropped; an empty one (two delimiters in a row, an idle line) is
+ignored and not counted.
 """
 
 from __future__ import annotations

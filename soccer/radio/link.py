@@ -2,8 +2,10 @@
 
 `RadioCore.tick(now, latest, estop)` turns the latest `Cmd` of each robot into as few
 command packets as fit (fresh commands as given, stale ones as STOP, e-stop as ESTOP_ALL).
-`RadioCore.on_packet(data, now, wall)` decodes robot feedback, rejects replays, maps the
-acknowledged packet seq back to the control `Cmd.seq`, and keeps per-robot stats
+`RadioCore.on_packet(data, now, wall)` decodes robot feedback, rejects replays (plain
+links: the robot's counter, resynchronised after 1 s of silence; authenticated links:
+`seq.FeedbackWindow`, which follows a rebooted robot without opening a replay hole),
+maps the acknowledged packet seq back to the control `Cmd.seq`, and keeps per-robot stats
 (sent, acked, lost after `ack_timeout_s`, corrupt as reported by the robot).
 `now` is a monotonic time (s), `wall` a wall-clock stamp (s). No clocks, no I/O.
 """
@@ -15,7 +17,7 @@ from dataclasses import dataclass, field
 
 from soccer.kernel.messages import Cmd, Feedback, RadioRobotStats, RadioStats
 from soccer.radio import codec
-from soccer.radio.seq import SeqTracker, seq_diff
+from soccer.radio.seq import FeedbackWindow, SeqTracker, seq_diff
 
 
 @dataclass
@@ -28,8 +30,9 @@ class RobotLinkStats:
     rx_bad_last: int = 0
     pending: collections.OrderedDict[int, tuple[float, int]] = field(
         default_factory=collections.OrderedDict
-    )  # packet seq16 -> (t_sent, cmd seq)
-    fb_seq: SeqTracker = field(default_factory=SeqTracker)
+    )  # packet seq (16-bit, 32 with a key) -> (t_sent, cmd seq)
+    fb_seq: SeqTracker = field(default_factory=SeqTracker)  # plain links
+    fb_window: FeedbackWindow = field(default_factory=FeedbackWindow)  # authenticated links
     last_fb_t: float | None = None
 
 
@@ -50,6 +53,7 @@ class RadioCore:
         self.ack_timeout_s = ack_timeout_s
         self.seq_bits = 32 if key is not None else 16
         self.next_seq = first_seq & ((1 << self.seq_bits) - 1)
+        self.first_seq = self.next_seq  # the first seq this run sends (auth freshness)
         self.link_name = link_name
         self.robots = {i: RobotLinkStats(fb_seq=SeqTracker(self.seq_bits)) for i in self.ids}
         self.packets_sent = 0
@@ -86,7 +90,7 @@ class RadioCore:
             for e in p.entries:
                 st = self.robots[e.robot_id]
                 st.sent += 1
-                st.pending[p.seq & 0xFFFF] = (now, cmd_seq[e.robot_id])
+                st.pending[p.seq] = (now, cmd_seq[e.robot_id])
         self.next_seq = (self.next_seq + len(pkts)) & ((1 << self.seq_bits) - 1)
         self.packets_sent += len(out)
         return out
@@ -113,9 +117,13 @@ class RadioCore:
             self.malformed["unexpected"] = self.malformed.get("unexpected", 0) + 1
             return None
         st = self.robots[pkt.robot_id]
-        if self.key is None and st.last_fb_t is not None and now - st.last_fb_t > 1.0:
-            st.fb_seq.resync()  # robot rebooted (unauthenticated links only)
-        if not st.fb_seq.accept(pkt.seq):
+        if self.key is not None:
+            fresh = st.fb_window.accept(pkt.last_seq, pkt.seq, self.first_seq, self.next_seq)
+        else:
+            if st.last_fb_t is not None and now - st.last_fb_t > 1.0:
+                st.fb_seq.resync()  # robot rebooted (unauthenticated links only)
+            fresh = st.fb_seq.accept(pkt.seq)
+        if not fresh:
             self.replays += 1
             return None
         st.last_fb_t = now
@@ -138,6 +146,11 @@ class RadioCore:
             link_quality=min(1.0, max(0.0, st.quality)),
             flags=pkt.status,
         )
+
+    @property
+    def feedback_resyncs(self) -> int:
+        """Robot reboots followed on authenticated links (counter restarts accepted)."""
+        return sum(st.fb_window.resyncs for st in self.robots.values())
 
     def stats(
         self, wall: float, extra_corrupt: int = 0, *, link_up: bool = True,

@@ -18,6 +18,7 @@ from soccer.fabric import bus
 from soccer.fabric.bus import keys
 from soccer.fabric.config import ServiceSettings, stop_event
 from soccer.kernel.messages import Cmd, Estop, Feedback, RadioStats
+from soccer.radio import codec
 from soccer.radio.faults import FaultConfig, FaultyTransport
 from soccer.radio.link import RadioCore
 from soccer.radio.transport import Transport, open_link
@@ -46,7 +47,7 @@ class RadioSettings(ServiceSettings):
     @classmethod
     def _hex(cls, v: str | None) -> str | None:
         if v:
-            bytes.fromhex(v)
+            codec.parse_key(v)
         return v or None
 
     @property

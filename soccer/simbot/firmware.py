@@ -25,7 +25,8 @@ class FirmwareParams:
     watchdog_s: float = 0.1
     """No valid command for this long -> wheels ramp to zero."""
     ramp_rad_s2: float = 150.0
-    """Watchdog ramp-down rate of the wheel setpoint (3 m/s^2 at a 2 cm wheel)."""
+    """Ramp-down rate of the wheel setpoint for STOP and after the watchdog fired
+    (3 m/s^2 at a 2 cm wheel, the simulated motors' acceleration limit)."""
     key: bytes | None = None
     """Shared HMAC key; None = unauthenticated link."""
     battery_full_v: float = 8.4  # 2S LiPo
@@ -74,13 +75,18 @@ class RobotFirmware:
         self.watchdog = True  # at boot nothing has been commanded
         self.rx_bad = 0
         self.applied = 0
+        # the feedback counter: the first feedback after boot is 1. Nothing is kept across
+        # a reboot and no clock is needed: on an authenticated link the host orders
+        # feedback by the command seq it acknowledges (docs/radio-protocol.md)
         self.fb_seq = 0
         self.battery = Battery(self.params)
         self._t: float | None = None
 
     # -- radio ---------------------------------------------------------------------------
     def on_decoded(self, pkt: codec.Packet | codec.Malformed, t: float) -> bool:
-        """Handle one received packet (already decoded); True if it changed our command."""
+        """Handle one received packet (already decoded); True if it carried our entry and
+        was applied (answer it with one feedback packet). An ESTOP_ALL packet without our
+        entry e-stops us but is not answered and does not feed the watchdog."""
         if isinstance(pkt, codec.Malformed):
             self.rx_bad = (self.rx_bad + 1) & 0xFFFF
             return False
@@ -97,7 +103,7 @@ class RobotFirmware:
             if pkt.estop_all:
                 self.target[:] = 0.0
                 self.setpoint[:] = 0.0
-            return pkt.estop_all
+            return False
         self.estop = pkt.estop_all or entry.estop
         self.stop = entry.stop
         if self.estop or entry.stop:
@@ -107,7 +113,7 @@ class RobotFirmware:
         if self.estop:
             self.setpoint[:] = 0.0  # e-stop: no ramp
         self.last_valid_t = t
-        self.last_seq = pkt.seq & 0xFFFF
+        self.last_seq = pkt.seq  # 16-bit, or the full 32 bits on an authenticated link
         self.applied += 1
         self.watchdog = False
         self.update(t)
@@ -115,16 +121,18 @@ class RobotFirmware:
 
     # -- control loop --------------------------------------------------------------------
     def update(self, t: float) -> NDArray[np.float64]:
-        """Wheel setpoint (rad/s) at time t: the command, or the watchdog ramp to zero."""
+        """Wheel setpoint (rad/s) at time t: the command; for STOP and after the watchdog
+        fired, a ramp to zero at `ramp_rad_s2`; for an e-stop, zero at once."""
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         self._t = t
         expired = self.last_valid_t is None or t - self.last_valid_t > self.params.watchdog_s
         if expired:
             self.watchdog = True
+        if self.estop:
+            self.setpoint[:] = 0.0
+        elif expired or self.stop:
             step = self.params.ramp_rad_s2 * dt
             self.setpoint = np.sign(self.setpoint) * np.maximum(np.abs(self.setpoint) - step, 0)
-        elif self.estop:
-            self.setpoint[:] = 0.0
         else:
             self.setpoint = self.target.copy()
         return self.setpoint
@@ -171,7 +179,8 @@ class FirmwareBank:
         self.packets = 0
 
     def on_packet(self, data: bytes, t: float) -> list[int]:
-        """Process one raw packet; returns the indices of robots whose command it carried."""
+        """Process one raw packet; the indices of robots whose entry it carried and who
+        applied it (each answers with one feedback packet)."""
         self.packets += 1
         pkt = codec.decode(data, self.params.key)
         if isinstance(pkt, codec.Malformed):

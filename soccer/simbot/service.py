@@ -24,6 +24,7 @@ from soccer.fabric.config import ServiceSettings, stop_event
 from soccer.kernel.field import FIELD
 from soccer.kernel.messages import FrameHeader, Truth, TruthBall, TruthRobot
 from soccer.kernel.robot import RobotParams
+from soccer.radio import codec
 from soccer.radio.faults import FaultConfig, FaultyTransport
 from soccer.radio.transport import Transport, UdpTransport, open_link
 from soccer.simbot.firmware import FirmwareBank, FirmwareParams
@@ -66,6 +67,13 @@ class SimbotSettings(ServiceSettings):
         if v not in ("static", "frame"):
             raise ValueError("noise_mode must be 'static' or 'frame'")
         return v
+
+    @field_validator("key_hex")
+    @classmethod
+    def _key(cls, v: str | None) -> str | None:
+        if v:
+            codec.parse_key(v)
+        return v or None
 
     @field_validator("robots")
     @classmethod
@@ -119,8 +127,9 @@ def main(
     ids = list(range(settings.robots))
     key = bytes.fromhex(settings.key_hex) if settings.key_hex else None
     fw_params = FirmwareParams(watchdog_s=settings.watchdog_ms / 1000.0, key=key)
-    fb_start = int(time.time() * 1000) & 0xFFFFFFFF if key else 0
-    bank = FirmwareBank(ids, fw_params, fb_seq_start=fb_start)
+    # feedback counters start at 1 like a real robot's after power-up (no clock, nothing
+    # kept): the host follows a reboot by the acknowledged seq (docs/radio-protocol.md)
+    bank = FirmwareBank(ids, fw_params)
     ball = [float(v) for v in settings.ball.split(",")] if settings.ball.strip() else None
     world = World(ids, parse_poses(settings.start, settings.robots), ball,
                   WorldParams(robot=RobotParams(slip=settings.slip)))

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import itertools
+from decimal import ROUND_HALF_UP, Decimal
 
 import numpy as np
+import pytest
 from crc import Calculator, Crc32
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -232,3 +234,27 @@ def test_nonzero_wheel_fields_of_a_stop_entry_are_ignored_on_receipt() -> None:
     raw += codec.crc32(raw).to_bytes(4, "little")
     pkt = codec.decode(raw)
     assert pkt == codec.CommandPacket(3, (codec.WheelEntry(5, 0.0, 0.0, stop=True),))
+
+
+def test_ties_round_away_from_zero() -> None:
+    # issue 14 item 12: the doc says how ties round (C lround of the IEEE double quotient)
+    assert [codec.wheel_to_counts(w) for w in (0.025, -0.025, 0.125, -0.125)] == [1, -1, 3, -3]
+    assert [codec.fb_wheel_to_counts(w) for w in (0.005, -0.005, 0.025)] == [1, -1, 3]
+    # Python's round() would give 0, 0, 2, -2 (half to even) for the first four
+
+
+@given(st.floats(-codec.WHEEL_MAX, codec.WHEEL_MAX, allow_nan=False))
+def test_rounding_is_lround_of_the_double_quotient(w: float) -> None:
+    def lround(q: float) -> int:  # C lround: the exact double, ties away from zero
+        return int(Decimal(q).quantize(Decimal(1), rounding=ROUND_HALF_UP))
+
+    assert codec.wheel_to_counts(w) == max(-2047, min(2047, lround(w / codec.WHEEL_LSB)))
+    assert codec.fb_wheel_to_counts(w) == lround(w / codec.FB_WHEEL_LSB)
+
+
+@pytest.mark.parametrize("bad, why", [("00" * 15, "16..64 bytes"), ("00" * 65, "16..64 bytes"),
+                                      ("zz", "hex")])
+def test_keys_of_the_wrong_length_are_refused(bad: str, why: str) -> None:
+    assert codec.parse_key("00" * 16) == bytes(16)
+    with pytest.raises(ValueError, match=why):
+        codec.parse_key(bad)

@@ -11,15 +11,19 @@ import threading
 import time
 from collections.abc import Iterator
 
+import numpy as np
 import pytest
 import zenoh
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
-from soccer.kernel.messages import Cmd, Estop, RadioStats
+from soccer.kernel.messages import Cmd, Estop, Feedback, RadioStats
 from soccer.radio import codec
+from soccer.radio.link import RadioCore
 from soccer.radio.service import RadioSettings, main
-from soccer.radio.transport import MemoryTransport
+from soccer.radio.transport import MemoryTransport, UdpTransport, open_link
+from soccer.simbot.firmware import FirmwareBank, FirmwareParams
+from tests.conftest import free_port
 from tests.radio.e2e_helpers import Recorder
 
 pytestmark = pytest.mark.timeout(60)
@@ -179,3 +183,89 @@ def test_failed_sends_show_in_stats_and_take_the_radio_health_down(
         t.join(10)
         sub.undeclare()
         watch.undeclare()
+
+
+KEY_HEX = "000102030405060708090a0b0c0d0e0f"
+
+
+def test_a_rebooted_robot_is_heard_again_on_an_authenticated_link(
+    router_endpoint: str, session: zenoh.Session,
+) -> None:
+    # issue 14 item 10: after a reboot a robot counts its feedback from 1 again; on an
+    # authenticated link the host ignored it for good (0 of 135 reports published). Real
+    # radio service, real UDP; the robot end is the firmware simbot runs, driven here.
+    port = free_port(2)
+    robot = open_link(f"udp://127.0.0.1:{port}", role="robot")
+    assert isinstance(robot, UdpTransport)
+    fbs = Recorder()
+    sub = bus.subscribe(session, keys.feedback(0), Feedback, fbs)
+    st = RadioSettings(connect=[router_endpoint], robots="0", tick_ms=20.0, key_hex=KEY_HEX,
+                       link=f"udp://127.0.0.1:{port}", instance="reboot")
+    stop, ready = threading.Event(), threading.Event()
+    result: dict[str, object] = {}
+    t = threading.Thread(target=lambda: result.update(core=main(st, stop=stop, ready=ready)),
+                         daemon=True)
+    t.start()
+    params = FirmwareParams(key=bytes.fromhex(KEY_HEX))
+
+    def pace() -> None:  # control's command stream for robot 0, 50 Hz
+        k = 0
+        while not stop.wait(0.02):
+            k += 1
+            bus.put(session, keys.cmd(0), Cmd(robot_id=0, seq=k, omega_left=3.0,
+                                              omega_right=-3.0, v=0.0, omega=0.0,
+                                              t_issue=time.time(), t_capture=None))
+
+    def serve(bank: FirmwareBank, wire: list[bytes], until: int, timeout_s: float) -> None:
+        end = time.monotonic() + timeout_s
+        while len(fbs.snapshot()) < until and time.monotonic() < end:
+            data = robot.recv(0.05)
+            if data is None:
+                continue
+            for i in bank.on_packet(data, time.monotonic()):
+                wire.append(bank.robots[i].feedback(np.array([3.0, -3.0])))
+                robot.reply_to_last_peer()
+                robot.send(wire[-1])
+
+    pacer = threading.Thread(target=pace, daemon=True)
+    try:
+        assert ready.wait(20)
+        pacer.start()
+        before: list[bytes] = []
+        # a robot that has been up for hours: its counter is far ahead of 1
+        serve(FirmwareBank([0], params, fb_seq_start=1_000_000), before, 20, 20.0)
+        n1 = len(fbs.snapshot())
+        assert n1 >= 20
+        off_until = time.monotonic() + 1.2  # the robot is off for 1.2 s: packets lost
+        while time.monotonic() < off_until:
+            robot.recv(0.05)
+        rebooted = FirmwareBank([0], params)  # power-up: counter from 1, nothing kept
+        after: list[bytes] = []
+        serve(rebooted, after, n1 + 20, 20.0)
+        assert codec.decode(after[0], params.key).seq == 1  # type: ignore[union-attr]
+        assert len(fbs.snapshot()) >= n1 + 20, "the rebooted robot's feedback is ignored"
+        # now replay every packet recorded before and after the reboot, between two fresh
+        # reports (markers; UDP on loopback, one receiver thread and one publisher keep
+        # the order): only the second marker may come out after the first
+        def marker(w: float) -> None:
+            robot.send(rebooted.robots[0].feedback(np.array([w, -w])))
+            end = time.monotonic() + 10.0
+            while not any(f.omega_left == w for f in fbs.snapshot()):
+                assert time.monotonic() < end, f"marker {w} never published"
+                robot.recv(0.05)  # the robot hears commands but does not answer them
+
+        marker(5.55)
+        for r in before + after:
+            robot.send(r)
+        marker(7.77)
+        got = [f.omega_left for f in fbs.snapshot()]
+        assert got[got.index(5.55) + 1:] == [7.77]
+    finally:
+        stop.set()
+        t.join(10)
+        pacer.join(5)
+        sub.undeclare()
+        robot.close()
+    core = result["core"]
+    assert isinstance(core, RadioCore)
+    assert core.replays >= len(before) + len(after) and core.feedback_resyncs == 1

@@ -9,6 +9,7 @@ from crc import Calculator, Crc32
 
 from soccer.radio import codec
 from soccer.radio.framing import StreamDecoder, frame
+from soccer.radio.seq import FeedbackWindow
 from tests.conftest import REPO
 
 KEY = bytes.fromhex("000102030405060708090a0b0c0d0e0f")
@@ -32,7 +33,11 @@ PACKETS = {
     "estop": (codec.CommandPacket(42, (), estop_all=True), None),
     "cmdauth": (codec.CommandPacket(0x12345678, (codec.WheelEntry(1, 20.0, 20.0),)), KEY),
     "fb": (codec.FeedbackPacket(9, 4, codec.STATUS_WATCHDOG, 0x0102, 12.34, -5.0, 7.9, 3), None),
-    "fbauth": (codec.FeedbackPacket(0x00010002, 4, 0, 7, 1.0, 1.0, 8.1, 0), KEY),
+    # robot 1 answering cmdauth: its first feedback after boot (counter 1), the full
+    # 32-bit seq it acknowledges (the AUTH body's last 2 bytes carry its high half)
+    "fbauth": (codec.FeedbackPacket(1, 1, 0, 0x12345678, 20.0, 20.0, 8.1, 0), KEY),
+    # the same robot after a reboot: counter 1 again, acknowledging a newer command
+    "fbreboot": (codec.FeedbackPacket(1, 1, 0, 0x1234567B, 20.0, 20.0, 8.1, 0), KEY),
 }
 
 
@@ -65,3 +70,24 @@ def test_crc_is_the_catalogue_crc32_iso_hdlc() -> None:
     for name in PACKETS:
         p, _ = doc_vectors()[name]
         assert int.from_bytes(p[-4:], "little") == calc.checksum(p[:-4])
+
+
+def doc_window_vectors() -> tuple[tuple[int, int], list[tuple[str, int, int, str]]]:
+    """The doc's feedback-window table: (first_sent, next_seq) and the steps in order."""
+    text = (REPO / "docs" / "radio-protocol.md").read_text()
+    (first, nxt), = re.findall(r"first_sent `(0x[0-9a-f]+)`, next_seq `(0x[0-9a-f]+)`", text)
+    rows = re.findall(r"^\| (\w) \| [^|]* \| (\d+) \| `(0x[0-9a-f]+)` \| (\w+) \|$", text,
+                      re.M)
+    return (int(first, 16), int(nxt, 16)), [(n, int(c), int(a, 16), v) for n, c, a, v in rows]
+
+
+def test_feedback_window_vectors() -> None:
+    (first, nxt), steps = doc_window_vectors()
+    assert len(steps) >= 8 and {v for *_, v in steps} == {"accept", "duplicate", "stale",
+                                                          "unsent"}
+    w = FeedbackWindow()
+    for name, counter, ack, want in steps:
+        got = w.verdict(ack, counter, first, nxt) or "accept"
+        assert got == want, name
+        w.accept(ack, counter, first, nxt)
+    assert w.resyncs == 1

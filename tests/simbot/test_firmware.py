@@ -101,3 +101,45 @@ def test_battery_drains_more_under_load() -> None:
         fw_busy.battery.step(np.array([80.0, 80.0]), 1.0)
     assert fw_busy.battery.soc < fw_idle.battery.soc < 1.0
     assert fw_busy.battery.voltage < fw_idle.battery.voltage
+
+
+def test_stop_ramps_at_the_deceleration_limit_estop_is_immediate() -> None:
+    # issue 14 item 12: STOP's deceleration is the watchdog's ramp (150 rad/s^2)
+    fw = RobotFirmware(0, FirmwareParams(ramp_rad_s2=150.0, watchdog_s=10.0))
+    fw.on_decoded(codec.decode(cmd(1, 0, 60.0, -60.0)), 0.0)
+    assert np.allclose(fw.update(0.0), [60.0, -60.0])
+    fw.on_decoded(codec.decode(cmd(2, 0, 99.0, 99.0, stop=True)), 0.0)  # speeds ignored
+    assert np.allclose(fw.update(0.1), [45.0, -45.0])  # 150 rad/s^2 * 0.1 s
+    assert np.allclose(fw.update(0.3), [15.0, -15.0])
+    assert np.allclose(fw.update(0.5), 0.0) and not fw.watchdog
+    assert fw.status() & codec.STATUS_STOP
+    fw.on_decoded(codec.decode(cmd(3, 0, 60.0, 60.0)), 0.6)
+    fw.on_decoded(codec.decode(cmd(4, 0, 60.0, 60.0, estop=True)), 0.6)
+    assert np.allclose(fw.update(0.6), 0.0)  # no ramp
+
+
+def test_estop_all_without_an_entry_does_not_feed_the_watchdog() -> None:
+    bank = FirmwareBank([0], FirmwareParams(watchdog_s=0.1))
+    assert bank.on_packet(cmd(1, 0, 10.0, 10.0), 0.0) == [0]
+    for k in range(1, 20):  # ESTOP_ALL-only packets every 10 ms: not answered
+        t = 0.01 * k
+        only = codec.encode_command(codec.CommandPacket(1 + k, (), estop_all=True))
+        assert bank.on_packet(only, t) == []
+        bank.setpoints(t)
+    fw = bank.robots[0]
+    assert fw.status() & codec.STATUS_ESTOP and fw.status() & codec.STATUS_WATCHDOG
+    assert np.allclose(bank.setpoints(0.2), 0.0)
+
+
+def test_feedback_counter_starts_at_1_and_acks_the_full_seq_when_authenticated() -> None:
+    key = bytes(range(16))
+    fw = RobotFirmware(2, FirmwareParams(key=key))
+    pkt = codec.encode_command(codec.CommandPacket(0xABCD1234, (codec.WheelEntry(2, 1, 1),)),
+                               key)
+    assert fw.on_decoded(codec.decode(pkt, key), 0.0)
+    fb = codec.decode(fw.feedback(np.zeros(2)), key)
+    assert isinstance(fb, codec.FeedbackPacket)
+    assert fb.seq == 1 and fb.last_seq == 0xABCD1234  # all 32 bits: the host's proof
+    plain = RobotFirmware(2)
+    plain.on_decoded(codec.decode(cmd(0x1234, 2, 1.0, 1.0)), 0.0)
+    assert codec.decode(plain.feedback(np.zeros(2))).seq == 1  # type: ignore[union-attr]
