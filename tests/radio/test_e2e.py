@@ -203,3 +203,33 @@ def test_serial_pty_cobs_end_to_end_with_faults(procs, router_endpoint, session)
     assert fbs and {m.last_seq for m in fbs} <= cmd.seqs
     r0 = next(r for r in rs["robots"] if r["robot_id"] == 0)
     assert r0["acked"] > 50 and r0["lost"] > 10
+
+
+def test_simbot_restart_on_an_authenticated_link(procs, router_endpoint, session) -> None:  # noqa: ANN001
+    # issue 14 item 10 through the real processes: simbot's feedback counters start at 1 (a
+    # robot has no clock); after a restart its robots are heard again at once
+    key = "000102030405060708090a0b0c0d0e0f"
+    port = free_port(2)
+    fbs = Recorder()
+    bus.subscribe(session, keys.feedback(0), Feedback, fbs)
+    link = f"udp://127.0.0.1:{port}"
+    sim = procs("simbot", "--robots", "1", "--radio", link, "--no-camera", "--connect",
+                router_endpoint, "--key-hex", key, name="simbot")
+    radio = procs("radio", "--link", link, "--connect", router_endpoint, "--robots", "0",
+                  "--key-hex", key, name="radio")
+    cmd = Commander(session, wheels=(2.0, 2.0))
+    try:
+        assert bus.wait_alive(session, keys.alive("simbot", "0"), 60), sim.output()
+        assert bus.wait_alive(session, keys.alive("radio", "0"), 60), radio.output()
+        assert wait_until(lambda: len(fbs.snapshot()) >= 30, 30), radio.output()
+        assert sim.stop() == 0
+        t_restart = time.time()
+        sim2 = procs("simbot", "--robots", "1", "--radio", link, "--no-camera", "--connect",
+                     router_endpoint, "--key-hex", key, name="simbot2")
+        assert bus.wait_alive(session, keys.alive("simbot", "0"), 60), sim2.output()
+        assert wait_until(lambda: sum(f.t > t_restart for f in fbs.snapshot()) >= 30, 30), (
+            radio.output())
+    finally:
+        cmd.close()
+    assert radio.stop() == 0
+    assert final_json(radio.log_path.read_text(), "radio final stats:")["link_up"] is True
