@@ -6,7 +6,8 @@ builds one from a link URL:
 - `udp://HOST:PORT[?bind=ADDR]`: the robot end (`role="robot"`, simbot) listens on
   HOST:PORT and answers to whoever sent the last valid-looking datagram; the host end
   (`role="host"`, radio) sends there from an ephemeral port bound to the wildcard address
-  (or to ADDR), so a peer on another host or container is reachable. HOST is resolved
+  (loopback when HOST is a loopback address; or ADDR), so a peer on another host or
+  container is reachable. HOST is resolved
   when first needed and again after a failure (at most once a second), so a peer whose
   name does not resolve yet (a container still starting) is a counted send error, not a
   start-up failure. One packet per datagram.
@@ -21,6 +22,7 @@ succeeds again (docs/radio-protocol.md, "Link health").
 from __future__ import annotations
 
 import errno
+import ipaddress
 import logging
 import queue
 import select
@@ -95,6 +97,20 @@ class Transport(Protocol):
     def close(self) -> None: ...
 
 
+def _default_bind(peer: str, family: int) -> tuple[str, int]:
+    """Where a host-end socket binds when not configured: loopback for a loopback peer
+    (nothing else can reach it), else the wildcard. A loopback-bound socket cannot reach
+    another host: sendto fails with EINVAL, e.g. to ("simbot", 47300) in docker."""
+    v6 = family == socket.AF_INET6
+    try:
+        loop = peer == "localhost" or ipaddress.ip_address(peer).is_loopback
+    except ValueError:
+        loop = False  # a name: it may resolve anywhere
+    if loop:
+        return ("::1" if v6 else "127.0.0.1", 0)
+    return ("::" if v6 else "0.0.0.0", 0)
+
+
 class UdpTransport:
     MAX_DATAGRAM = 2048
     RESOLVE_RETRY_S = 1.0
@@ -111,9 +127,7 @@ class UdpTransport:
             family = socket.AF_INET6
         self.sock = socket.socket(family, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        # the wildcard, not loopback: a loopback-bound socket cannot reach another host
-        # (sendto fails with EINVAL), e.g. ("simbot", 47300) in docker (issue 13)
-        self.sock.bind(bind or ("::" if family == socket.AF_INET6 else "0.0.0.0", 0))
+        self.sock.bind(bind or _default_bind(host, family))
         self._addr: tuple[str, int] | None = None  # resolved remote
         self._next_resolve = 0.0
         self._resolve_error = ""

@@ -258,3 +258,19 @@ def test_keys_of_the_wrong_length_are_refused(bad: str, why: str) -> None:
     assert codec.parse_key("00" * 16) == bytes(16)
     with pytest.raises(ValueError, match=why):
         codec.parse_key(bad)
+
+
+def test_mac_check_is_constant_time(monkeypatch: pytest.MonkeyPatch) -> None:
+    # issue 14 item 12: the MAC comparison goes through hmac.compare_digest
+    calls = []
+    real = codec.hmac.compare_digest
+
+    def spy(a: bytes, b: bytes) -> bool:
+        calls.append((a, b))
+        return real(a, b)
+
+    monkeypatch.setattr(codec.hmac, "compare_digest", spy)
+    key = bytes(16)
+    data = codec.encode_command(codec.CommandPacket(5, (codec.WheelEntry(1, 1.0, 1.0),)), key)
+    assert isinstance(codec.decode(data, key), codec.CommandPacket)
+    assert len(calls) == 1 and calls[0][1] == data[-8:-4]

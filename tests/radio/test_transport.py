@@ -142,6 +142,19 @@ def test_host_end_with_a_remote_peer_is_not_bound_to_loopback() -> None:
         assert link.sock.getsockname()[0] == "0.0.0.0"  # was 127.0.0.1: EINVAL to any peer
     finally:
         link.close()
+    named = open_link("udp://simbot:47300", role="host")  # a name: may resolve anywhere
+    try:
+        assert isinstance(named, UdpTransport)
+        assert named.sock.getsockname()[0] == "0.0.0.0"
+    finally:
+        named.close()
+    for local in ("127.0.0.1", "localhost"):  # a loopback peer: loopback is enough
+        near = open_link(f"udp://{local}:47300", role="host")
+        try:
+            assert isinstance(near, UdpTransport)
+            assert near.sock.getsockname()[0] == "127.0.0.1"
+        finally:
+            near.close()
     pinned = open_link(f"udp://{FAR}:47300?bind=127.0.0.1", role="host")
     try:
         assert isinstance(pinned, UdpTransport)
