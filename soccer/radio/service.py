@@ -29,6 +29,8 @@ log = logging.getLogger(__name__)
 
 class RadioSettings(ServiceSettings):
     link: str = "udp://127.0.0.1:9750"
+    """`udp://HOST:PORT[?bind=ADDR[:PORT]]` (sends from the wildcard address unless HOST
+    is loopback or `bind` is given) or `serial:///dev/ttyUSB0?baud=1000000`."""
     robots: str = "0-31"
     tick_ms: float = 1000.0 / 60.0
     """Fixed send period (with `send=cmd`: the keep-alive when no commands come)."""
