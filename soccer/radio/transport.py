@@ -138,11 +138,6 @@ class UdpTransport:
     def bad_frames(self) -> int:
         return self.oversize
 
-    @property
-    def local_address(self) -> tuple[str, int]:
-        host, port = self.sock.getsockname()[:2]
-        return str(host), int(port)
-
     def _resolved(self) -> tuple[str, int] | None:
         """The remote's address; its name is resolved when first needed and again after a
         failed send (a container may have a new address), at most once a second."""
