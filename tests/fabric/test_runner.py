@@ -95,3 +95,38 @@ def test_an_error_in_the_body_still_withdraws_what_was_kept(router_endpoint: str
     with pytest.raises(RuntimeError, match="boom"):
         serve([router_endpoint], "svc-test", "10", body)
     assert closed == ["sub"]
+
+
+def test_set_healthy_withdraws_and_redeclares_the_token(router_endpoint: str,
+                                                        session: object) -> None:
+    # a service whose dependency is down (radio: its link) takes its health down with it
+    key = bus.keys.alive("svc-health", "0")
+    stop, ready = threading.Event(), threading.Event()
+    state: dict[str, bool] = {"healthy": True}
+    changes: list[bool] = []
+
+    def body(run: Run) -> None:
+        assert run.set_healthy(False) is False  # before announce: nothing to withdraw
+        run.announce()
+        last = True
+        while not run.wait(0.02):
+            if state["healthy"] != last:
+                last = state["healthy"]
+                changes.append(run.set_healthy(last))
+                changes.append(run.set_healthy(last))  # no change the second time
+
+    th = threading.Thread(target=serve, args=([router_endpoint], "svc-health", "0", body),
+                          kwargs={"stop": stop, "ready": ready}, daemon=True)
+    th.start()
+    try:
+        assert ready.wait(10)
+        assert bus.wait_alive(session, key, timeout_s=10)  # type: ignore[arg-type]
+        state["healthy"] = False
+        assert wait_until(lambda: not bus.alive_tokens(session, key, timeout_s=0.3), 10)  # type: ignore[arg-type]
+        state["healthy"] = True
+        assert bus.wait_alive(session, key, timeout_s=10)  # type: ignore[arg-type]
+    finally:
+        stop.set()
+        th.join(10)
+    assert changes == [True, False, True, False]  # read once the body has finished
+    assert wait_until(lambda: not bus.alive_tokens(session, key, timeout_s=0.3), 10)  # type: ignore[arg-type]
