@@ -1,6 +1,11 @@
 """The radio service (thin shell): Zenoh cmd/estop in, radio packets out, feedback back.
 
 Owns the session, the transport and the clock; all decisions are in `soccer.radio.link.RadioCore`.
+
+Commands come as each control instance's `CmdBatch` (`soccer/control/{instance}/cmds`, one
+message per tick: the hot path) or, from a user's own controller, as per-robot
+`soccer/robot/{id}/cmd`; the per-robot copies control derives from its batches carry the
+`keys.DERIVED` attachment and are skipped.
 """
 
 from __future__ import annotations
@@ -16,15 +21,26 @@ from pydantic import field_validator, model_validator
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
 from soccer.fabric.config import ServiceSettings
+from soccer.fabric.port import Sample
 from soccer.fabric.runner import Run, serve
-from soccer.kernel.messages import Cmd, Estop, Feedback, RadioStats
-from soccer.radio import codec
+from soccer.fabric.zenoh_bus import ZenohBus
+from soccer.kernel.messages import (
+    Cmd,
+    CmdBatch,
+    Estop,
+    Feedback,
+    MessageError,
+    RadioStats,
+    codec,
+)
+from soccer.radio import codec as radio_codec
 from soccer.radio.faults import FaultConfig, FaultyTransport
 from soccer.radio.link import RadioCore
 from soccer.radio.transport import Transport, open_link
 from soccer.radio.trigger import BurstTrigger
 
 log = logging.getLogger(__name__)
+BATCH, CMD = codec(CmdBatch), codec(Cmd)
 
 
 class RadioSettings(ServiceSettings):
@@ -59,7 +75,7 @@ class RadioSettings(ServiceSettings):
     @classmethod
     def _hex(cls, v: str | None) -> str | None:
         if v:
-            codec.parse_key(v)
+            radio_codec.parse_key(v)
         return v or None
 
     @model_validator(mode="after")
@@ -115,16 +131,34 @@ class RadioService:
         self.fb_pubs: dict[int, bus.Publisher[Feedback]] = {}
 
     # -- intake (zenoh callbacks) ---------------------------------------------------------
-    def on_cmd(self, key: str, cmd: Cmd) -> None:
-        if cmd.robot_id in self._idset:
-            now = time.monotonic()
-            with self.lock:
-                self.latest[cmd.robot_id] = (cmd, now)
-                if not self._on_burst:
-                    return
-                wake_loop = self.trigger.on_cmd(cmd.robot_id, cmd.t_issue, now)
-            if wake_loop:  # send now, or re-arm the wait for the coalescing deadline
-                self.wake.set()
+    def take(self, cmds: list[Cmd]) -> None:
+        """Commands of one sample (a whole batch, or one robot's)."""
+        now = time.monotonic()
+        wake_loop = False
+        with self.lock:
+            for cmd in cmds:
+                if cmd.robot_id in self._idset:
+                    self.latest[cmd.robot_id] = (cmd, now)
+                    if self._on_burst:
+                        wake_loop |= self.trigger.on_cmd(cmd.robot_id, cmd.t_issue, now)
+        if wake_loop:  # send now, or re-arm the wait for the coalescing deadline
+            self.wake.set()
+
+    def on_batch(self, sample: Sample) -> None:
+        if sample.kind != "put":
+            return
+        try:
+            self.take(BATCH.decode(sample.payload).cmds)
+        except MessageError as exc:
+            log.warning("dropped payload on %s: %s", sample.key, exc)
+
+    def on_cmd(self, sample: Sample) -> None:
+        if sample.kind != "put" or sample.attachment == keys.DERIVED:
+            return  # control's per-robot copy of a batch already taken
+        try:
+            self.take([CMD.decode(sample.payload)])
+        except MessageError as exc:
+            log.warning("dropped payload on %s: %s", sample.key, exc)
 
     def on_estop(self, key: str, msg: Estop) -> None:
         with self.lock:
@@ -154,7 +188,9 @@ class RadioService:
     # -- the run --------------------------------------------------------------------------
     def run(self, run: Run) -> RadioCore:
         s, session = self.settings, run.session
-        run.keep(bus.subscribe(session, keys.ALL_CMDS, Cmd, self.on_cmd))
+        port = ZenohBus(session)
+        run.keep(port.subscribe(keys.ALL_CMD_BATCHES, self.on_batch))
+        run.keep(port.subscribe(keys.ALL_CMDS, self.on_cmd))
         run.keep(bus.subscribe(session, keys.ESTOP, Estop, self.on_estop))
         self.fb_pubs = {i: run.keep(bus.Publisher(session, keys.feedback(i))) for i in self.ids}
         self.stats_pub: bus.Publisher[RadioStats] = run.keep(
@@ -235,4 +271,4 @@ def main(
     """Run the radio adapter until `stop`, SIGINT/SIGTERM or `duration_s`."""
     svc = RadioService(settings, transport)
     return serve(settings.connect, "radio", settings.instance, svc.run, stop=stop, ready=ready,
-                 duration_s=duration_s)
+                 duration_s=duration_s, health_file=settings.health_file)

@@ -1,4 +1,6 @@
-"""The vision service: frames in, `soccer/robot/{id}/pose` and `soccer/ball` out.
+"""The vision service: frames in, one `soccer/vision/{camera}/detections` out per frame,
+and the `soccer/robot/{id}/pose` and `soccer/ball` derived from it after
+(`soccer.vision.publish.FramePublisher`).
 
 Thin shell: owns the Zenoh session, the frame source and the clock; detection is
 the pure soccer.vision.detect / soccer.vision.aruco code. A robot not seen in a frame gets no
@@ -19,14 +21,18 @@ from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
+from soccer.fabric import bus
+from soccer.fabric.bus import keys
 from soccer.fabric.config import ConfigError, ServiceSettings
 from soccer.fabric.runner import Run
-from soccer.kernel import convert
-from soccer.kernel.messages import Ball, Pose
+from soccer.kernel.messages import UnidentifiedRobots, UnknownRobot, encode
+from soccer.vision import marker as marker_spec
+from soccer.vision.ball import BallTracker
 from soccer.vision.detect import Detections
 from soccer.vision.geometry import CalibrationError, CameraModel
-from soccer.vision.lut import ColorLut, LutError
+from soccer.vision.lut import ColorLut, GainAdaptiveLut, LutError
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +51,8 @@ class VisionSettings(ServiceSettings):
     """Colour table .npz (calibrate-colors); default: derived from the marker definition."""
     marker: Literal["color", "aruco"] = "color"
     """Marker type."""
+    pattern: str = "project"
+    """Colour pattern: "project", "ssl2010" or a JSON MarkerSpec file (soccer/vision/marker.py)."""
     aruco_dict: str = "DICT_4X4_50"
     """ArUco dictionary, e.g. DICT_4X4_50."""
     fps: float = 0.0
@@ -55,6 +63,9 @@ class VisionSettings(ServiceSettings):
     """Detections below this confidence are not published."""
     stats_period_s: float = 10.0
     """Log the service's statistics this often, s."""
+    derived_delay_ms: float = Field(default=4.0, ge=0.0, le=100.0)
+    """Publish each frame's per-robot poses and ball this long after its detection frame,
+    when control has answered the frame (docs/topics.md, "The hot path"), ms."""
 
 
 class Detector(Protocol):
@@ -71,14 +82,21 @@ class ServiceStats:
     """p50/p99 of t_sent - t_received (vision's own work) and t_sent - t_capture."""
 
 
-def pose_messages(
+def unidentified_message(
     det: Detections, t_capture: float, t_sent: float, camera: int, frame: int,
-    min_confidence: float = 0.0,
-) -> list[Pose]:
-    """Pose messages for one frame's detections (pure; soccer/kernel/convert.py)."""
-    return convert.pose_messages(det.ids, det.poses, det.confidence, t_capture=t_capture,
-                                 t_sent=t_sent, camera=camera, frame=frame,
-                                 min_confidence=min_confidence)
+) -> UnidentifiedRobots | None:
+    """The frame's robots without an id (pure); None when there are none."""
+    if not len(det.unknown_team):
+        return None
+    robots = [
+        UnknownRobot(team="blue" if int(t) == marker_spec.BLUE else "yellow", x=float(p[0]),
+                     y=float(p[1]), theta=None if np.isnan(p[2]) else float(p[2]),
+                     confidence=float(np.clip(c, 0.0, 1.0)))
+        for t, p, c in zip(det.unknown_team, det.unknown_poses, det.unknown_confidence,
+                           strict=True)
+    ][:64]
+    return UnidentifiedRobots(camera=camera, frame=frame, t_capture=t_capture, t_sent=t_sent,
+                              robots=robots)
 
 
 class DetectorFactory:
@@ -87,16 +105,15 @@ class DetectorFactory:
     def __init__(self, settings: VisionSettings) -> None:
         self.settings = settings
         self.model: CameraModel | None = None
-        self.lut: ColorLut | None = None
+        self.lut: ColorLut | GainAdaptiveLut | None = None
+        self.pattern = marker_spec.load_pattern(settings.pattern)
         if settings.calibration is not None:
             self.model = CameraModel.load(settings.calibration)
         if settings.marker == "color":
             if settings.colors is not None:
                 self.lut = ColorLut.load(settings.colors)
-            else:
-                from soccer.vision.lut import marker_lut
-
-                self.lut = marker_lut()
+            else:  # the marker-derived table, following the frame's light level
+                self.lut = GainAdaptiveLut()
         else:
             from soccer.vision.aruco import dictionary
 
@@ -129,7 +146,9 @@ class DetectorFactory:
             from soccer.vision.detect import ColorDetector
 
             assert self.lut is not None
-            d = ColorDetector(model, self.lut)
+            from soccer.kernel.field import FIELD
+
+            d = ColorDetector(model, self.lut, pattern=self.pattern, fld=FIELD)
             ppm = model.pixels_per_metre()
             if ppm < 250:
                 log.warning("camera scale %.0f px/m: colour markers need >= 250 px/m to be "
@@ -152,16 +171,16 @@ def main(
 
     try:
         factory = DetectorFactory(settings)
-    except (CalibrationError, LutError) as exc:
+    except (CalibrationError, LutError, marker_spec.PatternError) as exc:
         raise ConfigError(str(exc)) from None
     return serve(settings.connect, "vision", str(settings.camera),
                  functools.partial(_run, settings, factory), stop=stop, ready=ready,
-                 duration_s=duration_s)
+                 duration_s=duration_s, health_file=settings.health_file)
 
 
 def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> ServiceStats:
-    from soccer.fabric import bus
-    from soccer.fabric.bus import keys
+    from soccer.fabric.zenoh_bus import ZenohBus
+    from soccer.vision.publish import FramePublisher, detection_frame
     from soccer.vision.sources import SourceError, open_source
 
     stats = ServiceStats()
@@ -171,8 +190,9 @@ def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> Servic
         source = open_source(settings.source, session, cam, settings.fps, settings.loop)
     except SourceError as exc:
         raise ConfigError(str(exc)) from None
-    pubs: dict[int, bus.Publisher[Pose]] = {}
-    ball_pub: bus.Publisher[Ball] = bus.Publisher(session, keys.BALL)
+    out = FramePublisher(ZenohBus(session), cam, delay_s=settings.derived_delay_ms / 1e3)
+    unknown_pub = out.bus.publisher(keys.unidentified(cam))
+    tracker = BallTracker()  # the ball is the nearest plausible candidate to its track
     run.announce(f"vision camera {cam} ready: source {settings.source}, "
                  f"marker {settings.marker}")
     own: deque[float] = deque(maxlen=5000)
@@ -201,27 +221,24 @@ def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> Servic
                 continue
             stats.frames += 1
             t_sent = time.time()
-            for msg in pose_messages(det, frame.t_capture, t_sent, cam, frame.frame,
-                                     settings.min_confidence):
-                pub = pubs.get(msg.robot_id)
-                if pub is None:
-                    pub = pubs[msg.robot_id] = bus.Publisher(
-                        session, keys.pose(msg.robot_id)
-                    )
-                pub.put(msg)
-                stats.poses += 1
+            cands = det.balls if len(det.balls) or det.ball is None else det.ball[None]
+            ball = tracker.update(cands, frame.t_capture)
+            msg = detection_frame(det, frame.t_capture, t_sent, cam, frame.frame,
+                                  settings.min_confidence, ball=ball)
+            out.publish(msg)
+            stats.poses += len(msg.robots)
+            stats.balls += msg.ball is not None
             own.append(t_sent - frame.t_received)
             total.append(t_sent - frame.t_capture)
-            if det.ball is not None:
-                ball_pub.put(Ball(x=float(det.ball[0]), y=float(det.ball[1]),
-                                  t_capture=frame.t_capture, t_sent=t_sent, camera=cam,
-                                  frame=frame.frame))
-                stats.balls += 1
+            unknown = unidentified_message(det, frame.t_capture, t_sent, cam, frame.frame)
+            if unknown is not None:
+                unknown_pub.put(encode(unknown))
     finally:
         stats.latency_ms = _percentiles(own, total)
         source.close()
+        out.close()
         run.close()
-        bus.close_quietly([*pubs.values(), ball_pub])
+        bus.close_quietly([unknown_pub])
         log.info("vision camera %d stopped: %s, source %s", cam, stats, source.stats)
     stats.bad_frames += source.stats.bad
     return stats
