@@ -87,11 +87,12 @@ class Run:
         self.end = math.inf if duration_s is None else self.start + duration_s
         self._ready = ready
         self._token: Any = None
+        self._announced = False
         self._kept: list[Any] = []
 
     @property
     def announced(self) -> bool:
-        return self._token is not None
+        return self._announced
 
     def done(self) -> bool:
         """Stop requested, or the deadline (monotonic `end`) passed."""
@@ -114,8 +115,9 @@ class Run:
     def announce(self, line: str = "") -> None:
         """The service is ready: declare its liveliness token, print `line`, set `ready`.
         Only the first call counts."""
-        if self._token is not None:
+        if self._announced:
             return
+        self._announced = True
         self._token = declare_alive(
             self.session, self.alive_key, self.health_file, router=self.router
         )
@@ -124,6 +126,22 @@ class Run:
             print(line, flush=True)
         if self._ready is not None:
             self._ready.set()
+
+    def set_healthy(self, ok: bool) -> bool:
+        """After `announce`: withdraw the liveliness token while the service cannot do its
+        job (radio: its link is down), declare it again when it can, so `soccer-host
+        health`, the heartbeat-file healthcheck and the dashboard see it. True when this
+        changed the token."""
+        if not self._announced or ok == (self._token is not None):
+            return False
+        if ok:
+            self._token = declare_alive(
+                self.session, self.alive_key, self.health_file, router=self.router
+            )
+        else:  # the token and the heartbeat file (containers' healthcheck) both go
+            token, self._token = self._token, None
+            token.undeclare()
+        return True
 
     def close(self) -> None:
         """Withdraw the token first (nobody should think we are alive), then the rest."""

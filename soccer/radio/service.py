@@ -33,6 +33,7 @@ from soccer.kernel.messages import (
     RadioStats,
     codec,
 )
+from soccer.radio import codec as radio_codec
 from soccer.radio.faults import FaultConfig, FaultyTransport
 from soccer.radio.link import RadioCore
 from soccer.radio.transport import Transport, open_link
@@ -46,7 +47,8 @@ class RadioSettings(ServiceSettings):
     """`soccer-host radio` settings (env `SOCCER_...`, TOML table `[radio]`)."""
 
     link: str = "udp://127.0.0.1:9750"
-    """The radio link: udp://HOST:PORT or serial:///dev/ttyUSB0?baud=N."""
+    """The radio link: udp://HOST:PORT[?bind=ADDR[:PORT]] (sends from the wildcard address
+    unless HOST is loopback or bind is given) or serial:///dev/ttyUSB0?baud=N."""
     robots: str = "0-31"
     """Robot ids: '0-10', '0,3,5-7'."""
     tick_ms: float = 1000.0 / 60.0
@@ -61,7 +63,7 @@ class RadioSettings(ServiceSettings):
     ack_timeout_ms: float = 250.0
     """A packet not acknowledged within this long counts as lost (link stats), ms."""
     key_hex: str | None = None
-    """HMAC key (hex) to sign packets with."""
+    """HMAC key (hex, 16..64 bytes) to sign packets with."""
     faults: str = ""
     """Inject link faults on both directions (testing), e.g. 'loss=0.3,corrupt=0.1'."""
     fault_seed: int = 0
@@ -73,7 +75,7 @@ class RadioSettings(ServiceSettings):
     @classmethod
     def _hex(cls, v: str | None) -> str | None:
         if v:
-            bytes.fromhex(v)
+            radio_codec.parse_key(v)
         return v or None
 
     @model_validator(mode="after")
@@ -94,6 +96,13 @@ def make_transport(url: str, role: str, faults: str, seed: int) -> Transport:
         cfg = FaultConfig.parse(faults)
         return FaultyTransport(t, tx=cfg, rx=cfg, seed=seed)
     return t
+
+
+def link_stats(core: RadioCore, link: Transport) -> RadioStats:
+    """The core's stats with the transport's link health (caller holds the core's lock)."""
+    err = link.errors
+    return core.stats(time.time(), extra_corrupt=link.bad_frames, link_up=err.link_up,
+                      link_errors=err.counts, link_error=err.last)
 
 
 class RadioService:
@@ -194,7 +203,7 @@ class RadioService:
         try:
             self.send_loop(run)
             with self.lock:
-                final = self.core.stats(time.time(), extra_corrupt=self.link.bad_frames)
+                final = link_stats(self.core, self.link)
             self.stats_pub.put(final)
         finally:
             self.closing.set()
@@ -228,8 +237,14 @@ class RadioService:
                     log.exception("link send failed")
             if now >= next_stats:
                 with self.lock:
-                    st = core.stats(time.time(), extra_corrupt=link.bad_frames)
+                    st = link_stats(core, link)
                 self.stats_pub.put(st)
+                # a link whose sends fail takes the radio's liveliness token (its health) down
+                if run.set_healthy(st.link_up):
+                    log.log(logging.INFO if st.link_up else logging.ERROR,
+                            "radio link %s %s: liveliness %s", self.settings.link,
+                            "up" if st.link_up else f"down ({st.link_error})",
+                            "declared again" if st.link_up else "withdrawn until it is up")
                 next_stats = now + self.settings.stats_period_s
             if burst:
                 # commands are flowing: the keep-alive tick waits until they stop

@@ -27,6 +27,7 @@ from soccer.kernel.field import FIELD
 from soccer.kernel.kinematics import interpolate_poses
 from soccer.kernel.messages import FrameHeader, Truth
 from soccer.kernel.robot import RobotParams
+from soccer.radio import codec
 from soccer.radio.faults import FaultConfig, FaultyTransport
 from soccer.radio.transport import Transport, UdpTransport, open_link
 from soccer.simbot.firmware import FirmwareBank, FirmwareParams
@@ -55,7 +56,7 @@ class SimbotSettings(ServiceSettings):
     watchdog_ms: float = 100.0
     """A robot stops by itself when no valid command came for this long, ms."""
     key_hex: str | None = None
-    """HMAC key (hex) of the radio link."""
+    """HMAC key (hex, 16..64 bytes) of the radio link."""
     faults: str = ""
     """Robot-side link faults (testing), e.g. 'loss=0.3'."""
     fault_seed: int = 1
@@ -94,6 +95,13 @@ class SimbotSettings(ServiceSettings):
         if v not in ("static", "frame"):
             raise ValueError("noise_mode must be 'static' or 'frame'")
         return v
+
+    @field_validator("key_hex")
+    @classmethod
+    def _key(cls, v: str | None) -> str | None:
+        if v:
+            codec.parse_key(v)
+        return v or None
 
     @field_validator("robots")
     @classmethod
@@ -143,8 +151,9 @@ class SimbotService:
         ids = list(range(settings.robots))
         key = bytes.fromhex(settings.key_hex) if settings.key_hex else None
         fw_params = FirmwareParams(watchdog_s=settings.watchdog_ms / 1000.0, key=key)
-        fb_start = int(time.time() * 1000) & 0xFFFFFFFF if key else 0
-        self.bank = FirmwareBank(ids, fw_params, fb_seq_start=fb_start)
+        # feedback counters start at 1 like a real robot's after power-up (no clock, nothing
+        # kept): the host follows a reboot by the acknowledged seq (docs/radio-protocol.md)
+        self.bank = FirmwareBank(ids, fw_params)
         ball = [float(v) for v in settings.ball.split(",")] if settings.ball.strip() else None
         self.world = World(ids, parse_poses(settings.start, settings.robots), ball,
                            WorldParams(robot=RobotParams(slip=settings.slip)))

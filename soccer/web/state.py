@@ -329,14 +329,12 @@ class WebState:
             }
 
     def _radio_link(self) -> dict[str, Any] | None:
-        """The link state radio reports in its stats (link_up, send_errors, link_error:
-        fields added by radio; absent ones read as a healthy link)."""
+        """The link state radio reports in its stats (soccer/radio/stats)."""
         r = self.radio
         if r is None:
             return None
-        return {"up": bool(getattr(r, "link_up", True)), "link": r.link,
-                "send_errors": int(getattr(r, "send_errors", 0)),
-                "error": getattr(r, "link_error", None), "t": r.t}  # fmt: skip
+        return {"up": r.link_up, "link": r.link, "send_errors": r.send_errors,
+                "error": r.link_error, "t": r.t}
 
     def ball_json(self) -> dict[str, Any] | None:
         with self._lock:

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import itertools
+from decimal import ROUND_HALF_UP, Decimal
 
 import numpy as np
+import pytest
 from crc import Calculator, Crc32
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -26,12 +28,18 @@ def entries(draw: st.DrawFn, max_n: int = codec.MAX_ENTRIES_PLAIN) -> tuple[code
     )
 
 
+def stops_zeroed(es: tuple[codec.WheelEntry, ...]) -> tuple[codec.WheelEntry, ...]:
+    """What the receiver sees: a STOP / ESTOP entry's wheel fields are sent as 0."""
+    return tuple(codec.WheelEntry(e.robot_id, 0.0, 0.0, e.stop, e.estop) if e.stop or e.estop
+                 else e for e in es)
+
+
 @given(entries(), st.integers(0, 0xFFFF), st.booleans())
 def test_command_round_trip(es: tuple[codec.WheelEntry, ...], seq: int, estop: bool) -> None:
     pkt = codec.CommandPacket(seq, es, estop)
     data = codec.encode_command(pkt)
     assert len(data) <= codec.MAX_PACKET
-    assert codec.decode(data) == pkt
+    assert codec.decode(data) == codec.CommandPacket(seq, stops_zeroed(es), estop)
 
 
 @given(entries(codec.MAX_ENTRIES_AUTH), st.integers(0, 0xFFFFFFFF))
@@ -39,7 +47,7 @@ def test_command_round_trip_auth(es: tuple[codec.WheelEntry, ...], seq: int) -> 
     pkt = codec.CommandPacket(seq, es)
     data = codec.encode_command(pkt, KEY)
     assert len(data) <= codec.MAX_PACKET
-    assert codec.decode(data, KEY) == pkt
+    assert codec.decode(data, KEY) == codec.CommandPacket(seq, stops_zeroed(es))
     assert codec.decode(data) == codec.Malformed("auth")
     assert codec.decode(data, b"other key") == codec.Malformed("mac")
 
@@ -202,3 +210,67 @@ def test_auth_wrong_mac_and_replay_rejected_then_next_accepted() -> None:
     assert fw.on_decoded(codec.decode(cmd(1002, 7.0), KEY), 0.51)
     assert np.allclose(fw.target, [7.0, 7.0])
     assert fw.rx_bad == 2
+
+
+@given(st.integers(0, 31), speeds, speeds, st.sampled_from([(True, False), (False, True),
+                                                             (True, True)]))
+def test_stop_and_estop_entries_carry_zero_wheels(rid, wl, wr, flags) -> None:  # noqa: ANN001
+    # issue 14 item 11: the caller's speeds used to go on the wire with STOP / ESTOP
+    stop, estop = flags
+    data = codec.encode_command(codec.CommandPacket(1, (codec.WheelEntry(rid, wl, wr, stop,
+                                                                         estop),)))
+    assert data[5:8] == b"\x00\x00\x00"  # the 24-bit wheel word of the only entry
+    for key in (None, KEY):
+        pkt = codec.decode(codec.encode_command(
+            codec.CommandPacket(7, (codec.WheelEntry(rid, wl, wr, stop, estop),)), key), key)
+        assert isinstance(pkt, codec.CommandPacket)
+        assert (pkt.entries[0].omega_left, pkt.entries[0].omega_right) == (0.0, 0.0)
+
+
+def test_nonzero_wheel_fields_of_a_stop_entry_are_ignored_on_receipt() -> None:
+    # a sender that does not zero them (an older host): the packet is valid, fields unused
+    body = bytes([5 | codec.ENTRY_STOP, 0xC8, 0x80, 0xF3])  # robot 5, STOP, left 10 right -10
+    raw = bytes([0x11, 1, 3, 0]) + body
+    raw += codec.crc32(raw).to_bytes(4, "little")
+    pkt = codec.decode(raw)
+    assert pkt == codec.CommandPacket(3, (codec.WheelEntry(5, 0.0, 0.0, stop=True),))
+
+
+def test_ties_round_away_from_zero() -> None:
+    # issue 14 item 12: the doc says how ties round (C lround of the IEEE double quotient)
+    assert [codec.wheel_to_counts(w) for w in (0.025, -0.025, 0.125, -0.125)] == [1, -1, 3, -3]
+    assert [codec.fb_wheel_to_counts(w) for w in (0.005, -0.005, 0.025)] == [1, -1, 3]
+    # Python's round() would give 0, 0, 2, -2 (half to even) for the first four
+
+
+@given(st.floats(-codec.WHEEL_MAX, codec.WHEEL_MAX, allow_nan=False))
+def test_rounding_is_lround_of_the_double_quotient(w: float) -> None:
+    def lround(q: float) -> int:  # C lround: the exact double, ties away from zero
+        return int(Decimal(q).quantize(Decimal(1), rounding=ROUND_HALF_UP))
+
+    assert codec.wheel_to_counts(w) == max(-2047, min(2047, lround(w / codec.WHEEL_LSB)))
+    assert codec.fb_wheel_to_counts(w) == lround(w / codec.FB_WHEEL_LSB)
+
+
+@pytest.mark.parametrize("bad, why", [("00" * 15, "16..64 bytes"), ("00" * 65, "16..64 bytes"),
+                                      ("zz", "hex")])
+def test_keys_of_the_wrong_length_are_refused(bad: str, why: str) -> None:
+    assert codec.parse_key("00" * 16) == bytes(16)
+    with pytest.raises(ValueError, match=why):
+        codec.parse_key(bad)
+
+
+def test_mac_check_is_constant_time(monkeypatch: pytest.MonkeyPatch) -> None:
+    # issue 14 item 12: the MAC comparison goes through hmac.compare_digest
+    calls = []
+    real = codec.hmac.compare_digest
+
+    def spy(a: bytes, b: bytes) -> bool:
+        calls.append((a, b))
+        return real(a, b)
+
+    monkeypatch.setattr(codec.hmac, "compare_digest", spy)
+    key = bytes(16)
+    data = codec.encode_command(codec.CommandPacket(5, (codec.WheelEntry(1, 1.0, 1.0),)), key)
+    assert isinstance(codec.decode(data, key), codec.CommandPacket)
+    assert len(calls) == 1 and calls[0][1] == data[-8:-4]

@@ -11,14 +11,20 @@ import threading
 import time
 from collections.abc import Iterator
 
+import numpy as np
 import pytest
+import zenoh
 
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
-from soccer.kernel.messages import Cmd, CmdBatch, Estop
+from soccer.kernel.messages import Cmd, CmdBatch, Estop, Feedback, RadioStats
 from soccer.radio import codec
+from soccer.radio.link import RadioCore
 from soccer.radio.service import RadioSettings, main
-from soccer.radio.transport import MemoryTransport
+from soccer.radio.transport import MemoryTransport, UdpTransport, open_link
+from soccer.simbot.firmware import FirmwareBank, FirmwareParams
+from tests.conftest import free_port
+from tests.radio.e2e_helpers import Recorder
 
 pytestmark = pytest.mark.timeout(60)
 TICK_MS = {"cmd": 5000.0, "tick": 3000.0}
@@ -122,6 +128,147 @@ def test_tick_mode_waits_for_the_tick(session: object, radio: MemoryTransport) -
         pkt = codec.decode(data) if data else None
         estopped = isinstance(pkt, codec.CommandPacket) and pkt.estop_all
     assert estopped and time.monotonic() - t_stop < 2.5
+
+
+def test_failed_sends_show_in_stats_and_take_the_radio_health_down(
+    router_endpoint: str, session: zenoh.Session,
+) -> None:
+    # issue 13: a loopback-bound socket sending to another host failed with EINVAL, was
+    # swallowed, and every health check stayed ok. Here the bind is pinned to loopback and
+    # the peer is TEST-NET-3, so every sendto fails with EINVAL (nothing leaves the host).
+    alive_key = keys.alive("radio", "linkdown")
+    events: list[str] = []
+    lock = threading.Lock()
+
+    def on_alive(sample: zenoh.Sample) -> None:
+        with lock:
+            events.append("up" if sample.kind == zenoh.SampleKind.PUT else "down")
+
+    watch = session.liveliness().declare_subscriber(alive_key, on_alive, history=True)
+    stats = Recorder()
+    sub = bus.subscribe(session, keys.RADIO_STATS, RadioStats, stats)
+    st = RadioSettings(connect=[router_endpoint], robots="0", tick_ms=20.0,
+                       link="udp://203.0.113.7:47300?bind=127.0.0.1", instance="linkdown",
+                       stats_period_s=0.1)
+    stop, ready = threading.Event(), threading.Event()
+    t = threading.Thread(target=main, args=(st,), kwargs={"stop": stop, "ready": ready},
+                         daemon=True)
+    t.start()
+    try:
+        assert ready.wait(20)
+        end = time.monotonic() + 15.0
+        down: RadioStats | None = None
+        while down is None and time.monotonic() < end:
+            bus.put(session, keys.cmd(0), Cmd(robot_id=0, seq=1, omega_left=1.0, omega_right=1.0,
+                                              v=0.0, omega=0.0, t_issue=time.time(),
+                                              t_capture=None))
+            time.sleep(0.05)  # pacing of the command stream, not a wait for a result
+            down = next((m for m in stats.snapshot() if not m.link_up), None)
+        assert down is not None, stats.snapshot()[-3:]
+        assert down.send_errors >= 1 and down.link_errors.get("EINVAL", 0) >= 1
+        assert down.link_error is not None and "Invalid argument" in down.link_error
+        assert down.link == st.link
+        # the liveliness token (what `soccer-host health --service radio` checks) goes away
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end:
+            with lock:
+                if "down" in events:
+                    break
+            time.sleep(0.02)
+        with lock:
+            assert events[:1] == ["up"] and "down" in events, events
+        assert bus.alive_tokens(session, alive_key, timeout_s=1.0) == []
+    finally:
+        stop.set()
+        t.join(10)
+        sub.undeclare()
+        watch.undeclare()
+
+
+KEY_HEX = "000102030405060708090a0b0c0d0e0f"
+
+
+def test_a_rebooted_robot_is_heard_again_on_an_authenticated_link(
+    router_endpoint: str, session: zenoh.Session,
+) -> None:
+    # issue 14 item 10: after a reboot a robot counts its feedback from 1 again; on an
+    # authenticated link the host ignored it for good (0 of 135 reports published). Real
+    # radio service, real UDP; the robot end is the firmware simbot runs, driven here.
+    port = free_port(2)
+    robot = open_link(f"udp://127.0.0.1:{port}", role="robot")
+    assert isinstance(robot, UdpTransport)
+    fbs = Recorder()
+    sub = bus.subscribe(session, keys.feedback(0), Feedback, fbs)
+    st = RadioSettings(connect=[router_endpoint], robots="0", tick_ms=20.0, key_hex=KEY_HEX,
+                       link=f"udp://127.0.0.1:{port}", instance="reboot")
+    stop, ready = threading.Event(), threading.Event()
+    result: dict[str, object] = {}
+    t = threading.Thread(target=lambda: result.update(core=main(st, stop=stop, ready=ready)),
+                         daemon=True)
+    t.start()
+    params = FirmwareParams(key=bytes.fromhex(KEY_HEX))
+
+    def pace() -> None:  # control's command stream for robot 0, 50 Hz
+        k = 0
+        while not stop.wait(0.02):
+            k += 1
+            bus.put(session, keys.cmd(0), Cmd(robot_id=0, seq=k, omega_left=3.0,
+                                              omega_right=-3.0, v=0.0, omega=0.0,
+                                              t_issue=time.time(), t_capture=None))
+
+    def serve(bank: FirmwareBank, wire: list[bytes], until: int, timeout_s: float) -> None:
+        end = time.monotonic() + timeout_s
+        while len(fbs.snapshot()) < until and time.monotonic() < end:
+            data = robot.recv(0.05)
+            if data is None:
+                continue
+            for i in bank.on_packet(data, time.monotonic()):
+                wire.append(bank.robots[i].feedback(np.array([3.0, -3.0])))
+                robot.reply_to_last_peer()
+                robot.send(wire[-1])
+
+    pacer = threading.Thread(target=pace, daemon=True)
+    try:
+        assert ready.wait(20)
+        pacer.start()
+        before: list[bytes] = []
+        # a robot that has been up for hours: its counter is far ahead of 1
+        serve(FirmwareBank([0], params, fb_seq_start=1_000_000), before, 20, 20.0)
+        n1 = len(fbs.snapshot())
+        assert n1 >= 20
+        off_until = time.monotonic() + 1.2  # the robot is off for 1.2 s: packets lost
+        while time.monotonic() < off_until:
+            robot.recv(0.05)
+        rebooted = FirmwareBank([0], params)  # power-up: counter from 1, nothing kept
+        after: list[bytes] = []
+        serve(rebooted, after, n1 + 20, 20.0)
+        assert codec.decode(after[0], params.key).seq == 1  # type: ignore[union-attr]
+        assert len(fbs.snapshot()) >= n1 + 20, "the rebooted robot's feedback is ignored"
+        # now replay every packet recorded before and after the reboot, between two fresh
+        # reports (markers; UDP on loopback, one receiver thread and one publisher keep
+        # the order): only the second marker may come out after the first
+        def marker(w: float) -> None:
+            robot.send(rebooted.robots[0].feedback(np.array([w, -w])))
+            end = time.monotonic() + 10.0
+            while not any(f.omega_left == w for f in fbs.snapshot()):
+                assert time.monotonic() < end, f"marker {w} never published"
+                robot.recv(0.05)  # the robot hears commands but does not answer them
+
+        marker(5.55)
+        for r in before + after:
+            robot.send(r)
+        marker(7.77)
+        got = [f.omega_left for f in fbs.snapshot()]
+        assert got[got.index(5.55) + 1:] == [7.77]
+    finally:
+        stop.set()
+        t.join(10)
+        pacer.join(5)
+        sub.undeclare()
+        robot.close()
+    core = result["core"]
+    assert isinstance(core, RadioCore)
+    assert core.replays >= len(before) + len(after) and core.feedback_resyncs == 1
 
 
 def _batch(t_issue: float, wheels: list[tuple[float, float]]) -> CmdBatch:

@@ -12,7 +12,7 @@ import zenoh
 from soccer.fabric import bus
 from soccer.fabric.bus import fetch_goals, keys
 from soccer.kernel.field import FIELD, ROBOT_RADIUS_M
-from soccer.kernel.messages import Estop, Goal
+from soccer.kernel.messages import Estop, Goal, RadioStats
 from tests.conftest import wait_until
 from tests.web.conftest import AUTH
 from tests.web.helpers import feedback, publish_telemetry
@@ -345,8 +345,6 @@ def test_cors_is_off_by_default(web):
     assert "access-control-allow-origin" not in r.headers
 
 
-@pytest.mark.skipif("link_up" not in __import__("soccer.kernel.messages", fromlist=["x"])
-                    .RadioStats.model_fields, reason="radio's link state not merged yet")
 def test_health_shows_the_radio_link_state_from_radio_stats(web):
     # issue 13 item 1: a radio whose sends fail says so in soccer/radio/stats; /api/health
     # (503, `missing: ["radio link"]`) and the dashboard's chip show it
