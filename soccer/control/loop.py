@@ -20,9 +20,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.control.avoid import Avoider, AvoidParams, AvoidResult
 from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
 from soccer.control.reference import Trajectory, plan_reference
 from soccer.control.supervisor import (
+    BLOCKED,
     TRACKING,
     Decision,
     Supervisor,
@@ -41,6 +43,8 @@ class LoopParams:
     default_controller: str = DEFAULT_CONTROLLER
     control: ControlParams | None = None
     """Controller parameters; None -> ControlParams(period_s=period_s)."""
+    avoid: AvoidParams | None = None
+    """Avoidance (soccer/control/avoid.py) shaping the references; None: off."""
 
     def __post_init__(self) -> None:
         if not (0.0 < self.period_s <= 1.0):
@@ -76,6 +80,8 @@ class TickResult:
     """t - t_capture, s."""
     tracking_error: FloatArray
     """|reference(t_capture) - measured| in the plane, m (NaN without reference/pose)."""
+    avoid: AvoidResult | None = None
+    """What avoidance did this tick (None: avoidance off)."""
 
 
 class RefBank:
@@ -156,6 +162,10 @@ class ControlLoop:
         self.has_goal = np.zeros(n, dtype=bool)
         self._new_goal = np.zeros(n, dtype=bool)
         self.refs = RefBank(n, self.params.period_s / 4.0)
+        self.avoider = (
+            None if self.params.avoid is None
+            else Avoider(n, self.params.period_s, self.params.avoid)
+        )
 
     def warm_up(self, t: float = 0.0) -> None:
         """Build the default controller and run the planner and a tick once, so the first
@@ -208,15 +218,22 @@ class ControlLoop:
             self._controllers[name] = c
         return c
 
-    def tick(self, t: float, pose: FloatArray, t_capture: FloatArray, estop: bool) -> TickResult:
+    def tick(
+        self, t: float, pose: FloatArray, t_capture: FloatArray, estop: bool,
+        others_xy: FloatArray | None = None, others_vel: FloatArray | None = None,
+    ) -> TickResult:
         """One control period starting at wall time `t` (s).
 
         pose (N,3) / t_capture (N,): latest measurement per robot (NaN rows: none yet).
+        others_xy / others_vel (M, 2): robots not driven by this loop, positions (m) and
+        velocities (m/s) extrapolated to `t` (`soccer.control.others`); used by avoidance.
         """
         n, T = self.n, self.params.period_s
         pose = np.asarray(pose, dtype=float).reshape(n, 3)
         t_capture = np.asarray(t_capture, dtype=float).reshape(n)
         ref_done = self.refs.done(t)
+        if self.avoider is not None:  # the reference has ended when the carrot is back on it
+            ref_done = ref_done & self.avoider.on_nominal
         dist, head = goal_errors(pose, self.goal)
         d = self.supervisor.step(
             t, t_capture, self.has_goal, self._new_goal, ref_done, dist, head, estop
@@ -224,6 +241,8 @@ class ControlLoop:
         self._new_goal[:] = False
         for i in np.flatnonzero(d.replan):
             self.refs.set(int(i), self._plan(int(i), pose[i], t))
+        if self.avoider is not None and d.replan.any():
+            self.avoider.reset(d.replan, pose)
         if d.reset.any():
             for c in self._controllers.values():
                 c.reset(d.reset)  # type: ignore[attr-defined]
@@ -235,6 +254,13 @@ class ControlLoop:
         error = np.full((n, 4), np.nan)
         ref_next, ref_vel = self.refs.sample(t + T)
         run = d.run & (d.state == TRACKING)
+        av = None
+        if self.avoider is not None:
+            av = self.avoider.step(
+                t, self.refs.sample(t)[0], ref_next, ref_vel, run, pose, self.goal,
+                self.refs.done(t + T), others_xy, others_vel,
+            )
+            ref_next, ref_vel = av.ref_next, av.ref_vel
         names = self.controller_of
         for name in sorted({names[i] for i in np.flatnonzero(run)}):
             rows = run & np.array([nm == name for nm in names])
@@ -253,7 +279,11 @@ class ControlLoop:
         for arr in (out_v, out_w, out_l, out_r):
             arr[~np.isfinite(arr)] = 0.0  # never send NaN to a robot
 
-        ref_then, _ = self.refs.sample(t_capture)
+        if av is not None:
+            d.state[run & av.blocked] = BLOCKED
+            ref_then = self.avoider.history_at(t_capture)  # type: ignore[union-attr]
+        else:
+            ref_then, _ = self.refs.sample(t_capture)
         tracking_error = np.hypot(ref_then[:, 0] - pose[:, 0], ref_then[:, 1] - pose[:, 1])
         return TickResult(
             t=t,
@@ -272,6 +302,7 @@ class ControlLoop:
             error=error,
             delay=t - t_capture,
             tracking_error=tracking_error,
+            avoid=av,
         )
 
     def _plan(self, i: int, start: FloatArray, t: float) -> Trajectory:

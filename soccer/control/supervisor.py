@@ -12,6 +12,9 @@ States (names are the telemetry `state` values):
   When poses return it resumes ``tracking`` on a fresh reference from the measured pose.
 - ``estop``: emergency stop active; zero command for every robot until released,
   then ``tracking`` on a fresh reference (or ``idle`` without a goal).
+- ``blocked``: tracking, but another robot stands on (or next to) the goal; avoidance
+  holds the reference at the margin (set by `soccer.control.loop` from
+  `soccer.control.avoid`; for the state machine it is ``tracking``).
 
 Everything here is numpy in, numpy out; time is passed in (wall-clock seconds, the
 same clock as ``t_capture``). No I/O, no clocks.
@@ -25,8 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-IDLE, TRACKING, HOLDING, STALE, ESTOP = 0, 1, 2, 3, 4
-STATE_NAMES: tuple[str, ...] = ("idle", "tracking", "holding", "stale", "estop")
+IDLE, TRACKING, HOLDING, STALE, ESTOP, BLOCKED = 0, 1, 2, 3, 4, 5
+STATE_NAMES: tuple[str, ...] = ("idle", "tracking", "holding", "stale", "estop", "blocked")
 
 BoolArray = NDArray[np.bool_]
 FloatArray = NDArray[np.float64]

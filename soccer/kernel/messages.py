@@ -51,12 +51,12 @@ MAX_ROBOTS = 32
 """Robot ids are small integers 0..31 (docs/architecture.md §3)."""
 
 CONTROLLERS = ("pid", "fuzzy", "pfc", "pfc-delay", "kanayama")
-ROBOT_STATES = ("idle", "tracking", "holding", "stale", "estop")
+ROBOT_STATES = ("idle", "tracking", "holding", "stale", "estop", "blocked")
 
 RobotId = Annotated[int, Field(ge=0, lt=MAX_ROBOTS, description="robot id, 0..31")]
 Stamp = Annotated[float, Field(ge=0.0, description="wall-clock time, s (time.time())")]
 ControllerName = Literal["pid", "fuzzy", "pfc", "pfc-delay", "kanayama"]
-RobotState = Literal["idle", "tracking", "holding", "stale", "estop"]
+RobotState = Literal["idle", "tracking", "holding", "stale", "estop", "blocked"]
 
 
 class MessageError(ValueError):
@@ -168,6 +168,7 @@ class TruthRobot(Message):
     theta: float
     v: float = Field(description="m/s")
     omega: float = Field(description="rad/s")
+    contacts: int = Field(default=0, ge=0, description="robot-robot contacts begun so far")
 
 
 class TruthBall(Message):

@@ -97,10 +97,12 @@ def parse_poses(spec: str, n: int) -> np.ndarray:
 def _truth(world: World, wall: float) -> Truth:
     v, w = world.velocity()
     p = world.poses
+    c = world.contacts
     return Truth(
         t=wall,
         robots=[TruthRobot(robot_id=int(i), x=float(p[k, 0]), y=float(p[k, 1]),
-                           theta=float(p[k, 2]), v=float(v[k]), omega=float(w[k]))
+                           theta=float(p[k, 2]), v=float(v[k]), omega=float(w[k]),
+                           contacts=int(c[k]))
                 for k, i in enumerate(world.ids)],
         ball=None if world.ball is None else TruthBall(x=float(world.ball[0]),
                                                        y=float(world.ball[1])),
@@ -221,6 +223,7 @@ def main(
             "physics_hz_achieved": steps[0] / max(1e-9, time.monotonic() - t_start),
             "frames": camera_stats["frames"], "late_frames": camera_stats["late"],
             "shm_frames": camera_stats["shm"],
+            "contacts_per_robot": {int(i): int(c) for i, c in zip(world.ids, world.contacts)},
             "render_ms_mean": 1000 * camera_stats["render_s"] / max(1, camera_stats["frames"]),
         }
         print(f"simbot final stats: {json.dumps(summary)}", flush=True)

@@ -1,0 +1,78 @@
+"""Robots this control instance does not drive, as avoidance sees them (pure, small).
+
+Fed with decoded poses (id, x, y, t_capture) of every robot seen that is not one of ours
+(opponents, robots of another control instance, unknown markers) -- from whichever intake
+the service uses (per-robot pose topics or per-camera detection frames). Keeps the last
+`window` poses per id; the velocity is the least-squares slope of position over capture
+time of the poses in the last `fit_s`; `now(t)` extrapolates every robot seen within
+`max_age_s` to time t (s, the capture clock), the extrapolation span capped at
+`max_extrapolate_s`. Units: m, s, m/s. No clocks, no I/O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from soccer.kernel.messages import MAX_ROBOTS
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class OthersParams:
+    window: int = 16
+    fit_s: float = 0.15
+    max_age_s: float = 3.0
+    max_extrapolate_s: float = 2.0
+    max_speed: float = 2.5
+    """Estimated speeds are clipped to this (m/s): a noisy fit never flings a robot."""
+
+
+class OtherRobots:
+    def __init__(self, exclude: set[int] | None = None, params: OthersParams | None = None):
+        self.p = params or OthersParams()
+        self.exclude = set(exclude or ())
+        w = self.p.window
+        self._t = np.full((MAX_ROBOTS, w), np.nan)
+        self._xy = np.full((MAX_ROBOTS, w, 2), np.nan)
+        self._k = np.zeros(MAX_ROBOTS, dtype=np.int64)
+
+    def add(self, robot_id: int, x: float, y: float, t_capture: float) -> None:
+        """One decoded pose (m, m, s). Ours, out of order or repeated ones are ignored."""
+        rid = int(robot_id)
+        if rid in self.exclude or not 0 <= rid < MAX_ROBOTS:
+            return
+        k = self._k[rid]
+        last = self._t[rid, (k - 1) % self.p.window] if k else -np.inf
+        if not t_capture > last:
+            return
+        j = k % self.p.window
+        self._t[rid, j] = t_capture
+        self._xy[rid, j] = (x, y)
+        self._k[rid] = k + 1
+
+    def now(self, t: float) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
+        """(ids (M,), positions (M, 2) at t, velocities (M, 2)) of the robots seen recently."""
+        p = self.p
+        latest = np.nanmax(np.where(np.isfinite(self._t), self._t, -np.inf), axis=1)
+        ids = np.flatnonzero(np.isfinite(latest) & (t - latest <= p.max_age_s))
+        if ids.size == 0:
+            return ids, np.zeros((0, 2)), np.zeros((0, 2))
+        ts, xy, tl = self._t[ids], self._xy[ids], latest[ids]
+        use = np.isfinite(ts) & (ts >= tl[:, None] - p.fit_s)
+        cnt = use.sum(axis=1)
+        wts = use.astype(float)
+        tm = np.nansum(np.where(use, ts, 0.0), axis=1) / cnt
+        dt = np.where(use, ts - tm[:, None], 0.0)
+        xm = np.nansum(np.where(use[..., None], xy, 0.0), axis=1) / cnt[:, None]
+        dx = np.where(use[..., None], xy - xm[:, None, :], 0.0)
+        var = (wts * dt * dt).sum(axis=1)
+        vel = (dt[..., None] * dx).sum(axis=1) / np.where(var > 0, var, 1.0)[:, None]
+        vel[var <= 1e-9] = 0.0
+        sp = np.hypot(vel[:, 0], vel[:, 1])
+        vel *= np.minimum(1.0, p.max_speed / np.maximum(sp, 1e-12))[:, None]
+        span = np.clip(t - tm, 0.0, p.max_extrapolate_s)
+        return ids, xm + vel * span[:, None], vel
