@@ -17,6 +17,7 @@ from typing import Any, TypeVar
 import numpy as np
 import zenoh
 
+from soccer.control.others import OtherRobots
 from soccer.kernel.messages import Estop, Goal, MessageError, Pose, decode
 
 log = logging.getLogger(__name__)
@@ -166,3 +167,35 @@ class EstopFlag:
             return
         active = [m for m in msgs if m.active]
         self._apply(active[0] if active else msgs[0])
+
+
+class OthersInbox:
+    """Poses of robots this instance does not drive (for avoidance), written by Zenoh
+    callbacks: `on_sample` for `soccer/robot/*/pose`; `add` for any other intake of
+    decoded poses (e.g. one detection-frame message per camera)."""
+
+    def __init__(self, ours: set[int]) -> None:
+        self.board = OtherRobots(exclude=ours)
+        self.ours = set(ours)
+        self.received = 0
+        self._lock = threading.Lock()
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        try:
+            msg = decode(Pose, sample.payload.to_bytes())
+        except MessageError:
+            return  # ours are counted by PoseBoard; a bad other is just not seen
+        if msg.robot_id not in self.ours:
+            self.add(msg.robot_id, msg.x, msg.y, msg.t_capture)
+
+    def add(self, robot_id: int, x: float, y: float, t_capture: float) -> None:
+        with self._lock:
+            self.received += 1
+            self.board.add(robot_id, x, y, t_capture)
+
+    def now(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ids, positions (M, 2) extrapolated to t, velocities (M, 2)); see OtherRobots."""
+        with self._lock:
+            return self.board.now(t)

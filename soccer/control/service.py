@@ -27,8 +27,9 @@ from typing import Any, Literal
 import numpy as np
 import zenoh
 
+from soccer.control.avoid import AvoidParams
 from soccer.control.controllers import ControlParams
-from soccer.control.inbox import EstopFlag, GoalInbox, PoseBoard
+from soccer.control.inbox import EstopFlag, GoalInbox, OthersInbox, PoseBoard
 from soccer.control.loop import ControlLoop, LoopParams, TickResult
 from soccer.control.schedule import PhaseAligner, Schedule
 from soccer.control.supervisor import STATE_NAMES, SupervisorParams
@@ -74,6 +75,13 @@ class ControlSettings(ServiceSettings):
     goal_fetch_s: float = 1.0
     claim_check_s: float = 0.5
     telemetry: bool = True
+    avoid: Literal["orca", "sample", "none", "off"] = "orca"
+    """Avoidance of the other robots (docs/control.md, "Avoidance"): `orca` (default),
+    `sample`, `none` (carrots without avoidance), `off` (no carrot: the nominal reference)."""
+    avoid_margin_mm: float = 50.0
+    """Added to two robot radii between robots of this instance (their tracking error)."""
+    avoid_other_margin_mm: float = 50.0
+    """The same against robots seen only through their (extrapolated) poses."""
     cmd_express: bool = False
     """Send each cmd at once instead of letting zenoh batch them (see docs/topics.md)."""
     instance: str = ""
@@ -99,6 +107,10 @@ class ControlSettings(ServiceSettings):
             control=ControlParams(
                 period_s=self.period_ms / 1000.0,
                 actuation_delay_s=self.actuation_delay_ms / 1000.0,
+            ),
+            avoid=None if self.avoid == "off" else AvoidParams(
+                method=self.avoid, margin_m=self.avoid_margin_mm / 1000.0,
+                other_margin_m=self.avoid_other_margin_mm / 1000.0,
             ),
         )
 
@@ -151,6 +163,7 @@ class ControlService:
         self.board = PoseBoard(self.robot_ids)
         self.goals = GoalInbox()
         self.estop = EstopFlag(self.wake)
+        self.others = OthersInbox(set(self.robot_ids))
         self.seq = np.zeros(len(self.robot_ids), dtype=np.int64)
         self.aligner = (
             PhaseAligner(self.period, margin_s=settings.align_margin_ms / 1000.0)
@@ -191,6 +204,8 @@ class ControlService:
                 s.declare_subscriber(keys.goal(rid), functools.partial(self.goals.on_sample, rid))
             )
         self._decls.append(s.declare_subscriber(keys.ESTOP, self.estop.on_sample))
+        if self.loop.avoider is not None:  # every other robot seen, for avoidance
+            self._decls.append(s.declare_subscriber(keys.ALL_POSES, self.others.on_sample))
         self.goals.offer_fetched(fetch_goals(s, self.robot_ids, timeout_s=st.goal_fetch_s))
         # the e-stop state too (the web service answers `get` on soccer/estop)
         self.estop.offer_fetched(
@@ -257,7 +272,11 @@ class ControlService:
         t = time.time()
         self.apply_goals()
         pose, t_capture, arrival, t_snap = self.board.snapshot()
-        res = self.loop.tick(t, pose, t_capture, self.estop.active)
+        if self.loop.avoider is not None:
+            _, oxy, ovel = self.others.now(t)
+            res = self.loop.tick(t, pose, t_capture, self.estop.active, oxy, ovel)
+        else:
+            res = self.loop.tick(t, pose, t_capture, self.estop.active)
         self.step_done_s.append(time.time() - t)
         zero = res.decision.zero.tolist()
         wl, wr = res.omega_left.tolist(), res.omega_right.tolist()
@@ -291,6 +310,7 @@ class ControlService:
         delay, terr = res.delay.tolist(), res.tracking_error.tolist()
         v, w = res.v.tolist(), res.omega.tolist()
         wl, wr = res.omega_left.tolist(), res.omega_right.tolist()
+        avoid, gaps, paths = self.loop.avoid_telemetry(res)
         for i, rid in enumerate(self.robot_ids):
             e = err[i]
             self.tel_pubs[i].put(
@@ -312,6 +332,9 @@ class ControlService:
                         tracking_error=_f(terr[i]),
                         command=Command(v=v[i], omega=w[i], omega_left=wl[i], omega_right=wr[i]),
                         instance=self.instance,
+                        avoidance=avoid[i],  # type: ignore[arg-type]
+                        min_gap=gaps[i],
+                        path=paths[i],
                     )
                 )
             )

@@ -159,6 +159,14 @@ class Telemetry(Message):
     tracking_error: float | None = Field(default=None, description="|reference(t) - measured|, m")
     command: Command
     instance: str | None = Field(default=None, description="control instance name")
+    avoidance: Literal["off", "free", "avoiding", "blocked"] | None = Field(
+        default=None, description="avoidance: off, free (on the nominal reference), avoiding "
+        "(reference shaped round another robot), blocked (goal occupied)")
+    min_gap: float | None = Field(
+        default=None, ge=0.0, description="closest centre distance to another robot seen, m")
+    path: list[tuple[float, float]] | None = Field(
+        default=None, max_length=64,
+        description="the reference ahead: [x, y] points, m (reference now, then onwards)")
 
 
 class TruthRobot(Message):

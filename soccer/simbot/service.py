@@ -223,7 +223,8 @@ def main(
             "physics_hz_achieved": steps[0] / max(1e-9, time.monotonic() - t_start),
             "frames": camera_stats["frames"], "late_frames": camera_stats["late"],
             "shm_frames": camera_stats["shm"],
-            "contacts_per_robot": {int(i): int(c) for i, c in zip(world.ids, world.contacts)},
+            "contacts_per_robot": {int(i): int(c)
+                                   for i, c in zip(world.ids, world.contacts, strict=True)},
             "render_ms_mean": 1000 * camera_stats["render_s"] / max(1, camera_stats["frames"]),
         }
         print(f"simbot final stats: {json.dumps(summary)}", flush=True)

@@ -3,8 +3,9 @@
 `World.step(wheel_cmd, dt, rng)` advances robots with `soccer.kernel.robot.plant_step`, keeps
 each robot's centre at least ROBOT_RADIUS_M inside the walls of `soccer.kernel.field.FIELD`
 (a robot driving into a wall slides along it), and moves the ball: rolling friction,
-elastic-ish bounces off the walls, and pushes by robots that touch it. Robot-robot
-contact is not modelled. SI units; time is passed in; no clocks, no I/O.
+elastic-ish bounces off the walls, and pushes by robots that touch it. Robots are disks
+that never pass through each other (`soccer.simbot.contact`: inelastic push/stop, counted
+per robot in `World.contacts`). SI units; time is passed in; no clocks, no I/O.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from soccer.kernel.field import FIELD, ROBOT_RADIUS_M, Field
 from soccer.kernel.robot import PlantState, RobotParams, body_velocity, initial_state, plant_step
+from soccer.simbot.contact import ContactParams, ContactState, resolve
 
 BALL_RADIUS_M = 0.0215  # golf ball, as in small-size soccer
 
@@ -30,6 +32,8 @@ class WorldParams:
     ball_radius: float = BALL_RADIUS_M
     ball_friction: float = 0.4  # m/s^2 rolling deceleration
     ball_restitution: float = 0.6
+    contact: bool = True
+    """Robot-robot contact (disks of `robot_radius`); False: robots pass through."""
 
 
 class World:
@@ -53,6 +57,13 @@ class World:
         )
         self.ball_vel = np.zeros(2)
         self.t = 0.0
+        self.contact = ContactState(len(self.ids))
+        self._contact_params = ContactParams(radius_m=self.params.robot_radius)
+
+    @property
+    def contacts(self) -> NDArray[np.int64]:
+        """Contacts begun so far, per robot (row order of `ids`)."""
+        return self.contact.contacts
 
     @property
     def poses(self) -> NDArray[np.float64]:
@@ -72,6 +83,9 @@ class World:
         prev = self.state.pose[:, :2].copy()
         st = plant_step(self.state, wheel_cmd, dt, p.robot, rng)
         st.pose[:, :2] = p.field.clamp(st.pose[:, :2], p.robot_radius)
+        if p.contact:
+            st.pose[:, :2] = resolve(st.pose[:, :2], prev, self.contact, self._contact_params,
+                                     lambda xy: p.field.clamp(xy, p.robot_radius))
         self.state = st
         if self.ball is not None:
             self._step_ball(prev, dt)

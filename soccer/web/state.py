@@ -138,6 +138,9 @@ def compact_telemetry(msg: Telemetry) -> dict[str, Any]:
         "tracking_error": msg.tracking_error,
         "command": [msg.command.v, msg.command.omega, msg.command.omega_left,
                     msg.command.omega_right],
+        "avoidance": msg.avoidance,
+        "min_gap": msg.min_gap,
+        "path": None if msg.path is None else [[x, y] for x, y in msg.path],
     }  # fmt: skip
 
 

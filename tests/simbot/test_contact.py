@@ -45,7 +45,8 @@ def test_two_robots_never_jump_more_than_their_approach(
     a: float, ang_a: float, ang_b: float, b: float
 ) -> None:
     prev = np.array([[0.0, 0.0], [TWO_R + 0.001, 0.0]])
-    move = np.array([[a * np.cos(ang_a), a * np.sin(ang_a)], [b * np.cos(ang_b), b * np.sin(ang_b)]])
+    move = np.array([[a * np.cos(ang_a), a * np.sin(ang_a)],
+                     [b * np.cos(ang_b), b * np.sin(ang_b)]])
     xy = prev + move
     out = resolve(xy, prev, ContactState(2))
     rel = float(np.hypot(*(move[0] - move[1])))
