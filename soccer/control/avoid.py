@@ -298,7 +298,8 @@ class Avoider:
         ref_vel = np.array(nom_vel, dtype=float, copy=True)
         xy_new, h_new, s_new, dh = self._unicycle(v, nom_next, constrained, blocked)
         xy_next = np.where(passing[:, None], p1, xy_new)
-        stop = self._brake(xy_next, run, oxy + ovel * T)
+        stop = (self._brake(xy_next, run, oxy + ovel * T) if p.method != "none"
+                else np.zeros(self.n, dtype=bool))
         passing &= ~stop
         s_new[stop], xy_new[stop] = 0.0, self.xy[stop]
         shaped = run & ~passing
@@ -321,7 +322,8 @@ class Avoider:
         self.on_nominal = passing | rest
         j = self._head
         self._ht[j] = t + T
-        self._hxy[j] = self.xy
+        # the reference of each robot at t + T (a robot at rest: its nominal, e.g. the goal)
+        self._hxy[j] = np.where(rest[:, None] & np.isfinite(p1), p1, self.xy)
         self._head = (j + 1) % len(self._ht)
         return AvoidResult(ref_next=ref_next, ref_vel=ref_vel, active=shaped,
                            constrained=constrained, blocked=blocked, min_gap_m=gap, v_cmd=v)

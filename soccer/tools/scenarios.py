@@ -108,8 +108,11 @@ def _loop(ids: list[int], cfg: RunConfig) -> ControlLoop:
                                        default_controller=cfg.controller, control=cp, avoid=av))
 
 
-def run_scenario(name: str, cfg: RunConfig) -> dict[str, Any]:  # noqa: PLR0915
-    """Simulate one scenario at one delay; the result row (SI units)."""
+def run_scenario(  # noqa: PLR0915
+    name: str, cfg: RunConfig, clock: Callable[[], float] | None = None
+) -> dict[str, Any]:
+    """Simulate one scenario at one delay; the result row (SI units). With `clock` (a
+    benchmark's timer) every `ControlLoop.tick` is timed and listed in `tick_s`."""
     setup = SCENARIOS[name]()
     n = setup.start.shape[0]
     driven = np.flatnonzero(np.isfinite(setup.goal[:, 0]))
@@ -131,6 +134,7 @@ def run_scenario(name: str, cfg: RunConfig) -> dict[str, Any]:  # noqa: PLR0915
     blocked_seen = np.zeros(driven.size, dtype=bool)
     ticks, t = int(cfg.max_time_s / T), 0.0
     cmd = np.zeros((n, 2))
+    tick_s: list[float] = []
     for k in range(ticks):
         t = k * T
         sensor.record(t, world.poses)
@@ -138,7 +142,10 @@ def run_scenario(name: str, cfg: RunConfig) -> dict[str, Any]:  # noqa: PLR0915
         for i in still:
             others.add(int(i), float(meas[i, 0]), float(meas[i, 1]), float(tcap[i]))
         _, oxy, ovel = others.now(t)
+        c0 = clock() if clock is not None else 0.0
         res = loop.tick(t, meas[driven], tcap[driven], False, oxy, ovel)
+        if clock is not None:
+            tick_s.append(clock() - c0)
         cmd[driven, 0], cmd[driven, 1] = res.omega_left, res.omega_right
         if res.avoid is not None:
             last_active[res.avoid.active] = t
@@ -183,6 +190,7 @@ def run_scenario(name: str, cfg: RunConfig) -> dict[str, Any]:  # noqa: PLR0915
         "free_rms_error_m": float(np.sqrt(np.mean(np.concatenate(
             [np.square(e) for e in free_err if e])))) if any(free_err) else None,
         "free_max_error_per_robot_m": fe,
+        **({"tick_s": tick_s} if clock is not None else {}),
         "final_goal_error_m": [round(float(x), 4) for x in dist],
         "final_heading_error_rad": [round(float(x), 4) for x in head],
     }

@@ -21,6 +21,41 @@ def _floats(text: str, n: int | None, what: str) -> list[float]:
     return vals
 
 
+def _scenarios(names: str, avoid: str, delays_ms: str, controllers: str, seed: int,
+               json_path: Path | None) -> None:
+    import time
+
+    from soccer.control.avoid import AVOID_METHODS
+    from soccer.control.controllers import CONTROLLER_NAMES
+    from soccer.tools.scenarios import SCENARIOS, RunConfig, format_rows, run_matrix
+
+    chosen = list(SCENARIOS) if names.strip() == "all" else [
+        n.strip() for n in names.split(",") if n.strip()]
+    bad = [n for n in chosen if n not in SCENARIOS]
+    if bad or not chosen:
+        raise typer.BadParameter(f"unknown scenario(s) {bad}; choose from {list(SCENARIOS)}")
+    methods = [m.strip() for m in avoid.split(",") if m.strip()]
+    if not methods or any(m not in (*AVOID_METHODS, "off") for m in methods):
+        raise typer.BadParameter(f"--avoid: choose from {(*AVOID_METHODS, 'off')}")
+    ctl = "pfc-delay" if controllers == ",".join(CONTROLLER_NAMES) else (
+        controllers.split(",")[0].strip())
+    if ctl not in CONTROLLER_NAMES:
+        raise typer.BadParameter(f"unknown controller {ctl!r}")
+    delays = _floats("150,800,2000" if delays_ms == "150,800" else delays_ms, None,
+                     "--delays-ms")
+    if not delays or min(delays) < 0 or max(delays) > 3000:
+        raise typer.BadParameter("--delays-ms: need delays in [0, 3000] ms")
+    t0 = time.perf_counter()
+    rows = run_matrix(chosen, [d / 1000 for d in delays], methods,
+                      RunConfig(controller=ctl, seed=seed))
+    typer.echo(format_rows(rows))
+    typer.echo(f"({len(rows)} runs in {time.perf_counter() - t0:.1f} s wall; controller {ctl})")
+    if json_path:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps({"runs": rows}))
+        typer.echo(f"wrote {json_path}")
+
+
 def register(app: typer.Typer, bench: typer.Typer) -> None:
     @app.command()
     def experiment(
@@ -51,9 +86,19 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         ablation: bool = typer.Option(False, help="print the ablation table of docs/control.md"),
         json_path: Path | None = typer.Option(None, "--json", help="write results here"),
         plot: Path | None = typer.Option(None, help="write a Fig. 5 style PNG here"),
+        scenario: str = typer.Option(
+            "", help="many-robot scenario(s), comma list or 'all': single, swap6, swap22, "
+            "cross, pass, occupied (docs/control.md, 'Avoidance'); uses --delays-ms "
+            "(default for scenarios 150,800,2000), --seed, --controllers (first)"),
+        avoid: str = typer.Option("orca", help="with --scenario: comma list of orca, "
+                                  "sample, none, off"),
     ) -> None:
         """Reproduce the paper's experiment offline (start -> goal, two sensor delays)."""
         import time
+
+        if scenario:
+            _scenarios(scenario, avoid, delays_ms, controllers, seed, json_path)
+            return
 
         from soccer.control.controllers import CONTROLLER_NAMES
         from soccer.tools.experiment import (
@@ -118,13 +163,25 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         repeat: int = typer.Option(200, help="steps timed per case"),
         delay_ms: float = typer.Option(800.0, "--delay-ms", help="measurement age"),
         json_path: Path | None = typer.Option(None, "--json"),
+        avoid: bool = typer.Option(
+            True, "--avoid/--no-avoid",
+            help="also time ControlLoop.tick with avoidance through the 22-robot swap",
+        ),
     ) -> None:
         """Microseconds per control step (vectorised), plus one scikit-fuzzy evaluation."""
-        from soccer.tools.bench.control import bench_controllers, format_bench
+        from soccer.tools.bench.control import (
+            bench_avoidance,
+            bench_controllers,
+            format_avoidance,
+            format_bench,
+        )
 
         counts = [int(x) for x in _floats(robots, None, "--robots")]
         res = bench_controllers(counts, repeat=repeat, delay_s=delay_ms / 1000)
         typer.echo(format_bench(res))
+        if avoid:
+            res["avoidance"] = bench_avoidance()
+            typer.echo(format_avoidance(res["avoidance"]))
         if json_path:
             json_path.parent.mkdir(parents=True, exist_ok=True)
             json_path.write_text(json.dumps(res, indent=1))

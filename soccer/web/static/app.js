@@ -4,7 +4,9 @@
 
 const STATE_COLOURS = {
   idle: "#c9d1d9", tracking: "#39c5ff", holding: "#b392f0", stale: "#f0b429", estop: "#ff4d4f",
+  blocked: "#ff7b72",
 };
+const AVOID_COLOUR = "#ffa657";  // reference shaped round another robot
 const TRAIL_POINTS = 240;       // reference / measured points kept per robot
 const CHART_SECONDS = 20;
 
@@ -206,6 +208,26 @@ function drawRobot(r, sel) {
   ctx.globalAlpha = 1.0;
   return true;
 }
+// the path being followed (telemetry `path`) and why: orange while avoiding, a ring of
+// the closest gap, a red cross on a blocked goal
+function drawAvoidance(r, sel) {
+  if (!r.path || r.path.length < 2) return;
+  const avoiding = r.avoidance === "avoiding" || r.avoidance === "blocked";
+  const col = avoiding ? AVOID_COLOUR : (sel ? "#39c5ff99" : "#39c5ff44");
+  polyline(r.path, col, sel || avoiding ? 2.5 : 1.2, avoiding ? [] : [2 * view.dpr, 3 * view.dpr]);
+  if (avoiding && r.measured && typeof r.min_gap === "number") {
+    const [px, py] = toPx(r.measured[0], r.measured[1]), d = view.dpr;
+    ctx.strokeStyle = AVOID_COLOUR + "88"; ctx.lineWidth = 1.5 * d; ctx.setLineDash([3 * d, 3 * d]);
+    ctx.beginPath(); ctx.arc(px, py, Math.max(r.min_gap * view.s, 10 * d), 0, 2 * Math.PI);
+    ctx.stroke(); ctx.setLineDash([]);
+  }
+  if (r.avoidance === "blocked" && r.goal) {
+    const [gx, gy] = toPx(r.goal[0], r.goal[1]), d = view.dpr, k = 7 * d;
+    ctx.strokeStyle = STATE_COLOURS.blocked; ctx.lineWidth = 2.5 * d; ctx.beginPath();
+    ctx.moveTo(gx - k, gy - k); ctx.lineTo(gx + k, gy + k);
+    ctx.moveTo(gx - k, gy + k); ctx.lineTo(gx + k, gy - k); ctx.stroke();
+  }
+}
 function draw() {
   drawField();
   let drawn = 0;
@@ -216,6 +238,7 @@ function draw() {
     polyline(tr.ref, s ? "#39c5ffdd" : "#39c5ff55", s ? 2.5 : 1.5, [6 * view.dpr, 4 * view.dpr]);
   }
   for (const id of dash.robots.keys()) drawGoal(id, id === sel);
+  for (const r of dash.robots.values()) drawAvoidance(r, r.id === sel);
   for (const r of dash.robots.values()) {
     if (r.reference) {
       const [rx, ry] = toPx(r.reference[0], r.reference[1]);
