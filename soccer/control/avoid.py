@@ -116,6 +116,7 @@ class Avoider:
         self._ht = np.full(h, -np.inf)
         self._hxy = np.full((h, n, 2), np.nan)
         self._head = 0
+        self.world = np.zeros(n, dtype=np.int64)
 
     def reset(self, mask: BoolArray, pose: FloatArray) -> None:
         """Carrots of `mask` restart at `pose` (N, 3) at rest (a fresh nominal starts there)."""
@@ -136,7 +137,9 @@ class Avoider:
             return out
         k = np.clip(np.searchsorted(ht, t, side="right") - 1, 0, len(ht) - 2)
         t0, t1 = ht[k], ht[k + 1]
-        f = np.where(np.isfinite(t1) & (t1 > t0), (t - t0) / np.where(t1 > t0, t1 - t0, 1.0), 0.0)
+        with np.errstate(invalid="ignore"):
+            f = np.where(np.isfinite(t0) & np.isfinite(t1) & (t1 > t0),
+                         (t - t0) / np.where(t1 > t0, t1 - t0, 1.0), 0.0)
         f = np.clip(f, 0.0, 1.0)[:, None]
         rows = np.arange(self.n)
         val = hxy[k, rows] + f * (hxy[k + 1, rows] - hxy[k, rows])
@@ -158,6 +161,7 @@ class Avoider:
         dist = np.hypot(d[..., 0], d[..., 1])
         dist = np.where(np.isfinite(dist), dist, np.inf)
         dist[np.arange(n), np.arange(n)] = np.inf
+        dist[:, :n][self.world[:, None] != self.world[None, :]] = np.inf
         min_gap = dist.min(axis=1) if m else np.full(n, np.inf)
         k = min(p.neighbours, m)
         idx = np.argsort(dist, axis=1)[:, :k] if m else np.zeros((n, 0), dtype=int)
@@ -201,6 +205,7 @@ class Avoider:
         d = goal[:, None, :2] - pos[None, :, :]
         dist = np.hypot(d[..., 0], d[..., 1])
         dist[np.arange(n), np.arange(n)] = np.inf
+        dist[:, :n][self.world[:, None] != self.world[None, :]] = np.inf
         dist = np.where(np.isfinite(dist), dist, np.inf)
         j = np.argmin(dist, axis=1) if pos.shape[0] else np.zeros(n, dtype=int)
         rows = np.arange(n)
@@ -219,11 +224,13 @@ class Avoider:
         lim_own = 2 * p.radius_m + 0.5 * p.margin_m
         lim_oth = 2 * p.radius_m + 0.5 * p.other_margin_m
         stop = np.zeros(n, dtype=bool)
+        other_world = self.world[:, None] != self.world[None, :]
         old = pair_gaps(self.xy, self.xy)
         old_o = pair_gaps(self.xy, others_next)
         for _ in range(3):
             nxt = np.where(stop[:, None] | ~run[:, None], self.xy, xy_next)
             new = pair_gaps(nxt, nxt)
+            new[other_world] = np.inf
             bad = (new < lim_own) & (new < old - 1e-9)
             new_o = pair_gaps(nxt, others_next)
             bad_o = (new_o < lim_oth) & (new_o < old_o - 1e-9)
@@ -256,13 +263,18 @@ class Avoider:
         self, t: float, nom_now: FloatArray, nom_next: FloatArray, nom_vel: FloatArray,
         run: BoolArray, pose: FloatArray, goal: FloatArray, nominal_done: BoolArray,
         others_xy: FloatArray | None = None, others_vel: FloatArray | None = None,
+        world: NDArray[np.int64] | None = None,
     ) -> AvoidResult:
         """Shape the references of tick t (s) for t + T.
 
         nom_now / nom_next (N, 3): nominal reference at t and t + T; nom_vel (N, 2) its
         (v, omega) at t + T; run: rows being tracked; pose (N, 3): where the other rows
         are (their carrot rests there); goal (N, 3); nominal_done: the nominal has ended.
-        others_xy / others_vel (M, 2): robots not of this instance, extrapolated to t."""
+        others_xy / others_vel (M, 2): robots not of this instance, extrapolated to t.
+        world (N,): field of each slot; carrots of different worlds ignore each other
+        (the others are on every world)."""
+        if world is not None:
+            self.world = np.asarray(world, dtype=np.int64).reshape(self.n)
         p, T = self.p, self.T
         run = np.asarray(run, dtype=bool)
         oxy = np.zeros((0, 2)) if others_xy is None else np.asarray(others_xy, float).reshape(-1, 2)

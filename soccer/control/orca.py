@@ -45,13 +45,17 @@ def orca_lines(
     # cut-off circle (and the colliding case, with the period instead of the horizon)
     w_in = np.where(apart[..., None], w, rel_v - rel_p / dt)
     wl = np.sqrt((w_in**2).sum(-1))
-    unit_w = w_in / np.maximum(wl, 1e-12)[..., None]
+    away = -rel_p / np.maximum(np.sqrt(dist2), 1e-12)[..., None]
+    tiny = wl <= 1e-12  # w at the cut-off centre: push straight away from the neighbour
+    unit_w = np.where(tiny[..., None], away, w_in / np.where(tiny, 1.0, wl)[..., None])
     inv = np.where(apart, 1.0 / tau, 1.0 / dt)
     u_circle = (radius * inv - wl)[..., None] * unit_w
     # legs
     leg = np.sqrt(np.maximum(dist2 - r2, 0.0))
     x, y = rel_p[..., 0], rel_p[..., 1]
-    left = (x * w[..., 1] - y * w[..., 0]) > 0
+    # which leg; a (numerically) collinear w takes the right leg, so that two robots in an
+    # exactly symmetric conflict make mirror choices (both keep right)
+    left = (x * w[..., 1] - y * w[..., 0]) > 1e-9 * (np.sqrt(dist2 * w2) + 1e-12)
     d_left = np.stack([x * leg - y * radius, x * radius + y * leg], -1)
     d_right = -np.stack([x * leg + y * radius, -x * radius + y * leg], -1)
     d = np.where(left[..., None], d_left, d_right) / np.maximum(dist2, 1e-12)[..., None]

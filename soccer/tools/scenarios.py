@@ -26,10 +26,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from soccer.control.avoid import AvoidParams
-from soccer.control.controllers import ControlParams
-from soccer.control.loop import ControlLoop, LoopParams
+from soccer.control.loop import ControlLoop
 from soccer.control.others import OtherRobots
-from soccer.control.supervisor import HOLDING, SupervisorParams
+from soccer.control.params import loop_params
+from soccer.control.supervisor import HOLDING
 from soccer.kernel.robot import RobotParams
 from soccer.simbot.contact import pair_distances
 from soccer.simbot.sensor import SensorModel
@@ -99,13 +99,12 @@ class RunConfig:
 
 
 def _loop(ids: list[int], cfg: RunConfig) -> ControlLoop:
-    cp = ControlParams(period_s=cfg.period_s, robot=RobotParams(slip=cfg.slip),
-                       history_s=max(1.5, cfg.delay_s + 0.3))
-    sp = SupervisorParams(expected_delay_s=cfg.delay_s, goal_tol_m=cfg.goal_tol_m,
-                          goal_tol_rad=cfg.goal_tol_rad)
+    """The service's loop, through the one parameter function (soccer/control/params.py)."""
     av = None if cfg.avoid == "off" else AvoidParams(method=cfg.avoid)
-    return ControlLoop(ids, LoopParams(period_s=cfg.period_s, supervisor=sp,
-                                       default_controller=cfg.controller, control=cp, avoid=av))
+    return ControlLoop(ids, loop_params(
+        RobotParams(slip=cfg.slip), period_s=cfg.period_s, expected_delay_s=cfg.delay_s,
+        goal_tol_m=cfg.goal_tol_m, goal_tol_rad=cfg.goal_tol_rad, controller=cfg.controller,
+        avoid=av))
 
 
 def run_scenario(  # noqa: PLR0915
