@@ -72,6 +72,12 @@ class AvoidParams:
     """Carrot heading rate limit, rad/s."""
     rejoin_s: float = 0.4
     bias_rad: float = 0.35
+    brake_accel: float = 2.0
+    """Deceleration of a carrot that would come within its braking distance of the
+    margin, m/s^2 (the robot can follow: its limit is about 3, docs/architecture.md)."""
+    other_uncertainty: float = 0.3
+    """A robot known from poses is enlarged by this fraction of the distance its pose was
+    extrapolated (speed x (now - t_capture)): its velocity may have changed meanwhile."""
     other_share: float = 1.0
     """Share of the avoidance a robot takes against an `others` robot (1: all of it)."""
     goal_tol_m: float = 0.03
@@ -117,6 +123,7 @@ class Avoider:
         self._hxy = np.full((h, n, 2), np.nan)
         self._head = 0
         self.world = np.zeros(n, dtype=np.int64)
+        self._opad = np.zeros(0)
 
     def reset(self, mask: BoolArray, pose: FloatArray) -> None:
         """Carrots of `mask` restart at `pose` (N, 3) at rest (a fresh nominal starts there)."""
@@ -171,7 +178,8 @@ class Avoider:
         vj = allv[idx]
         is_own = own[idx]
         moving_own = is_own & run[np.minimum(idx, n - 1)]
-        radius = 2 * p.radius_m + np.where(is_own, p.margin_m, p.other_margin_m)
+        pad = np.concatenate([np.zeros(n), self._opad])[idx]
+        radius = 2 * p.radius_m + np.where(is_own, p.margin_m, p.other_margin_m + pad)
         share = np.where(moving_own, 0.5, np.where(is_own, 1.0, p.other_share))
         rel = np.where(valid[..., None], rel, 0.0)
         return rel, np.where(valid[..., None], vj, 0.0), radius, share, valid, min_gap
@@ -201,7 +209,7 @@ class Avoider:
         p, n = self.p, self.n
         pos = np.concatenate([self.xy, others_xy])
         reach = 2 * p.radius_m + np.concatenate(
-            [np.full(n, p.margin_m), np.full(others_xy.shape[0], p.other_margin_m)])
+            [np.full(n, p.margin_m), p.other_margin_m + self._opad])
         d = goal[:, None, :2] - pos[None, :, :]
         dist = np.hypot(d[..., 0], d[..., 1])
         dist[np.arange(n), np.arange(n)] = np.inf
@@ -216,29 +224,38 @@ class Avoider:
         target = pos[j] + unit * (reach[j] + 0.01)[:, None]
         return blocked, np.where(blocked[:, None], target, goal[:, :2])
 
-    def _brake(self, xy_next: FloatArray, run: BoolArray, others_next: FloatArray) -> BoolArray:
-        """Carrots that must stay where they are this period: moving on would bring them
-        inside half the margin of a neighbour and closer than now (a last safety net
-        under the velocity choice, which a unicycle cannot always follow)."""
+    def _brake(
+        self, xy_next: FloatArray, speed_next: FloatArray, run: BoolArray,
+        others_next: FloatArray,
+    ) -> tuple[BoolArray, BoolArray]:
+        """The last safety net under the velocity choice, which a unicycle cannot always
+        follow: (stop, slow). `stop`: moving on would bring the carrot inside half the
+        margin of a neighbour and closer than now (it stays where it is). `slow`: it would
+        come within its braking distance at `brake_accel` of that (it decelerates)."""
         p, n = self.p, self.n
         lim_own = 2 * p.radius_m + 0.5 * p.margin_m
-        lim_oth = 2 * p.radius_m + 0.5 * p.other_margin_m
+        lim_oth = 2 * p.radius_m + 0.5 * (p.other_margin_m + self._opad)[None, :]
+        reach = (speed_next**2 / (2.0 * p.brake_accel))[:, None]
         stop = np.zeros(n, dtype=bool)
         other_world = self.world[:, None] != self.world[None, :]
         old = pair_gaps(self.xy, self.xy)
         old_o = pair_gaps(self.xy, others_next)
+        slow = np.zeros(n, dtype=bool)
         for _ in range(3):
             nxt = np.where(stop[:, None] | ~run[:, None], self.xy, xy_next)
             new = pair_gaps(nxt, nxt)
             new[other_world] = np.inf
-            bad = (new < lim_own) & (new < old - 1e-9)
             new_o = pair_gaps(nxt, others_next)
-            bad_o = (new_o < lim_oth) & (new_o < old_o - 1e-9)
+            closing, closing_o = new < old - 1e-9, new_o < old_o - 1e-9
+            bad = closing & (new < lim_own)
+            bad_o = closing_o & (new_o < lim_oth)
+            slow = run & (((new < lim_own + reach) & closing).any(axis=1)
+                          | ((new_o < lim_oth + reach) & closing_o).any(axis=1))
             more = run & ~stop & (bad.any(axis=1) | bad_o.any(axis=1))
             if not more.any():
                 break
             stop |= more
-        return stop
+        return stop, slow & ~stop
 
     def _unicycle(
         self, v: FloatArray, nom_next: FloatArray, constrained: BoolArray, hold: BoolArray
@@ -263,7 +280,7 @@ class Avoider:
         self, t: float, nom_now: FloatArray, nom_next: FloatArray, nom_vel: FloatArray,
         run: BoolArray, pose: FloatArray, goal: FloatArray, nominal_done: BoolArray,
         others_xy: FloatArray | None = None, others_vel: FloatArray | None = None,
-        world: NDArray[np.int64] | None = None,
+        world: NDArray[np.int64] | None = None, others_span: FloatArray | None = None,
     ) -> AvoidResult:
         """Shape the references of tick t (s) for t + T.
 
@@ -272,13 +289,17 @@ class Avoider:
         are (their carrot rests there); goal (N, 3); nominal_done: the nominal has ended.
         others_xy / others_vel (M, 2): robots not of this instance, extrapolated to t.
         world (N,): field of each slot; carrots of different worlds ignore each other
-        (the others are on every world)."""
+        (the others are on every world). others_span (M,): how far back each other's pose
+        was taken (t - its capture time, s), for its uncertainty."""
         if world is not None:
             self.world = np.asarray(world, dtype=np.int64).reshape(self.n)
         p, T = self.p, self.T
         run = np.asarray(run, dtype=bool)
         oxy = np.zeros((0, 2)) if others_xy is None else np.asarray(others_xy, float).reshape(-1, 2)
         ovel = np.zeros_like(oxy) if others_vel is None else np.asarray(others_vel, float)
+        span = (np.zeros(oxy.shape[0]) if others_span is None
+                else np.asarray(others_span, float).reshape(-1))
+        self._opad = p.other_uncertainty * np.hypot(ovel[:, 0], ovel[:, 1]) * span
         rest = ~run
         self.xy[rest] = pose[rest, :2]
         self.heading[rest] = np.nan_to_num(pose[rest, 2])
@@ -310,9 +331,17 @@ class Avoider:
         ref_vel = np.array(nom_vel, dtype=float, copy=True)
         xy_new, h_new, s_new, dh = self._unicycle(v, nom_next, constrained, blocked)
         xy_next = np.where(passing[:, None], p1, xy_new)
-        stop = (self._brake(xy_next, run, oxy + ovel * T) if p.method != "none"
-                else np.zeros(self.n, dtype=bool))
-        passing &= ~stop
+        stop = slow = np.zeros(self.n, dtype=bool)
+        if p.method != "none":
+            s_next = np.where(passing, nom_vel[:, 0], s_new)
+            stop, slow = self._brake(xy_next, s_next, run, oxy + ovel * T)
+        passing &= ~(stop | slow)
+        if slow.any():  # decelerate along the new heading
+            s_slow = np.maximum(self.speed - p.brake_accel * T, 0.0)
+            s_new[slow] = np.minimum(s_new[slow], s_slow[slow])
+            ds = 0.5 * (self.speed[slow] + s_new[slow]) * T
+            hm = self.heading[slow] + 0.5 * dh[slow]
+            xy_new[slow] = self.xy[slow] + ds[:, None] * np.stack([np.cos(hm), np.sin(hm)], -1)
         s_new[stop], xy_new[stop] = 0.0, self.xy[stop]
         shaped = run & ~passing
         turn = shaped & snap & ~stop

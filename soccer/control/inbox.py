@@ -195,7 +195,9 @@ class OthersInbox:
             self.received += 1
             self.board.add(robot_id, x, y, t_capture)
 
-    def now(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(ids, positions (M, 2) extrapolated to t, velocities (M, 2)); see OtherRobots."""
+    def now(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(ids, positions (M, 2) extrapolated to t, velocities (M, 2), extrapolation spans
+        (M,) s); see OtherRobots."""
         with self._lock:
-            return self.board.now(t)
+            ids, xy, vel = self.board.now(t)
+            return ids, xy, vel, self.board.span.copy()

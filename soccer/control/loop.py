@@ -323,12 +323,14 @@ class ControlLoop:
     def tick(
         self, t: float, pose: FloatArray, t_capture: FloatArray, estop: bool,
         others_xy: FloatArray | None = None, others_vel: FloatArray | None = None,
+        others_span: FloatArray | None = None,
     ) -> TickResult:
         """One control period starting at wall time `t` (s).
 
         pose (N,3) / t_capture (N,): latest measurement per robot (NaN rows: none yet).
         others_xy / others_vel (M, 2): robots not driven by this loop (world 0), positions
-        (m) and velocities (m/s) extrapolated to `t` (`soccer.control.others`); avoidance.
+        (m) and velocities (m/s) extrapolated to `t` (`soccer.control.others`), and how far
+        back their poses were taken (s, `others_span`); used by avoidance.
         """
         n, T = self.n, self.params.period_s
         pose = np.asarray(pose, dtype=float).reshape(n, 3)
@@ -366,6 +368,7 @@ class ControlLoop:
             av = self.avoider.step(
                 t, self.refs.sample(t)[0], ref_next, ref_vel, run, pose, self.goal,
                 self.refs.done(t + T), others_xy, others_vel, world=self.world,
+                others_span=others_span,
             )
             ref_next, ref_vel = av.ref_next, av.ref_vel
         out = self._command(groups, ref_next, ref_vel)

@@ -39,6 +39,7 @@ class OtherRobots:
         self._t = np.full((MAX_ROBOTS, w), np.nan)
         self._xy = np.full((MAX_ROBOTS, w, 2), np.nan)
         self._k = np.zeros(MAX_ROBOTS, dtype=np.int64)
+        self.span = np.zeros(0)
 
     def add(self, robot_id: int, x: float, y: float, t_capture: float) -> None:
         """One decoded pose (m, m, s). Ours, out of order or repeated ones are ignored."""
@@ -55,10 +56,12 @@ class OtherRobots:
         self._k[rid] = k + 1
 
     def now(self, t: float) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
-        """(ids (M,), positions (M, 2) at t, velocities (M, 2)) of the robots seen recently."""
+        """(ids (M,), positions (M, 2) at t, velocities (M, 2)) of the robots seen recently;
+        `self.span` (M,) is then t - each one's newest capture time, s."""
         p = self.p
         latest = np.nanmax(np.where(np.isfinite(self._t), self._t, -np.inf), axis=1)
         ids = np.flatnonzero(np.isfinite(latest) & (t - latest <= p.max_age_s))
+        self.span = np.clip(t - latest[ids], 0.0, p.max_extrapolate_s)
         if ids.size == 0:
             return ids, np.zeros((0, 2)), np.zeros((0, 2))
         ts, xy, tl = self._t[ids], self._xy[ids], latest[ids]

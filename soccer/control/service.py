@@ -272,8 +272,8 @@ class ControlService:
         self.apply_goals()
         pose, t_capture, arrival, t_snap = self.board.snapshot()
         if self.loop.avoider is not None:
-            _, oxy, ovel = self.others.now(t)
-            res = self.loop.tick(t, pose, t_capture, self.estop.active, oxy, ovel)
+            _, oxy, ovel, span = self.others.now(t)
+            res = self.loop.tick(t, pose, t_capture, self.estop.active, oxy, ovel, span)
         else:
             res = self.loop.tick(t, pose, t_capture, self.estop.active)
         self.step_done_s.append(time.time() - t)

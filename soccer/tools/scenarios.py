@@ -29,7 +29,7 @@ from soccer.control.avoid import AvoidParams
 from soccer.control.loop import ControlLoop
 from soccer.control.others import OtherRobots
 from soccer.control.params import loop_params
-from soccer.control.supervisor import HOLDING
+from soccer.control.supervisor import HOLDING, STATE_NAMES
 from soccer.kernel.robot import RobotParams
 from soccer.simbot.contact import pair_distances
 from soccer.simbot.sensor import SensorModel
@@ -96,6 +96,9 @@ class RunConfig:
     goal_tol_m: float = 0.03
     goal_tol_rad: float = math.radians(10.0)
     free_after_s: float = 1.0
+    instances: int = 1
+    """Control instances, the driven robots sharded among them (contiguous ids); each sees
+    the others' robots only through their delayed poses, like two live processes."""
 
 
 def _loop(ids: list[int], cfg: RunConfig) -> ControlLoop:
@@ -107,6 +110,25 @@ def _loop(ids: list[int], cfg: RunConfig) -> ControlLoop:
         avoid=av))
 
 
+class _Shard:
+    """One control instance of a scenario: its loop and its view of every other robot."""
+
+    def __init__(self, rows: NDArray[np.int64], goal: FloatArray, cfg: RunConfig, n: int):
+        self.rows = rows
+        self.loop = _loop([int(i) for i in rows], cfg)
+        for i in rows:
+            self.loop.set_goal(int(i), goal[i])
+        self.others = OtherRobots(exclude={int(i) for i in rows})
+        self.seen = np.setdiff1d(np.arange(n), rows)
+
+    def tick(self, t: float, meas: FloatArray, tcap: FloatArray) -> Any:
+        for i in self.seen:
+            self.others.add(int(i), float(meas[i, 0]), float(meas[i, 1]), float(tcap[i]))
+        _, oxy, ovel = self.others.now(t)
+        return self.loop.tick(t, meas[self.rows], tcap[self.rows], False, oxy, ovel,
+                              self.others.span)
+
+
 def run_scenario(  # noqa: PLR0915
     name: str, cfg: RunConfig, clock: Callable[[], float] | None = None
 ) -> dict[str, Any]:
@@ -115,45 +137,48 @@ def run_scenario(  # noqa: PLR0915
     setup = SCENARIOS[name]()
     n = setup.start.shape[0]
     driven = np.flatnonzero(np.isfinite(setup.goal[:, 0]))
-    still = np.flatnonzero(~np.isfinite(setup.goal[:, 0]))
     rng = np.random.default_rng(cfg.seed)
     world = World(np.arange(n), setup.start, None, WorldParams(robot=RobotParams(slip=cfg.slip)))
     sensor = SensorModel(1.0 / cfg.period_s, np.full(n, cfg.delay_s), cfg.noise_xy_m,
                          cfg.noise_theta_rad, np.random.default_rng(cfg.seed + 7919),
                          capacity=int((cfg.delay_s + 1.0) * cfg.substeps / cfg.period_s) + 64)
-    loop = _loop([int(i) for i in driven], cfg)
-    for k, i in enumerate(driven):
-        loop.set_goal(int(loop.robot_ids[k]), setup.goal[i])
-    others = OtherRobots(exclude={int(i) for i in driven})
+    shards = [_Shard(part, setup.goal, cfg, n)
+              for part in np.array_split(driven, max(1, min(cfg.instances, driven.size)))]
     T, sub = cfg.period_s, cfg.substeps
     goal = setup.goal[driven]
     closest, t_all, last_bad = np.inf, None, 0.0
-    last_active = np.full(driven.size, -np.inf)
-    free_err: list[list[float]] = [[] for _ in driven]
-    blocked_seen = np.zeros(driven.size, dtype=bool)
+    last_active = np.full(n, -np.inf)
+    free_err: list[list[float]] = [[] for _ in range(n)]
+    blocked_seen = np.zeros(n, dtype=bool)
     ticks, t = int(cfg.max_time_s / T), 0.0
     cmd = np.zeros((n, 2))
     tick_s: list[float] = []
+    state = np.zeros(n, dtype=np.int8)
+    blocked_now = np.zeros(n, dtype=bool)
+    ref_t = np.full((n, 2), np.nan)
     for k in range(ticks):
         t = k * T
         sensor.record(t, world.poses)
         meas, tcap, _ = sensor.read(t)
-        for i in still:
-            others.add(int(i), float(meas[i, 0]), float(meas[i, 1]), float(tcap[i]))
-        _, oxy, ovel = others.now(t)
-        c0 = clock() if clock is not None else 0.0
-        res = loop.tick(t, meas[driven], tcap[driven], False, oxy, ovel)
-        if clock is not None:
-            tick_s.append(clock() - c0)
-        cmd[driven, 0], cmd[driven, 1] = res.omega_left, res.omega_right
-        if res.avoid is not None:
-            last_active[res.avoid.active] = t
-            blocked_seen |= res.avoid.blocked
-            ref_t = loop.avoider.history_at(np.full(driven.size, t))  # type: ignore[union-attr]
-        else:
-            ref_t = loop.refs.sample(t)[0][:, :2]
-        err = np.hypot(*(ref_t - world.poses[driven, :2]).T)
-        for j in np.flatnonzero((t - last_active > cfg.free_after_s) & np.isfinite(err)):
+        for sh in shards:
+            c0 = clock() if clock is not None else 0.0
+            res = sh.tick(t, meas, tcap)
+            if clock is not None:
+                tick_s.append(clock() - c0)
+            rows = sh.rows
+            cmd[rows, 0], cmd[rows, 1] = res.omega_left, res.omega_right
+            state[rows] = res.decision.state
+            if res.avoid is not None:
+                last_active[rows[res.avoid.active]] = t
+                blocked_seen[rows] |= res.avoid.blocked
+                blocked_now[rows] = res.avoid.blocked
+                ref_t[rows] = sh.loop.avoider.history_at(  # type: ignore[union-attr]
+                    np.full(rows.size, t))
+            else:
+                ref_t[rows] = sh.loop.refs.sample(t)[0][:, :2]
+        err = np.hypot(*(ref_t - world.poses[:, :2]).T)
+        free = (t - last_active > cfg.free_after_s) & np.isfinite(err)
+        for j in driven[free[driven]]:
             free_err[j].append(float(err[j]))
         for j in range(sub):
             world.step(cmd, T / sub, rng)
@@ -169,25 +194,24 @@ def run_scenario(  # noqa: PLR0915
             last_bad, t_all = t + T, None
         elif t_all is None:
             t_all = last_bad
-        settled = (res.decision.state == HOLDING) | (res.avoid is not None and name == "occupied"
-                                                     and bool(blocked_seen.all()))
-        if t_all is not None and np.all(settled) and t > t_all + 1.0:
+        if t_all is not None and np.all(state[driven] == HOLDING) and t > t_all + 1.0:
             break
-        if name == "occupied" and blocked_seen.all() and t > 12.0:
+        if name == "occupied" and blocked_seen[driven].all() and t > 12.0:
             break
-    states = [("blocked" if res.avoid is not None and res.avoid.blocked[j] else None)
-              or ["idle", "tracking", "holding", "stale", "estop", "blocked"][int(s)]
-              for j, s in enumerate(res.decision.state)]
-    fe = [max(e) if e else None for e in free_err]
+    states = [STATE_NAMES[int(state[j])] for j in driven]
+    fe = [max(free_err[j]) if free_err[j] else None for j in driven]
+    blocked_seen = blocked_seen[driven]
     return {
         "scenario": name, "robots": n, "driven": int(driven.size), "avoid": cfg.avoid,
+        "instances": len(shards),
         "controller": cfg.controller, "delay_ms": round(cfg.delay_s * 1000), "seed": cfg.seed,
         "contacts": int(world.contacts.sum()), "closest_m": float(closest),
         "all_at_goal_s": t_all, "at_goal": int(at.sum()), "simulated_s": round(t + T, 3),
         "final_states": states, "blocked": int(blocked_seen.sum()),
         "free_max_error_m": max((e for e in fe if e is not None), default=None),
         "free_rms_error_m": float(np.sqrt(np.mean(np.concatenate(
-            [np.square(e) for e in free_err if e])))) if any(free_err) else None,
+            [np.square(free_err[j]) for j in driven if free_err[j]]))))
+        if any(free_err[j] for j in driven) else None,
         "free_max_error_per_robot_m": fe,
         **({"tick_s": tick_s} if clock is not None else {}),
         "final_goal_error_m": [round(float(x), 4) for x in dist],

@@ -38,6 +38,9 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             None, "--cmd-express/--no-cmd-express", help="send each cmd at once (no batching)"
         ),
         duration: float | None = typer.Option(None, "--duration", help="stop after N seconds"),
+        avoid: str | None = typer.Option(
+            None, "--avoid", help="avoidance: orca (default), sample, none, off"
+        ),
     ) -> None:
         """Run the per-robot control loops (poses/goals/e-stop in, cmd/telemetry out)."""
         from soccer.control import service
@@ -60,6 +63,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             telemetry=telemetry,
             trigger=trigger,
             cmd_express=cmd_express,
+            avoid=avoid,
         )
         try:
             parse_ids(settings.robots)

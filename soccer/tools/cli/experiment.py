@@ -157,6 +157,31 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             plot_results(results, str(plot), title=f"start {start} -> goal {goal}")
             typer.echo(f"wrote {plot}")
 
+    @bench.command("swap")
+    def bench_swap(
+        robots: int = typer.Option(6, "--robots", min=2, max=22),
+        delay_ms: float = typer.Option(150.0, "--delay-ms", min=0.0, max=3000.0),
+        split: str = typer.Option("no,yes", help="control over two instances: no, yes or both"),
+        avoid: str = typer.Option("orca", help="orca, sample, none or off"),
+        timeout_s: float = typer.Option(60.0, "--timeout-s", min=5.0),
+        json_path: Path | None = typer.Option(None, "--json"),
+    ) -> None:
+        """Live mirror swap through `up` (issue 12, must-show 2): closest centres, contacts,
+        time until all arrived; one control instance and two."""
+        from soccer.tools.bench.swap import format_swap, run_swap
+
+        modes = [m.strip() for m in split.split(",") if m.strip()]
+        if not modes or any(m not in ("no", "yes") for m in modes):
+            raise typer.BadParameter("--split: no, yes or no,yes")
+        if avoid not in ("orca", "sample", "none", "off"):
+            raise typer.BadParameter("--avoid: orca, sample, none or off")
+        rows = [run_swap(robots, m == "yes", delay_ms, timeout_s, avoid) for m in modes]
+        typer.echo(format_swap(rows))
+        if json_path:
+            json_path.parent.mkdir(parents=True, exist_ok=True)
+            json_path.write_text(json.dumps(rows, indent=1))
+            typer.echo(f"wrote {json_path}")
+
     @bench.command("control")
     def bench_control(
         robots: str = typer.Option("1,22,1000", help="robot counts, comma list"),
