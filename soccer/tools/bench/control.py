@@ -120,19 +120,23 @@ def bench_avoidance(scenario: str = "swap22", delay_s: float = 0.15,
                     methods: tuple[str, ...] = ("off", "none", "orca", "sample")
                     ) -> dict[str, Any]:
     """ControlLoop.tick time (all robots, avoidance included) through a whole offline
-    scenario (`soccer.tools.scenarios`), per avoidance method: mean, p99 and max, ms."""
+    scenario (`soccer.tools.scenarios`), per avoidance method: wall mean, p99 and max, and
+    the thread's CPU time (a second, identical run; robust to other load), ms."""
     from dataclasses import replace
 
     from soccer.tools.scenarios import RunConfig, run_scenario
 
     out: dict[str, Any] = {"scenario": scenario, "delay_s": delay_s, "tick_ms": {}}
     for m in methods:
-        r = run_scenario(scenario, replace(RunConfig(delay_s=delay_s), avoid=m),
-                         clock=time.perf_counter)
+        cfg = replace(RunConfig(delay_s=delay_s), avoid=m)
+        r = run_scenario(scenario, cfg, clock=time.perf_counter)
         ts = np.asarray(r["tick_s"]) * 1000.0
+        cpu = np.asarray(run_scenario(scenario, cfg, clock=time.thread_time)["tick_s"]) * 1000.0
         out["tick_ms"][m] = {"robots": r["driven"], "ticks": int(ts.size),
                              "mean": float(ts.mean()), "p99": float(np.percentile(ts, 99)),
-                             "max": float(ts.max()), "contacts": r["contacts"]}
+                             "max": float(ts.max()), "cpu_mean": float(cpu.mean()),
+                             "cpu_p99": float(np.percentile(cpu, 99)),
+                             "contacts": r["contacts"]}
     return out
 
 
@@ -140,8 +144,9 @@ def format_avoidance(res: dict[str, Any]) -> str:
     lines = [f"ControlLoop.tick with avoidance, {res['scenario']} at "
              f"{res['delay_s'] * 1000:.0f} ms (ms per tick, whole run)",
              f"{'avoid':<7} {'robots':>6} {'ticks':>6} {'mean':>7} {'p99':>7} {'max':>7} "
-             f"{'contacts':>8}"]
+             f"{'cpu mean':>8} {'cpu p99':>8} {'contacts':>8}"]
     for m, r in res["tick_ms"].items():
         lines.append(f"{m:<7} {r['robots']:>6} {r['ticks']:>6} {r['mean']:>7.2f} "
-                     f"{r['p99']:>7.2f} {r['max']:>7.2f} {r['contacts']:>8}")
+                     f"{r['p99']:>7.2f} {r['max']:>7.2f} {r['cpu_mean']:>8.2f} "
+                     f"{r['cpu_p99']:>8.2f} {r['contacts']:>8}")
     return "\n".join(lines)
