@@ -160,3 +160,30 @@ def test_loop_commands_identical_with_and_without_avoidance_when_alone() -> None
         assert np.array_equal(a.reference, b.reference, equal_nan=True)
         pose = pose + np.array([[a.v[0] * T * np.cos(pose[0, 2]), a.v[0] * T * np.sin(pose[0, 2]),
                                  a.omega[0] * T]])
+
+
+def test_telemetry_fields_of_avoidance() -> None:
+    from soccer.control.loop import ControlLoop, LoopParams
+    from soccer.kernel.messages import Command, Telemetry, decode, encode
+
+    lp = ControlLoop([0, 1], LoopParams(avoid=AvoidParams()))
+    lp.set_goal(0, (1.0, 1.0, 0.0))
+    lp.set_goal(1, (0.0, 1.0, np.pi))
+    pose = np.array([[0.0, 1.0, 0.0], [1.0, 1.0, np.pi]])
+    states: set[str] = set()
+    for k in range(60):
+        t = 50.0 + k * T
+        res = lp.tick(t, pose, np.full(2, t - 0.05), False)
+        avoid, gaps, paths = lp.avoid_telemetry(res)
+        states |= set(avoid)
+        assert all(g is not None and g > 0 for g in gaps)
+        assert paths[0] is not None and 2 <= len(paths[0]) <= 64
+        msg = Telemetry(robot_id=0, t=t, state="tracking", controller="pfc-delay",
+                        command=Command(v=0, omega=0, omega_left=0, omega_right=0),
+                        avoidance=avoid[0], min_gap=gaps[0], path=paths[0])  # type: ignore[arg-type]
+        assert decode(Telemetry, encode(msg)) == msg
+    assert "avoiding" in states  # they start head-on, 1 m apart
+    off = ControlLoop([0], LoopParams())
+    off.set_goal(0, (1.0, 1.0, 0.0))
+    assert off.avoid_telemetry(off.tick(1.0, pose[:1], np.array([0.95]), False)) == (
+        ["off"], [None], [None])
