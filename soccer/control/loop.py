@@ -398,41 +398,6 @@ class ControlLoop:
             avoid=av,
         )
 
-    def path_ahead(
-        self, res: TickResult, points: int = 12, step_s: float = 0.15
-    ) -> FloatArray:
-        """(N, P, 2) the reference each robot follows next (m): the reference of this tick,
-        while avoiding the carrot's chosen velocity for 0.3 s, then the nominal
-        reference every `step_s` (NaN rows: no reference). For telemetry and the
-        dashboard."""
-        t = res.t + self.params.period_s
-        cols = [res.reference[:, :2]]
-        av = res.avoid
-        if av is not None:
-            for k in (1, 2, 3):
-                ahead = res.reference[:, :2] + av.v_cmd * (0.1 * k)
-                cols.append(np.where(av.active[:, None], ahead, np.nan))
-        for k in range(1, points + 1):
-            cols.append(self.refs.sample(t + k * step_s)[0][:, :2])
-        return np.stack(cols, axis=1)
-
-    def avoid_telemetry(
-        self, res: TickResult
-    ) -> tuple[list[str], list[float | None], list[list[tuple[float, float]] | None]]:
-        """Per robot: avoidance state, closest gap (m), the path ahead (telemetry fields)."""
-        n = self.n
-        av = res.avoid
-        if av is None:
-            return ["off"] * n, [None] * n, [None] * n
-        state = np.where(av.blocked, "blocked", np.where(av.active, "avoiding", "free")).tolist()
-        gaps = [(g if math.isfinite(g) else None) for g in np.round(av.min_gap_m, 4).tolist()]
-        pts = np.round(self.path_ahead(res), 4)
-        paths: list[list[tuple[float, float]] | None] = []
-        for i in range(n):
-            ok = np.isfinite(pts[i]).all(axis=1)
-            paths.append([(float(x), float(y)) for x, y in pts[i][ok]] if ok.any() else None)
-        return state, gaps, paths
-
     def _prepare(
         self, t: float, run: NDArray[np.bool_], pose: FloatArray, t_capture: FloatArray,
         ref_next: FloatArray, ref_vel: FloatArray,

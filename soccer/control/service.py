@@ -28,6 +28,7 @@ import numpy as np
 import zenoh
 
 from soccer.control.avoid import AvoidParams
+from soccer.control.avoid_view import avoid_telemetry
 from soccer.control.inbox import EstopFlag, GoalInbox, OthersInbox, PoseBoard
 from soccer.control.loop import ControlLoop, LoopParams, TickResult
 from soccer.control.params import loop_params
@@ -309,7 +310,7 @@ class ControlService:
         delay, terr = res.delay.tolist(), res.tracking_error.tolist()
         v, w = res.v.tolist(), res.omega.tolist()
         wl, wr = res.omega_left.tolist(), res.omega_right.tolist()
-        avoid, gaps, paths = self.loop.avoid_telemetry(res)
+        avoid, gaps, paths = avoid_telemetry(self.loop, res)
         for i, rid in enumerate(self.robot_ids):
             e = err[i]
             self.tel_pubs[i].put(

@@ -227,14 +227,16 @@ def run_matrix(names: list[str], delays_s: list[float], methods: list[str],
 
 
 def format_rows(rows: list[dict[str, Any]]) -> str:
-    head = (f"{'scenario':<9} {'avoid':<6} {'delay ms':>8} {'contacts':>8} {'closest mm':>10} "
+    head = (f"{'scenario':<9} {'avoid':<6} {'inst':>4} {'delay ms':>8} {'contacts':>8} "
+            f"{'closest mm':>10} "
             f"{'at goal':>7} {'all at goal s':>13} {'free max cm':>11} {'free rms cm':>11} "
             f"{'blocked':>7}")
     out = [head, "-" * len(head)]
     for r in rows:
         fm, fr = r["free_max_error_m"], r["free_rms_error_m"]
         out.append(
-            f"{r['scenario']:<9} {r['avoid']:<6} {r['delay_ms']:>8} {r['contacts']:>8} "
+            f"{r['scenario']:<9} {r['avoid']:<6} {r['instances']:>4} {r['delay_ms']:>8} "
+            f"{r['contacts']:>8} "
             f"{r['closest_m'] * 1000 if math.isfinite(r['closest_m']) else float('nan'):>10.1f} "
             f"{r['at_goal']:>3}/{r['driven']:<3} "
             f"{'-' if r['all_at_goal_s'] is None else format(r['all_at_goal_s'], '.2f'):>13} "

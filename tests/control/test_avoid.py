@@ -163,6 +163,7 @@ def test_loop_commands_identical_with_and_without_avoidance_when_alone() -> None
 
 
 def test_telemetry_fields_of_avoidance() -> None:
+    from soccer.control.avoid_view import avoid_telemetry
     from soccer.control.loop import ControlLoop, LoopParams
     from soccer.kernel.messages import Command, Telemetry, decode, encode
 
@@ -174,7 +175,7 @@ def test_telemetry_fields_of_avoidance() -> None:
     for k in range(60):
         t = 50.0 + k * T
         res = lp.tick(t, pose, np.full(2, t - 0.05), False)
-        avoid, gaps, paths = lp.avoid_telemetry(res)
+        avoid, gaps, paths = avoid_telemetry(lp, res)
         states |= set(avoid)
         assert all(g is not None and g > 0 for g in gaps)
         assert paths[0] is not None and 2 <= len(paths[0]) <= 64
@@ -185,5 +186,5 @@ def test_telemetry_fields_of_avoidance() -> None:
     assert "avoiding" in states  # they start head-on, 1 m apart
     off = ControlLoop([0], LoopParams())
     off.set_goal(0, (1.0, 1.0, 0.0))
-    assert off.avoid_telemetry(off.tick(1.0, pose[:1], np.array([0.95]), False)) == (
+    assert avoid_telemetry(off, off.tick(1.0, pose[:1], np.array([0.95]), False)) == (
         ["off"], [None], [None])

@@ -22,7 +22,7 @@ def _floats(text: str, n: int | None, what: str) -> list[float]:
 
 
 def _scenarios(names: str, avoid: str, delays_ms: str, controllers: str, seed: int,
-               json_path: Path | None) -> None:
+               json_path: Path | None, instances: int = 1) -> None:
     import time
 
     from soccer.control.avoid import AVOID_METHODS
@@ -47,7 +47,7 @@ def _scenarios(names: str, avoid: str, delays_ms: str, controllers: str, seed: i
         raise typer.BadParameter("--delays-ms: need delays in [0, 3000] ms")
     t0 = time.perf_counter()
     rows = run_matrix(chosen, [d / 1000 for d in delays], methods,
-                      RunConfig(controller=ctl, seed=seed))
+                      RunConfig(controller=ctl, seed=seed, instances=instances))
     typer.echo(format_rows(rows))
     typer.echo(f"({len(rows)} runs in {time.perf_counter() - t0:.1f} s wall; controller {ctl})")
     if json_path:
@@ -92,12 +92,14 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             "(default for scenarios 150,800,2000), --seed, --controllers (first)"),
         avoid: str = typer.Option("orca", help="with --scenario: comma list of orca, "
                                   "sample, none, off"),
+        instances: int = typer.Option(1, "--instances", min=1, max=4, help="with --scenario: "
+                                      "control instances sharing the robots"),
     ) -> None:
         """Reproduce the paper's experiment offline (start -> goal, two sensor delays)."""
         import time
 
         if scenario:
-            _scenarios(scenario, avoid, delays_ms, controllers, seed, json_path)
+            _scenarios(scenario, avoid, delays_ms, controllers, seed, json_path, instances)
             return
 
         from soccer.control.controllers import CONTROLLER_NAMES
