@@ -26,6 +26,7 @@ from typing import Any, Literal
 
 import numpy as np
 import zenoh
+from pydantic import model_validator
 
 from soccer.control.avoid import AvoidParams
 from soccer.control.avoid_view import avoid_telemetry
@@ -36,11 +37,12 @@ from soccer.control.schedule import PhaseAligner, Schedule
 from soccer.control.supervisor import STATE_NAMES
 from soccer.fabric import bus
 from soccer.fabric.bus import fetch_goals, keys
-from soccer.fabric.config import ServiceSettings, stop_event
+from soccer.fabric.config import ServiceSettings
+from soccer.fabric.runner import Run, serve
+from soccer.kernel.convert import finite_or_none, pose2d
 from soccer.kernel.messages import (
     Command,
     Estop,
-    Pose2D,
     PoseError,
     Telemetry,
     cmd_json,
@@ -55,16 +57,22 @@ class ControlSettings(ServiceSettings):
     """`soccer-host control` settings (env `SOCCER_...`, TOML table `[control]`)."""
 
     robots: str = "0-10"
+    """Robot ids: '0-10', '0,3,5-7'."""
     period_ms: float = 1000.0 / 60.0
+    """Control period, ms."""
     stale_ms: float = 250.0
+    """A pose is stale after the expected delay + this, ms."""
     delay_ms: float = 150.0
-    """Expected sensor delay; a pose older than delay_ms + stale_ms is stale."""
+    """Expected sensor delay, ms; a pose older than delay_ms + stale_ms is stale."""
     controller: str = "pfc-delay"
+    """Default controller (pid, fuzzy, pfc, pfc-delay, kanayama)."""
     actuation_delay_ms: float = 0.0
     """Command issue -> the robot's wheels get it (radio hop, firmware step); the
     delay-aware predictors model it. Measure it on your link (docs/control.md)."""
     goal_tol_m: float = 0.03
+    """A robot within this distance of its goal (and heading tolerance) holds, m."""
     goal_tol_deg: float = 10.0
+    """Heading tolerance at the goal, degrees."""
     align: bool = True
     """Phase-align ticks to pose arrivals (period unchanged)."""
     trigger: Literal["grid", "frame"] = "frame"
@@ -74,9 +82,13 @@ class ControlSettings(ServiceSettings):
     frames (several cameras, lost poses) it runs as `grid`. `grid`: ticks on the (aligned)
     grid only."""
     align_margin_ms: float = 0.5
+    """Phase alignment: the target wait of a frame's last pose before the tick, ms."""
     goal_fetch_s: float = 1.0
+    """At start, wait this long for the current goals and e-stop state, s."""
     claim_check_s: float = 0.5
+    """At start, look this long for live claims on our robots, s."""
     telemetry: bool = True
+    """Publish soccer/robot/{id}/telemetry every tick."""
     avoid: Literal["orca", "sample", "none", "off"] = "orca"
     """Avoidance of the other robots (docs/control.md, "Avoidance"): `orca` (default),
     `sample`, `none` (carrots without avoidance), `off` (no carrot: the nominal reference)."""
@@ -88,6 +100,12 @@ class ControlSettings(ServiceSettings):
     """Send each cmd at once instead of letting zenoh batch them (see docs/topics.md)."""
     instance: str = ""
     """Instance name; empty -> `<host>-<pid>`."""
+
+    @model_validator(mode="after")
+    def _check(self) -> ControlSettings:
+        self.robot_ids()
+        self.loop_params()
+        return self
 
     def robot_ids(self) -> list[int]:
         return bus.parse_ids(self.robots)
@@ -120,17 +138,6 @@ class ControlSettings(ServiceSettings):
 
 class ClaimError(RuntimeError):
     """Another live control instance already drives one of our robots."""
-
-
-def _p2(row: list[float]) -> Pose2D | None:
-    x, y, th = row
-    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
-        return None
-    return Pose2D(x=x, y=y, theta=th)
-
-
-def _f(x: float) -> float | None:
-    return x if math.isfinite(x) else None
 
 
 def check_claims(session: zenoh.Session, robot_ids: list[int], timeout_s: float) -> None:
@@ -223,7 +230,6 @@ class ControlService:
             for r in self.robot_ids
         ]
         self._decls.extend(self.cmd_pubs + self.tel_pubs)
-        self._decls.append(s.liveliness().declare_token(keys.alive("control", self.instance)))
 
     def _resolve_simultaneous_claims(self) -> None:
         """Two instances that passed `check_claims` at the same moment both hold tokens now;
@@ -268,7 +274,7 @@ class ControlService:
             )
             log.info("robot %d: goal %s", rid, goal.model_dump(exclude_none=True))
 
-    def tick(self, now_mono: float) -> TickResult:
+    def tick(self) -> TickResult:
         t = time.time()
         self.apply_goals()
         pose, t_capture, arrival, t_snap = self.board.snapshot()
@@ -320,16 +326,16 @@ class ControlService:
                         t=res.t,
                         state=STATE_NAMES[states[i]],  # type: ignore[arg-type]
                         controller=res.controller[i],  # type: ignore[arg-type]
-                        measured=_p2(meas[i]),
-                        predicted=_p2(pred[i]),
-                        compensated=_p2(comp[i]),
-                        reference=_p2(ref[i]),
-                        goal=_p2(goal[i]),
+                        measured=pose2d(meas[i]),
+                        predicted=pose2d(pred[i]),
+                        compensated=pose2d(comp[i]),
+                        reference=pose2d(ref[i]),
+                        goal=pose2d(goal[i]),
                         error=PoseError(x=e[0], y=e[1], theta=e[2], d=e[3])
                         if all(map(math.isfinite, e))
                         else None,
-                        delay=_f(delay[i]),
-                        tracking_error=_f(terr[i]),
+                        delay=finite_or_none(delay[i]),
+                        tracking_error=finite_or_none(terr[i]),
                         command=Command(v=v[i], omega=w[i], omega_left=wl[i], omega_right=wr[i]),
                         instance=self.instance,
                         avoidance=avoid[i],  # type: ignore[arg-type]
@@ -357,7 +363,7 @@ class ControlService:
                     # e-stop: zero everyone now, do not wait for the grid
                     handled_estop = True
                     self.estop_ticks += 1
-                    self.tick(time.monotonic())
+                    self.tick()
                     continue
                 now = time.monotonic()
                 if not (self.frame_ready and now - self._last_tick >= self.period / 2):
@@ -367,7 +373,7 @@ class ControlService:
             handled_estop = self.estop.active
             self._last_tick = now
             self._due = due
-            self.tick(now)
+            self.tick()
             self.max_tick_s = max(self.max_tick_s, time.monotonic() - now)
             self.schedule.advance(time.monotonic())
 
@@ -383,31 +389,29 @@ def main(
 
     Raises ClaimError (before declaring anything) if one of the robots is already claimed.
     """
-    stop = stop_event(stop)
-    with zenoh.open(bus.make_config(settings.connect)) as session:
-        svc = ControlService(session, settings)
-        svc.loop.warm_up(time.time())
-        svc.declare()
-        gc.freeze()  # start-up objects out of the collector's way: shorter GC pauses in ticks
+    serve(settings.connect, "control", settings.instance_name(),
+          functools.partial(_run, settings), stop=stop, ready=ready, duration_s=duration_s)
+
+
+def _run(settings: ControlSettings, run: Run) -> None:
+    svc = ControlService(run.session, settings)
+    svc.loop.warm_up(time.time())
+    svc.declare()
+    run.keep(svc)
+    gc.freeze()  # start-up objects out of the collector's way: shorter GC pauses in ticks
+    log.info("control %s: period %.2f ms", svc.instance, settings.period_ms)
+    run.announce(f"control {svc.instance} ready robots={svc.robot_ids}")
+    try:
+        svc.run(run.stop, run.remaining() if math.isfinite(run.end) else None)
+    finally:
+        cd, sd = (np.asarray(x) * 1e3 for x in (svc.cmd_done_s, svc.step_done_s))
         log.info(
-            "control %s ready: robots %s, period %.2f ms", svc.instance, svc.robot_ids,
-            settings.period_ms,
+            "control %s stopped: %d ticks (%d frame-triggered), %d skipped, max tick %.2f ms, "
+            "tick -> step done "
+            "p50 %.2f p99 %.2f ms, -> last cmd put p50 %.2f p99 %.2f ms, poses %d (%d bad)",
+            svc.instance, svc.ticks, svc.frame_ticks, svc.schedule.skipped,
+            svc.max_tick_s * 1e3,
+            *(np.percentile(sd, [50, 99]) if sd.size else (np.nan, np.nan)),
+            *(np.percentile(cd, [50, 99]) if cd.size else (np.nan, np.nan)),
+            svc.board.received, svc.board.rejected,
         )
-        print(f"control {svc.instance} ready robots={svc.robot_ids}", flush=True)
-        if ready is not None:
-            ready.set()
-        try:
-            svc.run(stop, duration_s)
-        finally:
-            svc.undeclare()
-            cd, sd = (np.asarray(x) * 1e3 for x in (svc.cmd_done_s, svc.step_done_s))
-            log.info(
-                "control %s stopped: %d ticks (%d frame-triggered), %d skipped, max tick %.2f ms, "
-                "tick -> step done "
-                "p50 %.2f p99 %.2f ms, -> last cmd put p50 %.2f p99 %.2f ms, poses %d (%d bad)",
-                svc.instance, svc.ticks, svc.frame_ticks, svc.schedule.skipped,
-                svc.max_tick_s * 1e3,
-                *(np.percentile(sd, [50, 99]) if sd.size else (np.nan, np.nan)),
-                *(np.percentile(cd, [50, 99]) if cd.size else (np.nan, np.nan)),
-                svc.board.received, svc.board.rejected,
-            )

@@ -45,7 +45,7 @@ def run_swap(robots: int = 6, split: bool = False, delay_ms: float = 150.0,
     from soccer.fabric import bus
     from soccer.fabric.bus import keys
     from soccer.kernel.messages import Truth, decode
-    from soccer.tools import up
+    from soccer.tools import up, up_plan
 
     start, goal = mirror_poses(robots)
     port, zport, rport = bus.free_port(), bus.free_port(), bus.free_port(socket.SOCK_DGRAM)
@@ -54,10 +54,11 @@ def run_swap(robots: int = 6, split: bool = False, delay_ms: float = 150.0,
     half = robots // 2
     spec = ";".join(f"{x:.4f},{y:.4f},{math.degrees(t):.3f}" for x, y, t in start)
     ctl = ["--avoid", avoid] + (["--robots", f"0-{half - 1}"] if split else [])
-    opts = up.UpOptions(robots=robots, delay_ms=delay_ms, port=port, listen=ep,
-                        radio_port=rport, data_dir=data,
-                        extra={"simbot": ["--start", spec, "--ball", ""], "control": ctl})
-    runner = up.Up(up.plan(opts), connect=ep, out=out or io.StringIO(), log_dir=Path(data))
+    opts = up_plan.UpOptions(robots=robots, delay_ms=delay_ms, port=port, listen=ep,
+                             radio_port=rport, data_dir=data,
+                             extra={"simbot": ["--start", spec, "--ball", ""],
+                                    "control": ctl})
+    runner = up.Up(up_plan.plan(opts), connect=ep, out=out or io.StringIO(), log_dir=Path(data))
     lock = threading.Lock()
     last: list[Truth | None] = [None]
     closest = [math.inf]
