@@ -37,7 +37,7 @@ def path_ahead(
 
 def avoid_telemetry(
     loop: ControlLoop, res: TickResult
-) -> tuple[list[str], list[float | None], list[list[tuple[float, float]] | None]]:
+) -> tuple[list[str], list[float | None], list[list[list[float]] | None]]:
     """Per robot: avoidance state, closest gap (m), the path ahead (telemetry fields)."""
     n = loop.n
     av = res.avoid
@@ -46,8 +46,8 @@ def avoid_telemetry(
     state = np.where(av.blocked, "blocked", np.where(av.active, "avoiding", "free")).tolist()
     gaps = [(g if math.isfinite(g) else None) for g in np.round(av.min_gap_m, 4).tolist()]
     pts = np.round(path_ahead(loop, res), 4)
-    paths: list[list[tuple[float, float]] | None] = []
+    paths: list[list[list[float]] | None] = []
     for i in range(n):
         ok = np.isfinite(pts[i]).all(axis=1)
-        paths.append([(float(x), float(y)) for x, y in pts[i][ok]] if ok.any() else None)
+        paths.append(pts[i][ok].tolist() if ok.any() else None)
     return state, gaps, paths

@@ -27,7 +27,6 @@ place: it shapes the reference of every slot round the robots of its world and t
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -36,14 +35,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from soccer.control.avoid import Avoider, AvoidParams, AvoidResult
-from soccer.control.controllers import (
-    CONTROLLER_NAMES,
-    Controller,
-    ControlParams,
-    Prepared,
-    make_controller,
-)
+from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
+from soccer.control.refbank import RefBank
 from soccer.control.reference import PlannerLimits, Trajectory
+from soccer.control.step import Controller, Prepared
 from soccer.control.supervisor import (
     BLOCKED,
     TRACKING,
@@ -52,7 +47,6 @@ from soccer.control.supervisor import (
     SupervisorParams,
     goal_errors,
 )
-from soccer.kernel.kinematics import wrap_angle
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -67,9 +61,9 @@ class LoopParams:
     control: ControlParams | None = None
     """Controller parameters; None -> ControlParams(period_s=period_s)."""
     planner: PlannerLimits = field(default_factory=PlannerLimits)
-    """Limits of the reference trajectories (soccer.control.params takes the robot's)."""
     avoid: AvoidParams | None = None
     """Avoidance (soccer/control/avoid.py) shaping the references; None: off."""
+    """Limits of the reference trajectories (soccer.control.params takes the robot's)."""
 
     def __post_init__(self) -> None:
         if not (0.0 < self.period_s <= 1.0):
@@ -87,6 +81,7 @@ class TickResult:
     t: float
     decision: Decision
     controller: list[str]
+    """Controller name per slot (shared between ticks until a goal changes it: read only)."""
     v: FloatArray
     omega: FloatArray
     omega_left: FloatArray
@@ -144,67 +139,6 @@ class ReferenceShaper(Protocol):
         ...
 
 
-class RefBank:
-    """Every robot's reference, tabulated at plan time for one vectorised lookup per tick.
-
-    `Trajectory.sample_array` is evaluated once per plan on a grid of `dt` (a quarter
-    period); a tick then samples all robots with one gather + linear interpolation
-    (theta unwrapped on the grid). The grid error is far below the pose noise.
-    """
-
-    def __init__(self, n: int, dt: float) -> None:
-        self.n, self.dt = n, dt
-        self.traj: list[Trajectory | None] = [None] * n
-        self._tabs: list[tuple[FloatArray, FloatArray] | None] = [None] * n
-        self._built = False
-
-    def set(self, i: int, traj: Trajectory | None) -> None:
-        self.traj[i] = traj
-        if traj is None:
-            self._tabs[i] = None
-        else:
-            k = int(math.ceil(max(traj.t_end - traj.t0, 0.0) / self.dt)) + 2
-            p, v = traj.sample_array(traj.t0 + self.dt * np.arange(k))
-            p[:, 2] = np.unwrap(p[:, 2])
-            self._tabs[i] = (p, v)
-        self._built = False
-
-    def _build(self) -> None:
-        n = self.n
-        self._valid = np.array([t is not None for t in self._tabs])
-        self._t0 = np.array([tr.t0 if tr is not None else 0.0 for tr in self.traj])
-        self._t_end = np.array([tr.t_end if tr is not None else np.inf for tr in self.traj])
-        lens = np.array([len(t[0]) if t is not None else 2 for t in self._tabs])
-        self._k = lens
-        self._off = np.concatenate([[0], np.cumsum(lens)[:-1]])
-        pad = (np.full((2, 3), np.nan), np.zeros((2, 2)))
-        tabs = [t if t is not None else pad for t in self._tabs]
-        self._pose = np.concatenate([t[0] for t in tabs]) if n else np.zeros((0, 3))
-        self._vel = np.concatenate([t[1] for t in tabs]) if n else np.zeros((0, 2))
-        self._built = True
-
-    def done(self, t: float) -> NDArray[np.bool_]:
-        if not self._built:
-            self._build()
-        return self._valid & (t >= self._t_end)
-
-    def sample(self, t: float | FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Poses (N,3) and (v, omega) (N,2) at time(s) t; rows without a reference: NaN / 0."""
-        if not self._built:
-            self._build()
-        u = np.clip((np.asarray(t, dtype=float) - self._t0) / self.dt, 0.0, self._k - 1.0)
-        u = np.where(np.isfinite(u), u, 0.0)
-        i0 = np.minimum(np.floor(u).astype(np.int64), self._k - 2)
-        f = (u - i0)[:, None]
-        a = self._off + i0
-        pose = self._pose[a] + f * (self._pose[a + 1] - self._pose[a])
-        vel = self._vel[a] + f * (self._vel[a + 1] - self._vel[a])
-        pose[:, 2] = wrap_angle(pose[:, 2])
-        pose[~self._valid] = np.nan
-        vel[~self._valid] = 0.0
-        return pose, vel
-
-
 class ControlLoop:
     def __init__(
         self,
@@ -212,11 +146,9 @@ class ControlLoop:
         params: LoopParams | None = None,
         *,
         world: Sequence[int] | None = None,
-        expected_delay_s: Sequence[float] | FloatArray | None = None,
         shaper: ReferenceShaper | None = None,
     ) -> None:
         """robot_ids: one slot per robot. world: field id per slot (default all 0).
-        expected_delay_s: per-slot expected sensor delay, s (default the supervisor's).
         shaper: the avoidance stage (see the module doc), or None."""
         self.params = params or LoopParams()
         self.robot_ids = [int(r) for r in robot_ids]
@@ -228,10 +160,7 @@ class ControlLoop:
             np.zeros(n, dtype=np.int64) if world is None
             else np.asarray(world, dtype=np.int64).reshape(n)
         )
-        self.supervisor = Supervisor(
-            n, self.params.supervisor,
-            None if expected_delay_s is None else np.asarray(expected_delay_s, dtype=float),
-        )
+        self.supervisor = Supervisor(n, self.params.supervisor)
         self.control_params = self.params.control or ControlParams(period_s=self.params.period_s)
         self.shaper = shaper
         self._controllers: dict[str, Controller] = {}
@@ -240,9 +169,11 @@ class ControlLoop:
         self._default_k = CONTROLLER_NAMES.index(self.params.default_controller)
         self.controller_k = np.full(n, self._default_k, dtype=np.int64)
         """(N,) index into CONTROLLER_NAMES of each slot's controller."""
+        self._names = [self.params.default_controller] * n
         self.has_goal = np.zeros(n, dtype=bool)
         self._new_goal = np.zeros(n, dtype=bool)
         self.refs = RefBank(n, self.params.period_s / 4.0)
+        self._estimate = np.full((n, 3), np.nan)  # last tick's Y_c(k+1) per slot
         self.avoider = (
             None if self.params.avoid is None
             else Avoider(n, self.params.period_s, self.params.avoid)
@@ -250,7 +181,8 @@ class ControlLoop:
 
     @property
     def controller_of(self) -> list[str]:
-        return [CONTROLLER_NAMES[k] for k in self.controller_k.tolist()]
+        """Controller name per slot (kept in step with `controller_k` by the goal setters)."""
+        return self._names
 
     def warm_up(self, t: float = 0.0) -> None:
         """Build the default controller and run the planner and a tick once, so the first
@@ -285,6 +217,8 @@ class ControlLoop:
         self.goal[i] = g
         self.max_speed[i] = max_speed
         self.controller_k[i] = CONTROLLER_NAMES.index(name)
+        self._names = self._names.copy()  # results already handed out keep theirs
+        self._names[i] = name
         self.has_goal[i] = True
         self._new_goal[i] = True
 
@@ -301,6 +235,7 @@ class ControlLoop:
             if bad or len(controllers) != self.n:
                 raise ValueError(f"need {self.n} controller names of {CONTROLLER_NAMES}")
             self.controller_k[:] = [CONTROLLER_NAMES.index(c) for c in controllers]
+            self._names = list(controllers)
         self.goal[:] = g
         self.max_speed = [None] * self.n
         self.has_goal[:] = True
@@ -341,13 +276,18 @@ class ControlLoop:
             ref_done = ref_done & self.avoider.on_nominal
         dist, head = goal_errors(pose, self.goal)
         d = self.supervisor.step(
-            t, t_capture, self.has_goal, self._new_goal, ref_done, dist, head, estop
+            t, t_capture, self.has_goal, self._new_goal, ref_done, dist, head, estop,
+            self.refs.done(t_capture),
         )
         self._new_goal[:] = False
         for i in np.flatnonzero(d.replan).tolist():
-            self.refs.set(i, self._plan(i, pose[i], t))
-        if self.avoider is not None and d.replan.any():
-            self.avoider.reset(d.replan, pose)
+            # a re-approach starts where the robot is now: the previous tick's estimate of
+            # this tick's pose (the delayed pose rolled forward through the commands sent)
+            re = bool(d.reapproach[i]) and bool(np.isfinite(self._estimate[i]).all())
+            start = self._estimate[i] if re else pose[i]
+            self.refs.set(i, self._plan(i, start, t, re))
+            if self.avoider is not None:  # its carrot restarts where the reference does
+                self.avoider.reset(np.arange(n) == i, np.tile(start, (n, 1)))
         if d.reset.any():
             for c in self._controllers.values():
                 c.reset(d.reset)
@@ -373,6 +313,7 @@ class ControlLoop:
             )
             ref_next, ref_vel = av.ref_next, av.ref_vel
         out = self._command(groups, ref_next, ref_vel)
+        self._estimate = out[5]
         if av is not None:
             d.state[run & av.blocked] = BLOCKED
             ref_then = self.avoider.history_at(t_capture)  # type: ignore[union-attr]
@@ -382,7 +323,7 @@ class ControlLoop:
         return TickResult(
             t=t,
             decision=d,
-            controller=self.controller_of,
+            controller=self._names,
             v=out[0],
             omega=out[1],
             omega_left=out[2],
@@ -443,7 +384,8 @@ class ControlLoop:
             a[~np.isfinite(a)] = 0.0  # never send NaN to a robot
         return v, w, wl, wr, ym, yc, err
 
-    def _plan(self, i: int, start: FloatArray, t: float) -> Trajectory:
+    def _plan(self, i: int, start: FloatArray, t: float, turn_first: bool = False) -> Trajectory:
         return self.params.planner.plan(
-            np.asarray(start, float), self.goal[i], t, max_speed=self.max_speed[i]
+            np.asarray(start, float), self.goal[i], t, max_speed=self.max_speed[i],
+            turn_first=turn_first,
         )

@@ -1,4 +1,6 @@
-"""The vision service: frames in, `soccer/robot/{id}/pose` and `soccer/ball` out.
+"""The vision service: frames in, one `soccer/vision/{camera}/detections` out per frame,
+and the `soccer/robot/{id}/pose` and `soccer/ball` derived from it after
+(`soccer.vision.publish.FramePublisher`).
 
 Thin shell: owns the Zenoh session, the frame source and the clock; detection is
 the pure soccer.vision.detect / soccer.vision.aruco code. A robot not seen in a frame gets no
@@ -19,11 +21,10 @@ from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
 from soccer.fabric.config import ConfigError, ServiceSettings
 from soccer.fabric.runner import Run
-from soccer.kernel import convert
-from soccer.kernel.messages import Ball, Pose
 from soccer.vision.detect import Detections
 from soccer.vision.geometry import CalibrationError, CameraModel
 from soccer.vision.lut import ColorLut, LutError
@@ -55,6 +56,9 @@ class VisionSettings(ServiceSettings):
     """Detections below this confidence are not published."""
     stats_period_s: float = 10.0
     """Log the service's statistics this often, s."""
+    derived_delay_ms: float = Field(default=4.0, ge=0.0, le=100.0)
+    """Publish each frame's per-robot poses and ball this long after its detection frame,
+    when control has answered the frame (docs/topics.md, "The hot path"), ms."""
 
 
 class Detector(Protocol):
@@ -69,16 +73,6 @@ class ServiceStats:
     bad_frames: int = 0
     latency_ms: dict[str, float] = field(default_factory=dict)
     """p50/p99 of t_sent - t_received (vision's own work) and t_sent - t_capture."""
-
-
-def pose_messages(
-    det: Detections, t_capture: float, t_sent: float, camera: int, frame: int,
-    min_confidence: float = 0.0,
-) -> list[Pose]:
-    """Pose messages for one frame's detections (pure; soccer/kernel/convert.py)."""
-    return convert.pose_messages(det.ids, det.poses, det.confidence, t_capture=t_capture,
-                                 t_sent=t_sent, camera=camera, frame=frame,
-                                 min_confidence=min_confidence)
 
 
 class DetectorFactory:
@@ -156,12 +150,12 @@ def main(
         raise ConfigError(str(exc)) from None
     return serve(settings.connect, "vision", str(settings.camera),
                  functools.partial(_run, settings, factory), stop=stop, ready=ready,
-                 duration_s=duration_s)
+                 duration_s=duration_s, health_file=settings.health_file)
 
 
 def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> ServiceStats:
-    from soccer.fabric import bus
-    from soccer.fabric.bus import keys
+    from soccer.fabric.zenoh_bus import ZenohBus
+    from soccer.vision.publish import FramePublisher, detection_frame
     from soccer.vision.sources import SourceError, open_source
 
     stats = ServiceStats()
@@ -171,8 +165,7 @@ def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> Servic
         source = open_source(settings.source, session, cam, settings.fps, settings.loop)
     except SourceError as exc:
         raise ConfigError(str(exc)) from None
-    pubs: dict[int, bus.Publisher[Pose]] = {}
-    ball_pub: bus.Publisher[Ball] = bus.Publisher(session, keys.BALL)
+    out = FramePublisher(ZenohBus(session), cam, delay_s=settings.derived_delay_ms / 1e3)
     run.announce(f"vision camera {cam} ready: source {settings.source}, "
                  f"marker {settings.marker}")
     own: deque[float] = deque(maxlen=5000)
@@ -201,27 +194,18 @@ def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> Servic
                 continue
             stats.frames += 1
             t_sent = time.time()
-            for msg in pose_messages(det, frame.t_capture, t_sent, cam, frame.frame,
-                                     settings.min_confidence):
-                pub = pubs.get(msg.robot_id)
-                if pub is None:
-                    pub = pubs[msg.robot_id] = bus.Publisher(
-                        session, keys.pose(msg.robot_id)
-                    )
-                pub.put(msg)
-                stats.poses += 1
+            msg = detection_frame(det, frame.t_capture, t_sent, cam, frame.frame,
+                                  settings.min_confidence)
+            out.publish(msg)
+            stats.poses += len(msg.robots)
+            stats.balls += msg.ball is not None
             own.append(t_sent - frame.t_received)
             total.append(t_sent - frame.t_capture)
-            if det.ball is not None:
-                ball_pub.put(Ball(x=float(det.ball[0]), y=float(det.ball[1]),
-                                  t_capture=frame.t_capture, t_sent=t_sent, camera=cam,
-                                  frame=frame.frame))
-                stats.balls += 1
     finally:
         stats.latency_ms = _percentiles(own, total)
         source.close()
+        out.close()
         run.close()
-        bus.close_quietly([*pubs.values(), ball_pub])
         log.info("vision camera %d stopped: %s, source %s", cam, stats, source.stats)
     stats.bad_frames += source.stats.bad
     return stats

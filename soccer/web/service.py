@@ -162,7 +162,7 @@ def main(
     """Serve until `stop`, SIGINT/SIGTERM or `duration_s`."""
     check_bind(settings)
     serve(settings.connect, "web", settings.instance, functools.partial(_run, settings),
-          stop=stop, ready=ready, duration_s=duration_s)
+          stop=stop, ready=ready, duration_s=duration_s, health_file=settings.health_file)
 
 
 def _run(settings: WebSettings, run: Run) -> None:
