@@ -23,11 +23,16 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
 
+from soccer.fabric import bus
+from soccer.fabric.bus import keys
 from soccer.fabric.config import ConfigError, ServiceSettings
 from soccer.fabric.runner import Run
+from soccer.kernel.messages import UnidentifiedRobots, UnknownRobot, encode
+from soccer.vision import marker as marker_spec
+from soccer.vision.ball import BallTracker
 from soccer.vision.detect import Detections
 from soccer.vision.geometry import CalibrationError, CameraModel
-from soccer.vision.lut import ColorLut, LutError
+from soccer.vision.lut import ColorLut, GainAdaptiveLut, LutError
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +51,8 @@ class VisionSettings(ServiceSettings):
     """Colour table .npz (calibrate-colors); default: derived from the marker definition."""
     marker: Literal["color", "aruco"] = "color"
     """Marker type."""
+    pattern: str = "project"
+    """Colour pattern: "project", "ssl2010" or a JSON MarkerSpec file (soccer/vision/marker.py)."""
     aruco_dict: str = "DICT_4X4_50"
     """ArUco dictionary, e.g. DICT_4X4_50."""
     fps: float = 0.0
@@ -75,22 +82,38 @@ class ServiceStats:
     """p50/p99 of t_sent - t_received (vision's own work) and t_sent - t_capture."""
 
 
+def unidentified_message(
+    det: Detections, t_capture: float, t_sent: float, camera: int, frame: int,
+) -> UnidentifiedRobots | None:
+    """The frame's robots without an id (pure); None when there are none."""
+    if not len(det.unknown_team):
+        return None
+    robots = [
+        UnknownRobot(team="blue" if int(t) == marker_spec.BLUE else "yellow", x=float(p[0]),
+                     y=float(p[1]), theta=None if np.isnan(p[2]) else float(p[2]),
+                     confidence=float(np.clip(c, 0.0, 1.0)))
+        for t, p, c in zip(det.unknown_team, det.unknown_poses, det.unknown_confidence,
+                           strict=True)
+    ][:64]
+    return UnidentifiedRobots(camera=camera, frame=frame, t_capture=t_capture, t_sent=t_sent,
+                              robots=robots)
+
+
 class DetectorFactory:
     """Builds (and caches per frame size) the detector for the configured marker type."""
 
     def __init__(self, settings: VisionSettings) -> None:
         self.settings = settings
         self.model: CameraModel | None = None
-        self.lut: ColorLut | None = None
+        self.lut: ColorLut | GainAdaptiveLut | None = None
+        self.pattern = marker_spec.load_pattern(settings.pattern)
         if settings.calibration is not None:
             self.model = CameraModel.load(settings.calibration)
         if settings.marker == "color":
             if settings.colors is not None:
                 self.lut = ColorLut.load(settings.colors)
-            else:
-                from soccer.vision.lut import marker_lut
-
-                self.lut = marker_lut()
+            else:  # the marker-derived table, following the frame's light level
+                self.lut = GainAdaptiveLut()
         else:
             from soccer.vision.aruco import dictionary
 
@@ -123,7 +146,9 @@ class DetectorFactory:
             from soccer.vision.detect import ColorDetector
 
             assert self.lut is not None
-            d = ColorDetector(model, self.lut)
+            from soccer.kernel.field import FIELD
+
+            d = ColorDetector(model, self.lut, pattern=self.pattern, fld=FIELD)
             ppm = model.pixels_per_metre()
             if ppm < 250:
                 log.warning("camera scale %.0f px/m: colour markers need >= 250 px/m to be "
@@ -146,7 +171,7 @@ def main(
 
     try:
         factory = DetectorFactory(settings)
-    except (CalibrationError, LutError) as exc:
+    except (CalibrationError, LutError, marker_spec.PatternError) as exc:
         raise ConfigError(str(exc)) from None
     return serve(settings.connect, "vision", str(settings.camera),
                  functools.partial(_run, settings, factory), stop=stop, ready=ready,
@@ -166,6 +191,8 @@ def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> Servic
     except SourceError as exc:
         raise ConfigError(str(exc)) from None
     out = FramePublisher(ZenohBus(session), cam, delay_s=settings.derived_delay_ms / 1e3)
+    unknown_pub = out.bus.publisher(keys.unidentified(cam))
+    tracker = BallTracker()  # the ball is the nearest plausible candidate to its track
     run.announce(f"vision camera {cam} ready: source {settings.source}, "
                  f"marker {settings.marker}")
     own: deque[float] = deque(maxlen=5000)
@@ -194,18 +221,24 @@ def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> Servic
                 continue
             stats.frames += 1
             t_sent = time.time()
+            cands = det.balls if len(det.balls) or det.ball is None else det.ball[None]
+            ball = tracker.update(cands, frame.t_capture)
             msg = detection_frame(det, frame.t_capture, t_sent, cam, frame.frame,
-                                  settings.min_confidence)
+                                  settings.min_confidence, ball=ball)
             out.publish(msg)
             stats.poses += len(msg.robots)
             stats.balls += msg.ball is not None
             own.append(t_sent - frame.t_received)
             total.append(t_sent - frame.t_capture)
+            unknown = unidentified_message(det, frame.t_capture, t_sent, cam, frame.frame)
+            if unknown is not None:
+                unknown_pub.put(encode(unknown))
     finally:
         stats.latency_ms = _percentiles(own, total)
         source.close()
         out.close()
         run.close()
+        bus.close_quietly([unknown_pub])
         log.info("vision camera %d stopped: %s, source %s", cam, stats, source.stats)
     stats.bad_frames += source.stats.bad
     return stats

@@ -106,7 +106,8 @@ class Broadcaster:
     def frame(self, robots: list[dict[str, Any]]) -> dict[str, Any]:
         est = self.state.estop
         return {"type": "telemetry", "seq": self.seq, "t": time.time(), "robots": robots,
-                "ball": self.state.ball_json(), "estop": bool(est and est.active)}  # fmt: skip
+                "ball": self.state.ball_json(), "estop": bool(est and est.active),
+                "unidentified": self.state.unidentified_json(time.monotonic())}  # fmt: skip
 
     async def run(self) -> None:
         loop = asyncio.get_running_loop()
@@ -378,5 +379,8 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
     def index() -> FileResponse:
         return FileResponse(STATIC / "index.html")
 
+    from soccer.web.calibrate import router as calibrate_router  # the colour-sample page
+
+    app.include_router(calibrate_router)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     return app
