@@ -15,6 +15,7 @@ import logging
 import threading
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import zenoh
 from pydantic import Field, SecretStr, field_validator
@@ -37,6 +38,9 @@ from soccer.kernel.messages import (
 )
 from soccer.web.goals import GoalServer, GoalStore
 from soccer.web.state import WebState, is_loopback
+
+if TYPE_CHECKING:
+    from soccer.web.app import AppConfig
 
 log = logging.getLogger(__name__)
 
@@ -61,6 +65,16 @@ class WebSettings(ServiceSettings):
     """Allow this browser origin (repeatable)."""
     api_token: SecretStr | None = None
     """Env SOCCER_API_TOKEN only (not an option: it would show in `ps`); empty means unset."""
+    allowed_hosts: list[str] = []
+    """Host names served besides loopback and a named --host; '*' serves any (no DNS
+    rebinding protection)."""
+    max_body_bytes: int = Field(default=16 * 1024, ge=256, le=1 << 20)
+    """Request bodies over this many bytes are a 413."""
+    required_services: list[str] = []
+    """Services (liveliness names: control, radio, ...) whose absence makes /api/health a
+    503; the zenoh router is always required."""
+    resume_goals: bool = False
+    """Drive the goals restored from the store at start (default: shown, held until armed)."""
 
     @field_validator("robots", mode="before")
     @classmethod
@@ -79,6 +93,20 @@ class WebSettings(ServiceSettings):
         return None if v is None or not v.get_secret_value() else v
 
 
+def app_config(settings: WebSettings) -> AppConfig:
+    """The app's settings (soccer.web.app.AppConfig) from the service's."""
+    from soccer.web.app import AppConfig  # fastapi: only when serving
+
+    token = settings.api_token.get_secret_value() if settings.api_token else None
+    hosts = list(settings.allowed_hosts)
+    if settings.host not in ("0.0.0.0", "::", ""):  # a named bind address serves itself
+        hosts.append(settings.host)
+    return AppConfig(api_token=token, history_s=settings.history_s,
+                     ws_rate_hz=settings.ws_rate_hz, cors_origins=settings.cors_origins,
+                     allowed_hosts=hosts, max_body_bytes=settings.max_body_bytes,
+                     required_services=settings.required_services)  # fmt: skip
+
+
 def check_bind(settings: WebSettings) -> None:
     """Without an API token only loopback may be bound (exit 2 otherwise)."""
     if settings.api_token is None and not is_loopback(settings.host):
@@ -95,7 +123,7 @@ class ZenohBackend:
         self.session = session
         self.settings = settings
         self.state = WebState(n_robots=settings.robots, history_s=settings.history_s)
-        self.store = GoalStore(settings.db)
+        self.store = GoalStore(settings.db, resume=settings.resume_goals)
         self.goals = GoalServer(session, self.store)
         self._lock = threading.Lock()
         s = self.state
@@ -136,6 +164,20 @@ class ZenohBackend:
     def get_goal(self, robot_id: int) -> Goal | None:
         return self.store.get(robot_id)
 
+    def goal_armed(self, robot_id: int) -> bool:
+        return self.store.is_armed(robot_id)
+
+    def arm_goal(self, robot_id: int) -> Goal | None:
+        return self.goals.arm(robot_id)
+
+    def disarmed_ids(self) -> list[int]:
+        return self.store.disarmed_ids()
+
+    def connected(self) -> bool:
+        """True while the session has a router (or, without one, any peer) to talk to."""
+        info = self.session.info
+        return bool(list(info.routers_zid()) or list(info.peers_zid()))
+
     def set_estop(self, active: bool, reason: str) -> Estop:
         e = Estop(active=active, reason=reason, t=time.time())
         with self._lock:
@@ -171,16 +213,16 @@ def main(
 def _run(settings: WebSettings, run: Run) -> None:
     import uvicorn
 
-    from soccer.web.app import AppConfig, create_app  # fastapi: only when serving
+    from soccer.web.app import create_app  # fastapi: only when serving
 
     backend = ZenohBackend(run.session, settings)
-    token = settings.api_token.get_secret_value() if settings.api_token else None
-    app = create_app(backend, AppConfig(api_token=token, history_s=settings.history_s,
-                                        ws_rate_hz=settings.ws_rate_hz,
-                                        cors_origins=settings.cors_origins))  # fmt: skip
+    app = create_app(backend, app_config(settings))
+    # timeout_graceful_shutdown: a client that does not answer the close handshake
+    # must not hold up SIGTERM past ~1 s (docker's grace period is 10 s)
     server = uvicorn.Server(uvicorn.Config(
         app, host=settings.host, port=settings.port, log_level="warning",
-        lifespan="on", ws="websockets", ws_ping_interval=20.0))  # fmt: skip
+        lifespan="on", ws="websockets", ws_ping_interval=20.0,
+        timeout_graceful_shutdown=1))  # fmt: skip
     thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
     thread.start()
     try:

@@ -221,7 +221,12 @@ class WebState:
                 self.ball, self.ball_source = (msg.ball.x, msg.ball.y, msg.t), "truth"
 
     def on_estop(self, msg: Estop) -> None:
+        """The newest e-stop state wins: an older message (e.g. the echo of our own
+        engage arriving after a release) does not overwrite a newer one."""
         with self._lock:
+            cur = self.estop
+            if cur is not None and cur.t is not None and msg.t is not None and msg.t < cur.t:
+                return
             self.estop = msg
 
     def on_radio_stats(self, msg: RadioStats) -> None:
@@ -323,7 +328,18 @@ class WebState:
                 "pose_delay_s": max(delays) if delays else None,
                 "estop": self.estop.active if self.estop else False,
                 "telemetry_received": self.telemetry_count,
+                "radio_link": self._radio_link(),
             }
+
+    def _radio_link(self) -> dict[str, Any] | None:
+        """The link state radio reports in its stats (link_up, send_errors, link_error:
+        fields added by radio; absent ones read as a healthy link)."""
+        r = self.radio
+        if r is None:
+            return None
+        return {"up": bool(getattr(r, "link_up", True)), "link": r.link,
+                "send_errors": int(getattr(r, "send_errors", 0)),
+                "error": getattr(r, "link_error", None), "t": r.t}  # fmt: skip
 
     def ball_json(self) -> dict[str, Any] | None:
         with self._lock:

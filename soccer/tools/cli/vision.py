@@ -83,7 +83,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         out: Path = typer.Option(..., "--out", help="calibration JSON to write"),
         intrinsics: Path | None = typer.Option(None, help="JSON from calibrate-intrinsics"),
         point: list[str] = typer.Option([], "--point", help="'u,v,x,y': pixel and field metres"),
-        points: Path | None = typer.Option(None, help="JSON [[u, v, x, y], ...] or CSV rows"),
+        points: Path | None = typer.Option(None, help="JSON \\[\\[u, v, x, y], ...] or CSV rows"),
         size: str | None = typer.Option(None, help="WxH without intrinsics (ideal lens)"),
         virtual: bool = typer.Option(False, help="write the ideal virtual camera for --size"),
         height: float = typer.Option(0.07, help="height of the measured points above the "
