@@ -18,6 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
+from soccer.control.others import OtherRobots
 from soccer.kernel.messages import Goal
 
 log = logging.getLogger(__name__)
@@ -214,3 +215,26 @@ class EstopFlag:
             self._apply(msg)
         if msg.active:
             self._on_active()
+
+
+class OthersInbox:
+    """Poses of robots this instance does not drive (for avoidance): `add` decoded poses
+    from any intake (detection frames, per-robot pose topics) from the bus's threads;
+    `now` at the tick (soccer/control/others.py)."""
+
+    def __init__(self, ours: set[int]) -> None:
+        self.board = OtherRobots(exclude=ours)
+        self.received = 0
+        self._lock = threading.Lock()
+
+    def add(self, robot_id: int, x: float, y: float, t_capture: float) -> None:
+        with self._lock:
+            self.received += 1
+            self.board.add(robot_id, x, y, t_capture)
+
+    def now(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(ids, positions (M, 2) extrapolated to t, velocities (M, 2), extrapolation spans
+        (M,) s); see OtherRobots."""
+        with self._lock:
+            ids, xy, vel = self.board.now(t)
+            return ids, xy, vel, self.board.span.copy()

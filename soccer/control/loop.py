@@ -19,6 +19,10 @@ sampled (Y_r(k+1) and its (v, omega)) and every running controller has *prepared
 (validated its rows and predicted Y_c(k+1) from the delayed pose and the commands sent),
 `ControlLoop.shaper` (if set) gets a `ShapeInput` and returns the reference (N,3) and
 (v, omega) (N,2) the controllers then track. Without a shaper the reference is unchanged.
+The built-in avoidance (`LoopParams.avoid`, soccer/control/avoid.py) sits at the same
+place: it shapes the reference of every slot round the robots of its world and the
+`others` passed to `tick`, sets `blocked`, and its carrots are the reference of record
+(tracking error, telemetry path).
 """
 
 from __future__ import annotations
@@ -30,11 +34,13 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.control.avoid import Avoider, AvoidParams, AvoidResult
 from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
 from soccer.control.refbank import RefBank
 from soccer.control.reference import PlannerLimits, Trajectory
 from soccer.control.step import Controller, Prepared
 from soccer.control.supervisor import (
+    BLOCKED,
     TRACKING,
     Decision,
     Supervisor,
@@ -55,6 +61,8 @@ class LoopParams:
     control: ControlParams | None = None
     """Controller parameters; None -> ControlParams(period_s=period_s)."""
     planner: PlannerLimits = field(default_factory=PlannerLimits)
+    avoid: AvoidParams | None = None
+    """Avoidance (soccer/control/avoid.py) shaping the references; None: off."""
     """Limits of the reference trajectories (soccer.control.params takes the robot's)."""
 
     def __post_init__(self) -> None:
@@ -92,6 +100,8 @@ class TickResult:
     """t - t_capture, s."""
     tracking_error: FloatArray
     """|reference(t_capture) - measured| in the plane, m (NaN without reference/pose)."""
+    avoid: AvoidResult | None = None
+    """What avoidance did this tick (None: avoidance off)."""
 
 
 @dataclass(frozen=True)
@@ -164,6 +174,10 @@ class ControlLoop:
         self._new_goal = np.zeros(n, dtype=bool)
         self.refs = RefBank(n, self.params.period_s / 4.0)
         self._estimate = np.full((n, 3), np.nan)  # last tick's Y_c(k+1) per slot
+        self.avoider = (
+            None if self.params.avoid is None
+            else Avoider(n, self.params.period_s, self.params.avoid)
+        )
 
     @property
     def controller_of(self) -> list[str]:
@@ -242,15 +256,24 @@ class ControlLoop:
             self._controllers[name] = c
         return c
 
-    def tick(self, t: float, pose: FloatArray, t_capture: FloatArray, estop: bool) -> TickResult:
+    def tick(
+        self, t: float, pose: FloatArray, t_capture: FloatArray, estop: bool,
+        others_xy: FloatArray | None = None, others_vel: FloatArray | None = None,
+        others_span: FloatArray | None = None,
+    ) -> TickResult:
         """One control period starting at wall time `t` (s).
 
         pose (N,3) / t_capture (N,): latest measurement per robot (NaN rows: none yet).
+        others_xy / others_vel (M, 2): robots not driven by this loop (world 0), positions
+        (m) and velocities (m/s) extrapolated to `t` (`soccer.control.others`), and how far
+        back their poses were taken (s, `others_span`); used by avoidance.
         """
         n, T = self.n, self.params.period_s
         pose = np.asarray(pose, dtype=float).reshape(n, 3)
         t_capture = np.asarray(t_capture, dtype=float).reshape(n)
         ref_done = self.refs.done(t)
+        if self.avoider is not None:  # the reference has ended when the carrot is back on it
+            ref_done = ref_done & self.avoider.on_nominal
         dist, head = goal_errors(pose, self.goal)
         d = self.supervisor.step(
             t, t_capture, self.has_goal, self._new_goal, ref_done, dist, head, estop,
@@ -261,7 +284,10 @@ class ControlLoop:
             # a re-approach starts where the robot is now: the previous tick's estimate of
             # this tick's pose (the delayed pose rolled forward through the commands sent)
             re = bool(d.reapproach[i]) and bool(np.isfinite(self._estimate[i]).all())
-            self.refs.set(i, self._plan(i, self._estimate[i] if re else pose[i], t, re))
+            start = self._estimate[i] if re else pose[i]
+            self.refs.set(i, self._plan(i, start, t, re))
+            if self.avoider is not None:  # its carrot restarts where the reference does
+                self.avoider.reset(np.arange(n) == i, np.tile(start, (n, 1)))
         if d.reset.any():
             for c in self._controllers.values():
                 c.reset(d.reset)
@@ -278,9 +304,21 @@ class ControlLoop:
                 run=run, measured=pose, t_capture=t_capture, estimate=est,
                 ref_next=ref_next, ref_vel=ref_vel, goal=self.goal,
             ))
+        av = None
+        if self.avoider is not None:
+            av = self.avoider.step(
+                t, self.refs.sample(t)[0], ref_next, ref_vel, run, pose, self.goal,
+                self.refs.done(t + T), others_xy, others_vel, world=self.world,
+                others_span=others_span,
+            )
+            ref_next, ref_vel = av.ref_next, av.ref_vel
         out = self._command(groups, ref_next, ref_vel)
         self._estimate = out[5]
-        ref_then, _ = self.refs.sample(t_capture)
+        if av is not None:
+            d.state[run & av.blocked] = BLOCKED
+            ref_then = self.avoider.history_at(t_capture)  # type: ignore[union-attr]
+        else:
+            ref_then, _ = self.refs.sample(t_capture)
         tracking_error = np.hypot(ref_then[:, 0] - pose[:, 0], ref_then[:, 1] - pose[:, 1])
         return TickResult(
             t=t,
@@ -299,6 +337,7 @@ class ControlLoop:
             error=out[6],
             delay=t - t_capture,
             tracking_error=tracking_error,
+            avoid=av,
         )
 
     def _prepare(

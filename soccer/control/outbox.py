@@ -62,8 +62,11 @@ def _f(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def telemetry(res: TickResult, robot_ids: list[int], instance: str) -> list[Any]:
-    """Each robot's `Telemetry` struct for this tick (NaN parts become null)."""
+def telemetry(res: TickResult, robot_ids: list[int], instance: str,
+              avoid: tuple[list[str], list[float | None], list[Any]] | None = None
+              ) -> list[Any]:
+    """Each robot's `Telemetry` struct for this tick (NaN parts become null); `avoid`:
+    the avoidance fields (`soccer.control.avoid_view.avoid_telemetry`), None: absent."""
     states = res.decision.state.tolist()
     meas, pred, comp = res.measured.tolist(), res.predicted.tolist(), res.compensated.tolist()
     ref, goal, err = res.reference.tolist(), res.goal.tolist(), res.error.tolist()
@@ -81,6 +84,8 @@ def telemetry(res: TickResult, robot_ids: list[int], instance: str) -> list[Any]
             delay=_f(delay[i]), tracking_error=_f(terr[i]),
             command=_Cm(v=v[i], omega=w[i], omega_left=wl[i], omega_right=wr[i]),
             instance=instance,
+            **({} if avoid is None else {"avoidance": avoid[0][i], "min_gap": avoid[1][i],
+                                         "path": avoid[2][i]}),
         ))
     return out
 
@@ -91,6 +96,8 @@ class Sent:
 
     batch: Any
     res: TickResult | None
+    avoid: tuple[list[str], list[float | None], list[Any]] | None = None
+    """The avoidance telemetry fields of the tick (computed on the service's thread)."""
 
 
 class Outbox:
@@ -121,7 +128,8 @@ class Outbox:
         for i, c in enumerate(item.batch.cmds):
             self._publish(i, "cmd", CMD.encode(c))
         if item.res is not None:
-            for i, tel in enumerate(telemetry(item.res, self.robot_ids, self.instance)):
+            for i, tel in enumerate(telemetry(item.res, self.robot_ids, self.instance,
+                                              item.avoid)):
                 self._publish(i, "telemetry", TEL.encode(tel))
 
     def flush(self, timeout_s: float = 2.0) -> bool:

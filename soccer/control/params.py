@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+from soccer.control.avoid import AvoidParams
 from soccer.control.controllers import ControlParams
 from soccer.control.loop import DEFAULT_CONTROLLER, LoopParams
 from soccer.control.reference import DEFAULT_MAX_ACCEL, DEFAULT_MAX_SPEED, PlannerLimits
@@ -79,6 +80,7 @@ def loop_params(
     control: ControlParams | None = None,
     slow_down: bool = True,
     reapproach_m: float = 0.02,
+    avoid: AvoidParams | None = None,
 ) -> LoopParams:
     """LoopParams for a robot model and the service's settings (SI units).
 
@@ -86,8 +88,8 @@ def loop_params(
     controller gains to start from (default `ControlParams()`); its period, robot,
     actuation delay and history are set here (and, at long delays, its heading correction
     gain unless given). slow_down: cap the reference speed at long delays
-    (`delay_speed_cap`). reapproach_m: see SupervisorParams. Raises ValueError on
-    inconsistent values.
+    (`delay_speed_cap`). reapproach_m: see SupervisorParams. `avoid`: the avoidance stage
+    (soccer/control/avoid.py), None: off. Raises ValueError on inconsistent values.
     """
     robot = robot or RobotParams()
     if not 0.0 <= actuation_delay_s < period_s:
@@ -128,4 +130,5 @@ def loop_params(
         default_controller=controller,
         control=cp,
         planner=planner,
+        avoid=avoid,
     )

@@ -32,8 +32,10 @@ import numpy as np
 import zenoh
 from pydantic import model_validator
 
+from soccer.control.avoid import AvoidParams
+from soccer.control.avoid_view import avoid_telemetry
 from soccer.control.claims import ClaimError, check_claims, rival_claims
-from soccer.control.inbox import EstopFlag, GoalInbox, PoseBoard
+from soccer.control.inbox import EstopFlag, GoalInbox, OthersInbox, PoseBoard
 from soccer.control.loop import ControlLoop, LoopParams, TickResult
 from soccer.control.outbox import BATCH, Outbox, Sent, cmd_batch
 from soccer.control.params import loop_params
@@ -94,6 +96,13 @@ class ControlSettings(ServiceSettings):
     """At start, look this long for live claims on our robots, s."""
     telemetry: bool = True
     """Publish soccer/robot/{id}/telemetry every tick."""
+    avoid: Literal["orca", "sample", "none", "off"] = "orca"
+    """Avoidance of the other robots (docs/control.md, "Avoidance"): `orca` (default),
+    `sample`, `none` (carrots without avoidance), `off` (no carrot: the nominal reference)."""
+    avoid_margin_mm: float = 50.0
+    """Added to two robot radii between robots of this instance (their tracking error)."""
+    avoid_other_margin_mm: float = 50.0
+    """The same against robots seen only through their (extrapolated) poses."""
     cmd_express: bool = False
     """Send each cmd at once instead of letting zenoh batch them (see docs/topics.md)."""
     instance: str = ""
@@ -124,6 +133,10 @@ class ControlSettings(ServiceSettings):
             goal_tol_rad=math.radians(self.goal_tol_deg),
             controller=self.controller,
             actuation_delay_s=self.actuation_delay_ms / 1000.0,
+            avoid=None if self.avoid == "off" else AvoidParams(
+                method=self.avoid, margin_m=self.avoid_margin_mm / 1000.0,
+                other_margin_m=self.avoid_other_margin_mm / 1000.0,
+            ),
         )
 
     def instance_name(self) -> str:
@@ -150,6 +163,7 @@ class ControlService:
         self.board = PoseBoard(self.robot_ids)
         self.goals = GoalInbox()
         self.estop = EstopFlag(self.wake.set)
+        self.others = OthersInbox(set(self.robot_ids))
         self.seq = np.zeros(len(self.robot_ids), dtype=np.int64)
         self.aligner = (
             PhaseAligner(self.period, margin_s=settings.align_margin_ms / 1000.0)
@@ -192,6 +206,8 @@ class ControlService:
                 f"time); pick a disjoint --robots set"
             )
         self._decls.append(b.subscribe(keys.ALL_DETECTIONS, self.on_detections))
+        if self.loop.avoider is not None:  # users' own per-robot poses of other robots
+            self._decls.append(b.subscribe(keys.ALL_POSES, self.on_any_pose))
         for rid in self.robot_ids:
             self._decls.append(b.subscribe(keys.pose(rid), functools.partial(self.on_pose, rid)))
             self._decls.append(b.subscribe(keys.goal(rid), functools.partial(self.on_goal, rid)))
@@ -240,7 +256,26 @@ class ControlService:
 
     # -- what arrives (the bus's threads) -------------------------------------------------
     def on_detections(self, sample: Sample) -> None:
-        self._take(sample, FRAME, self.board.on_frame)
+        self._take(sample, FRAME, self._on_frame)
+
+    def _on_frame(self, frame: Any, now: float) -> bool:
+        """A detection frame: ours to the board, every other robot to avoidance."""
+        if self.loop.avoider is not None:
+            for r in frame.robots:
+                if r.robot_id not in self.board.slot:
+                    self.others.add(r.robot_id, r.x, r.y, frame.t_capture)
+        return bool(self.board.on_frame(frame, now))
+
+    def on_any_pose(self, sample: Sample) -> None:
+        """A per-robot pose of another robot (not vision's derived copy of a frame)."""
+        if sample.kind != "put" or sample.attachment == keys.DERIVED:
+            return
+        try:
+            msg = POSE.decode(sample.payload)
+        except MessageError:
+            return  # ours are counted by the board; a bad other is just not seen
+        if msg.robot_id not in self.board.slot:
+            self.others.add(msg.robot_id, msg.x, msg.y, msg.t_capture)
 
     def on_pose(self, robot_id: int, sample: Sample) -> None:
         if sample.attachment == keys.DERIVED:
@@ -295,14 +330,20 @@ class ControlService:
         self.apply_goals()
         t_snap = time.monotonic()
         pose, t_capture, arrival = self.board.snapshot(t_snap)
-        res = self.loop.tick(t, pose, t_capture, self.estop.active)
+        if self.loop.avoider is not None:
+            _, oxy, ovel, span = self.others.now(t)
+            res = self.loop.tick(t, pose, t_capture, self.estop.active, oxy, ovel, span)
+        else:
+            res = self.loop.tick(t, pose, t_capture, self.estop.active)
         self.step_done_s.append(time.time() - t)
         batch = cmd_batch(self.instance, t, self.robot_ids, self.seq.tolist(), res, t_capture)
         self.batch_pub.put(BATCH.encode(batch))
         self.cmd_done_s.append(time.time() - t)
         self.seq += 1
         if self.outbox is not None:
-            self.outbox.submit(Sent(batch, res if self.settings.telemetry else None))
+            view = (avoid_telemetry(self.loop, res)
+                    if self.settings.telemetry and self.loop.avoider is not None else None)
+            self.outbox.submit(Sent(batch, res if self.settings.telemetry else None, view))
         if self.aligner is not None:
             # wait measured against the slot's grid time: a frame-triggered tick comes
             # before it, and the grid (the deadline) must still follow the camera

@@ -85,17 +85,19 @@ def pose_arrays(msgs: Sequence[Pose]) -> tuple[NDArray[np.int64], FloatArray, Fl
 
 def truth_message(
     t: float, ids: ArrayLike, poses: ArrayLike, v: ArrayLike, omega: ArrayLike,
-    ball: ArrayLike | None = None,
+    ball: ArrayLike | None = None, contacts: ArrayLike | None = None,
 ) -> Truth:
     """The simulated world at wall time `t`: `(N,)` ids, `(N, 3)` poses, `(N,)` body speeds
-    (m/s, rad/s) and the ball `(x, y)` or None."""
+    (m/s, rad/s), the ball `(x, y)` or None, and `(N,)` robot-robot contacts (default 0)."""
     rows = np.asarray(poses, float).reshape(-1, 3).tolist()
     vs = np.asarray(v, float).reshape(-1).tolist()
     ws = np.asarray(omega, float).reshape(-1).tolist()
+    cs = (np.zeros(len(vs), dtype=np.int64) if contacts is None
+          else np.asarray(contacts, dtype=np.int64).reshape(-1)).tolist()
     robots = [
-        TruthRobot(robot_id=int(i), x=x, y=y, theta=th, v=vk, omega=wk)
-        for i, (x, y, th), vk, wk in zip(np.asarray(ids).reshape(-1).tolist(), rows, vs, ws,
-                                         strict=True)
+        TruthRobot(robot_id=int(i), x=x, y=y, theta=th, v=vk, omega=wk, contacts=ck)
+        for i, (x, y, th), vk, wk, ck in zip(np.asarray(ids).reshape(-1).tolist(), rows, vs,
+                                             ws, cs, strict=True)
     ]
     b = None
     if ball is not None:

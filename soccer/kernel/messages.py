@@ -66,12 +66,12 @@ MAX_ROBOTS = 32
 """Robot ids are small integers 0..31 (docs/architecture.md §3)."""
 
 CONTROLLERS = ("pid", "fuzzy", "pfc", "pfc-delay", "kanayama")
-ROBOT_STATES = ("idle", "tracking", "holding", "stale", "estop")
+ROBOT_STATES = ("idle", "tracking", "holding", "stale", "estop", "blocked")
 
 RobotId = Annotated[int, Field(ge=0, lt=MAX_ROBOTS, description="robot id, 0..31")]
 Stamp = Annotated[float, Field(ge=0.0, description="wall-clock time, s (time.time())")]
 ControllerName = Literal["pid", "fuzzy", "pfc", "pfc-delay", "kanayama"]
-RobotState = Literal["idle", "tracking", "holding", "stale", "estop"]
+RobotState = Literal["idle", "tracking", "holding", "stale", "estop", "blocked"]
 
 
 class MessageError(ValueError):
@@ -244,6 +244,14 @@ class Telemetry(Message):
     tracking_error: float | None = Field(default=None, description="|reference(t) - measured|, m")
     command: Command
     instance: str | None = Field(default=None, description="control instance name")
+    avoidance: Literal["off", "free", "avoiding", "blocked"] | None = Field(
+        default=None, description="avoidance: off, free (on the nominal reference), avoiding "
+        "(reference shaped round another robot), blocked (goal occupied)")
+    min_gap: float | None = Field(
+        default=None, ge=0.0, description="closest centre distance to another robot seen, m")
+    path: list[list[float]] | None = Field(
+        default=None, max_length=64,
+        description="the reference ahead: [x, y] points, m (reference now, then onwards)")
 
 
 class TruthRobot(Message):
@@ -253,6 +261,7 @@ class TruthRobot(Message):
     theta: float
     v: float = Field(description="m/s")
     omega: float = Field(description="rad/s")
+    contacts: int = Field(default=0, ge=0, description="robot-robot contacts begun so far")
 
 
 class TruthBall(Message):

@@ -139,7 +139,7 @@ def parse_poses(spec: str, n: int) -> np.ndarray:
 
 def _truth(world: World, wall: float) -> Truth:
     v, w = world.velocity()
-    return truth_message(wall, world.ids, world.poses, v, w, world.ball)
+    return truth_message(wall, world.ids, world.poses, v, w, world.ball, world.contacts)
 
 
 class SimbotService:
@@ -242,6 +242,8 @@ class SimbotService:
             "malformed": dict(sorted(self.bank.malformed.items())), "steps": self.steps,
             "physics_hz_achieved": self.steps / max(1e-9, time.monotonic() - t_start),
             "frames": cs["frames"], "late_frames": cs["late"], "shm_frames": cs["shm"],
+            "contacts_per_robot": {int(i): int(c) for i, c in
+                                   zip(self.world.ids, self.world.contacts, strict=True)},
             "render_ms_mean": 1000 * cs["render_s"] / max(1, cs["frames"]),
         }
         print(f"simbot final stats: {json.dumps(summary)}", flush=True)

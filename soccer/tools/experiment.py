@@ -21,6 +21,7 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.control.avoid import AvoidParams
 from soccer.control.controllers import CONTROLLER_NAMES, ControlParams
 from soccer.control.loop import ControlLoop, LoopParams
 from soccer.control.params import LONG_DELAY_S, loop_params
@@ -62,6 +63,7 @@ class Scenario:
     reapproach_m: float = 0.02  # the supervisor's re-approach distance (SupervisorParams), m
     slow_down: bool = True  # cap the reference speed at long delays (params.delay_speed_cap)
     robot: RobotParams = field(default_factory=RobotParams)
+    avoid: str = "orca"  # the service's avoidance (every run alone on its world: no effect)
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -97,6 +99,7 @@ def experiment_params(
         control=base,
         slow_down=sc.slow_down,
         reapproach_m=sc.reapproach_m,
+        avoid=None if sc.avoid == "off" else AvoidParams(method=sc.avoid),
     )
 
 

@@ -21,6 +21,41 @@ def _floats(text: str, n: int | None, what: str) -> list[float]:
     return vals
 
 
+def _scenarios(names: str, avoid: str, delays_ms: str, controllers: str, seed: int,
+               json_path: Path | None, instances: int = 1) -> None:
+    import time
+
+    from soccer.control.avoid import AVOID_METHODS
+    from soccer.control.controllers import CONTROLLER_NAMES
+    from soccer.tools.scenarios import SCENARIOS, RunConfig, format_rows, run_matrix
+
+    chosen = list(SCENARIOS) if names.strip() == "all" else [
+        n.strip() for n in names.split(",") if n.strip()]
+    bad = [n for n in chosen if n not in SCENARIOS]
+    if bad or not chosen:
+        raise typer.BadParameter(f"unknown scenario(s) {bad}; choose from {list(SCENARIOS)}")
+    methods = [m.strip() for m in avoid.split(",") if m.strip()]
+    if not methods or any(m not in (*AVOID_METHODS, "off") for m in methods):
+        raise typer.BadParameter(f"--avoid: choose from {(*AVOID_METHODS, 'off')}")
+    ctl = "pfc-delay" if controllers == ",".join(CONTROLLER_NAMES) else (
+        controllers.split(",")[0].strip())
+    if ctl not in CONTROLLER_NAMES:
+        raise typer.BadParameter(f"unknown controller {ctl!r}")
+    delays = _floats("150,800,2000" if delays_ms == "150,800" else delays_ms, None,
+                     "--delays-ms")
+    if not delays or min(delays) < 0 or max(delays) > 3000:
+        raise typer.BadParameter("--delays-ms: need delays in [0, 3000] ms")
+    t0 = time.perf_counter()
+    rows = run_matrix(chosen, [d / 1000 for d in delays], methods,
+                      RunConfig(controller=ctl, seed=seed, instances=instances))
+    typer.echo(format_rows(rows))
+    typer.echo(f"({len(rows)} runs in {time.perf_counter() - t0:.1f} s wall; controller {ctl})")
+    if json_path:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps({"runs": rows}))
+        typer.echo(f"wrote {json_path}")
+
+
 def register(app: typer.Typer, bench: typer.Typer) -> None:
     @app.command()
     def experiment(
@@ -59,9 +94,21 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         ),
         json_path: Path | None = typer.Option(None, "--json", help="write results here"),
         plot: Path | None = typer.Option(None, help="write a Fig. 5 style PNG here"),
+        scenario: str = typer.Option(
+            "", help="many-robot scenario(s), comma list or 'all': single, swap6, swap22, "
+            "cross, pass, occupied (docs/control.md, 'Avoidance'); uses --delays-ms "
+            "(default for scenarios 150,800,2000), --seed, --controllers (first)"),
+        avoid: str = typer.Option("orca", help="with --scenario: comma list of orca, "
+                                  "sample, none, off"),
+        instances: int = typer.Option(1, "--instances", min=1, max=4, help="with --scenario: "
+                                      "control instances sharing the robots"),
     ) -> None:
         """Reproduce the paper's experiment offline (start -> goal, two sensor delays)."""
         import time
+
+        if scenario:
+            _scenarios(scenario, avoid, delays_ms, controllers, seed, json_path, instances)
+            return
 
         from soccer.control.controllers import CONTROLLER_NAMES
         from soccer.tools.experiment import (
@@ -130,19 +177,56 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             plot_results(results, str(plot), title=f"start {start} -> goal {goal}")
             typer.echo(f"wrote {plot}")
 
+    @bench.command("swap")
+    def bench_swap(
+        robots: int = typer.Option(6, "--robots", min=2, max=22),
+        delay_ms: float = typer.Option(150.0, "--delay-ms", min=0.0, max=3000.0),
+        split: str = typer.Option("no,yes", help="control over two instances: no, yes or both"),
+        avoid: str = typer.Option("orca", help="orca, sample, none or off"),
+        timeout_s: float = typer.Option(60.0, "--timeout-s", min=5.0),
+        json_path: Path | None = typer.Option(None, "--json"),
+    ) -> None:
+        """Live mirror swap through `up` (issue 12, must-show 2): closest centres, contacts,
+        time until all arrived; one control instance and two."""
+        from soccer.tools.bench.swap import format_swap, run_swap
+
+        modes = [m.strip() for m in split.split(",") if m.strip()]
+        if not modes or any(m not in ("no", "yes") for m in modes):
+            raise typer.BadParameter("--split: no, yes or no,yes")
+        if avoid not in ("orca", "sample", "none", "off"):
+            raise typer.BadParameter("--avoid: orca, sample, none or off")
+        rows = [run_swap(robots, m == "yes", delay_ms, timeout_s, avoid) for m in modes]
+        typer.echo(format_swap(rows))
+        if json_path:
+            json_path.parent.mkdir(parents=True, exist_ok=True)
+            json_path.write_text(json.dumps(rows, indent=1))
+            typer.echo(f"wrote {json_path}")
+
     @bench.command("control")
     def bench_control(
         robots: str = typer.Option("1,22,1000", help="robot counts, comma list"),
         repeat: int = typer.Option(200, help="steps timed per case"),
         delay_ms: float = typer.Option(800.0, "--delay-ms", help="measurement age"),
         json_path: Path | None = typer.Option(None, "--json"),
+        avoid: bool = typer.Option(
+            True, "--avoid/--no-avoid",
+            help="also time ControlLoop.tick with avoidance through the 22-robot swap",
+        ),
     ) -> None:
         """Microseconds per control step (vectorised), plus one scikit-fuzzy evaluation."""
-        from soccer.tools.bench.control import bench_controllers, format_bench
+        from soccer.tools.bench.control import (
+            bench_avoidance,
+            bench_controllers,
+            format_avoidance,
+            format_bench,
+        )
 
         counts = [int(x) for x in _floats(robots, None, "--robots")]
         res = bench_controllers(counts, repeat=repeat, delay_s=delay_ms / 1000)
         typer.echo(format_bench(res))
+        if avoid:
+            res["avoidance"] = bench_avoidance()
+            typer.echo(format_avoidance(res["avoidance"]))
         if json_path:
             json_path.parent.mkdir(parents=True, exist_ok=True)
             json_path.write_text(json.dumps(res, indent=1))
