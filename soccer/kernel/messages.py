@@ -426,6 +426,9 @@ def _struct_type(tp: Any, metadata: list[Any]) -> Any:
     if origin is list:
         (item,) = get_args(tp)
         tp = list[_struct_type(item, [])]  # type: ignore[misc]
+    elif origin is dict:
+        k, v = get_args(tp)
+        tp = dict[_struct_type(k, []), _struct_type(v, [])]  # type: ignore[misc]
     elif isinstance(tp, type) and issubclass(tp, Message):
         tp = struct_of(tp)
     elif origin is not Literal and tp not in (int, float, bool, str, type(None)):

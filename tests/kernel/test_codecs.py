@@ -35,6 +35,9 @@ def _value(tp: Any, depth: int = 0) -> st.SearchStrategy[Any]:
         return st.sampled_from([*get_args(tp), "bogus"])
     if origin is list:
         return st.lists(_value(get_args(tp)[0], depth + 1), max_size=34 if depth == 0 else 3)
+    if origin is dict:
+        k, v = get_args(tp)
+        return st.dictionaries(_value(k, depth + 1), _value(v, depth + 1), max_size=4)
     if tp is type(None):
         return st.none()
     if tp is bool:
