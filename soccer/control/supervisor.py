@@ -162,6 +162,11 @@ class Supervisor:
             ref_done = np.asarray(ref_done, dtype=bool)
             # (re)start tracking on a fresh reference: new goal, or back from a zero state
             restart = live & (new_goal | (prev == IDLE) | (prev == STALE) | (prev == ESTOP))
+            # already there (a control restart re-fetching the goal it had reached, an
+            # e-stop released at the goal): hold, do not plan a turn-drive-turn over a few
+            # millimetres towards a noise-defined bearing
+            at_goal = restart & within
+            restart &= ~within
             was_tracking = live & ~restart & (prev == TRACKING)
             was_holding = live & ~restart & (prev == HOLDING)
             released = was_holding & pushed
@@ -178,6 +183,7 @@ class Supervisor:
             state[was_tracking] = np.where(ref_done[was_tracking] & within[was_tracking],
                                            HOLDING, TRACKING)
             state[was_holding & ~pushed] = HOLDING
+            state[at_goal] = HOLDING
         self.state = state
         run = state == TRACKING
         reset = replan | (state != prev)

@@ -170,3 +170,18 @@ def test_reapproach_once_per_reference_on_the_first_frame_after_it_ended():
     sup2 = Supervisor(1, P)
     step(sup2, 1.0, 0.9, new=True)
     assert not step(sup2, 2.0, 1.9, done=True, dist=0.05).replan[0]
+
+
+def test_a_goal_already_reached_is_held_not_replanned():
+    # a control restart re-fetches the goal its robot already sits on (6 mm off, same
+    # heading): planning turn-drive-turn towards a noise-defined bearing spun robots 130°
+    sup = Supervisor(1, P)
+    d = step(sup, 10.0, 9.9, new=True, dist=0.006, head=0.01)
+    assert list(d.state) == [HOLDING] and not d.replan.any() and d.zero.all()
+    # pushed off it later: released, replanned as from holding
+    d = step(sup, 10.1, 10.0, dist=0.2)
+    assert list(d.state) == [TRACKING] and d.replan.all()
+    # e-stop released at the goal: held too
+    step(sup, 10.2, 10.1, estop=True)
+    d = step(sup, 10.3, 10.2, dist=0.004)
+    assert list(d.state) == [HOLDING] and not d.replan.any()
