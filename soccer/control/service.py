@@ -76,7 +76,7 @@ class ControlSettings(ServiceSettings):
     actuation_delay_ms: float = 0.0
     """Command issue -> the robot's wheels get it (radio hop, firmware step); the
     delay-aware predictors model it. Measure it on your link (docs/control.md)."""
-    goal_tol_m: float = 0.03
+    goal_tol_m: float = 0.02
     """A robot within this distance of its goal (and heading tolerance) holds, m."""
     goal_tol_deg: float = 10.0
     """Heading tolerance at the goal, degrees."""

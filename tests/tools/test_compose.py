@@ -248,18 +248,21 @@ def test_every_compose_service_comes_up_locally(local: Localiser, tmp_path: Path
             ["simbot", "control", "web"],
             ["radio-sim", "vision-sim"],
         ]
+        def wait_up(name: str) -> None:
+            ok = wait_until(
+                lambda: bool(bus.alive_tokens(session, token(name), 0.5))
+                or not started[name].alive(),
+                60, 0.2,
+            )
+            assert ok and started[name].alive(), (
+                f"{name} did not come up:\n{started[name].output()[-3000:]}"
+            )
+
         for wave in waves:
             for name in wave:
                 start(name)
             for name in wave:
-                ok = wait_until(
-                    lambda n=name: bool(bus.alive_tokens(session, token(n), 0.5))
-                    or not started[n].alive(),
-                    60, 0.2,
-                )
-                assert ok and started[name].alive(), (
-                    f"{name} did not come up:\n{started[name].output()[-3000:]}"
-                )
+                wait_up(name)
         for name in ["control", "web", "simbot", "radio-sim", "vision-sim"]:
             assert wait_until(lambda n=name: healthy(n), 10, 0.5), f"healthcheck of {name} failed"
         # the hardware profile replaces radio and vision: stop the sim ones first
@@ -268,14 +271,7 @@ def test_every_compose_service_comes_up_locally(local: Localiser, tmp_path: Path
             assert wait_until(lambda n=name: not bus.alive_tokens(session, token(n), 0.5), 15)
         for name in ["radio-hw", "vision-hw"]:
             start(name)
-            ok = wait_until(
-                lambda n=name: bool(bus.alive_tokens(session, token(n), 0.5))
-                or not started[n].alive(),
-                60, 0.2,
-            )
-            assert ok and started[name].alive(), (
-                f"{name} did not come up:\n{started[name].output()[-3000:]}"
-            )
+            wait_up(name)
     finally:
         for p in reversed(list(started.values())):
             p.stop()
