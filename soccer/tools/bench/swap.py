@@ -13,8 +13,6 @@ from __future__ import annotations
 import io
 import math
 import socket
-import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -46,6 +44,7 @@ def run_swap(robots: int = 6, split: bool = False, delay_ms: float = 150.0,
     from soccer.fabric.bus import keys
     from soccer.kernel.messages import Truth, decode
     from soccer.tools import up, up_plan
+    from soccer.tools.launch import Launched
 
     start, goal = mirror_poses(robots)
     port, zport, rport = bus.free_port(), bus.free_port(), bus.free_port(socket.SOCK_DGRAM)
@@ -88,12 +87,11 @@ def run_swap(robots: int = 6, split: bool = False, delay_ms: float = 150.0,
     try:
         runner.start()
         if split:
-            log = open(Path(data) / "control-1.log", "wb")  # noqa: SIM115 - closed below
-            second = subprocess.Popen(
-                [sys.executable, "-m", "soccer.tools.cli", "control", "--robots",
-                 f"{half}-{robots - 1}", "--connect", ep, "--instance", "second",
-                 "--delay-ms", f"{delay_ms:g}", "--avoid", avoid],
-                stdout=log, stderr=subprocess.STDOUT)
+            second = Launched(
+                ["control", "--robots", f"{half}-{robots - 1}", "--connect", ep,
+                 "--instance", "second", "--delay-ms", f"{delay_ms:g}", "--avoid", avoid],
+                log_path=Path(data) / "control-1.log",
+            )
         session = bus.open_session([ep])
         sub = session.declare_subscriber(keys.TRUTH, on_truth)
         if split and not bus.wait_alive(session, keys.alive("control", "second"), 60):
@@ -125,12 +123,7 @@ def run_swap(robots: int = 6, split: bool = False, delay_ms: float = 150.0,
         result["error"] = str(exc)
     finally:
         if second is not None:
-            second.terminate()
-            try:
-                second.wait(15)
-            except subprocess.TimeoutExpired:
-                second.kill()
-                second.wait(5)
+            second.stop(15)
         runner.shutdown()
     return result
 
