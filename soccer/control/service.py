@@ -206,10 +206,14 @@ class ControlService:
                 f"time); pick a disjoint --robots set"
             )
         self._decls.append(b.subscribe(keys.ALL_DETECTIONS, self.on_detections))
-        if self.loop.avoider is not None:  # users' own per-robot poses of other robots
+        if self.loop.avoider is not None:  # every per-robot pose: ours and the others'
             self._decls.append(b.subscribe(keys.ALL_POSES, self.on_any_pose))
+        else:
+            for rid in self.robot_ids:
+                self._decls.append(
+                    b.subscribe(keys.pose(rid), functools.partial(self.on_pose, rid))
+                )
         for rid in self.robot_ids:
-            self._decls.append(b.subscribe(keys.pose(rid), functools.partial(self.on_pose, rid)))
             self._decls.append(b.subscribe(keys.goal(rid), functools.partial(self.on_goal, rid)))
         self._decls.append(b.subscribe(keys.ESTOP, self.on_estop))
         self.goals.offer_fetched(self._fetch(keys.ALL_GOALS, Goal, st.goal_fetch_s))
@@ -267,14 +271,22 @@ class ControlService:
         return bool(self.board.on_frame(frame, now))
 
     def on_any_pose(self, sample: Sample) -> None:
-        """A per-robot pose of another robot (not vision's derived copy of a frame)."""
+        """A per-robot pose (one subscription for all, not vision's derived copies): ours
+        go to the board as `on_pose` takes them, the others' to avoidance."""
         if sample.kind != "put" or sample.attachment == keys.DERIVED:
+            return
+        try:
+            rid = int(sample.key.split("/")[2])
+        except (IndexError, ValueError):
+            return
+        if rid in self.board.slot:
+            self._take(sample, POSE, functools.partial(self.board.on_pose, rid))
             return
         try:
             msg = POSE.decode(sample.payload)
         except MessageError:
-            return  # ours are counted by the board; a bad other is just not seen
-        if msg.robot_id not in self.board.slot:
+            return  # a bad pose of another robot: that robot is just not seen
+        if msg.robot_id == rid:
             self.others.add(msg.robot_id, msg.x, msg.y, msg.t_capture)
 
     def on_pose(self, robot_id: int, sample: Sample) -> None:
