@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from soccer.control.fuzzy import TABLE_I, FuzzyController, paper_fuzzy
-from soccer.control.predictor import DelayAwarePredictor, compensate, predict
+from soccer.control.predictor import CommandHistory, DelayAwarePredictor, compensate, predict
 from soccer.control.step import Controller, ControllerBase
 from soccer.kernel.kinematics import (
     pose_error,
@@ -82,8 +82,10 @@ class ControlParams:
 class _FuzzyBase(ControllerBase):
     """Table I on (E_theta, E_d) with the paper's universes and max criterion."""
 
-    def __init__(self, n_robots: int, params: ControlParams) -> None:
-        super().__init__(n_robots, params)
+    def __init__(
+        self, n_robots: int, params: ControlParams, history: CommandHistory | None = None
+    ) -> None:
+        super().__init__(n_robots, params, history)
         self.fz: FuzzyController = paper_fuzzy("mom")
 
     def _law(self, err, yc, ref, ref_vel, goal, ok):  # type: ignore[no-untyped-def]
@@ -107,8 +109,10 @@ class PfcCtl(_FuzzyBase):
 
     name = "pfc"
 
-    def __init__(self, n_robots: int, params: ControlParams) -> None:
-        super().__init__(n_robots, params)
+    def __init__(
+        self, n_robots: int, params: ControlParams, history: CommandHistory | None = None
+    ) -> None:
+        super().__init__(n_robots, params, history)
         self.ym_prev = np.full((n_robots, 3), np.nan)  # Y_m(k) predicted at the previous step
 
     def _reset_extra(self, mask: BoolArray) -> None:
@@ -126,8 +130,10 @@ class PfcCtl(_FuzzyBase):
 
 
 class _DelayAware(ControllerBase):
-    def __init__(self, n_robots: int, params: ControlParams) -> None:
-        super().__init__(n_robots, params)
+    def __init__(
+        self, n_robots: int, params: ControlParams, history: CommandHistory | None = None
+    ) -> None:
+        super().__init__(n_robots, params, history)
         self.estimator = DelayAwarePredictor(
             self.history, gain=params.correction_gain, gain_theta=params.correction_gain_theta
         )
@@ -158,8 +164,10 @@ class PfcDelayCtl(_DelayAware):
 
     name = "pfc-delay"
 
-    def __init__(self, n_robots: int, params: ControlParams) -> None:
-        super().__init__(n_robots, params)
+    def __init__(
+        self, n_robots: int, params: ControlParams, history: CommandHistory | None = None
+    ) -> None:
+        super().__init__(n_robots, params, history)
         rules = TABLE_I + ((("ZE", "ZE", "ZE", "ZE"),) if params.pfc_ze_rule else ())
         self.fz = FuzzyController(rules=rules, method=params.pfc_method)
         self._lead = params.pfc_lead_s
@@ -206,8 +214,10 @@ class PidCtl(ControllerBase):
 
     name = "pid"
 
-    def __init__(self, n_robots: int, params: ControlParams) -> None:
-        super().__init__(n_robots, params)
+    def __init__(
+        self, n_robots: int, params: ControlParams, history: CommandHistory | None = None
+    ) -> None:
+        super().__init__(n_robots, params, history)
         self.i_d = np.zeros(n_robots)
         self.i_a = np.zeros(n_robots)
         self.prev_d = np.full(n_robots, np.nan)
@@ -251,10 +261,14 @@ _CLASSES: dict[str, type[ControllerBase]] = {
 }
 
 
-def make_controller(name: str, n_robots: int, params: ControlParams | None = None) -> Controller:
-    """A controller by name (one of CONTROLLER_NAMES) for n_robots robots."""
+def make_controller(
+    name: str, n_robots: int, params: ControlParams | None = None,
+    history: CommandHistory | None = None,
+) -> Controller:
+    """A controller by name (one of CONTROLLER_NAMES) for n_robots robots; history: the
+    caller's record of the commands sent (see ControllerBase), None: its own."""
     if name not in _CLASSES:
         raise ValueError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLER_NAMES)}")
     if n_robots < 1:
         raise ValueError("n_robots must be >= 1")
-    return _CLASSES[name](n_robots, params or ControlParams())
+    return _CLASSES[name](n_robots, params or ControlParams(), history)

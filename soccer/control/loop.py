@@ -27,6 +27,7 @@ place: it shapes the reference of every slot round the robots of its world and t
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -36,6 +37,7 @@ from numpy.typing import NDArray
 
 from soccer.control.avoid import Avoider, AvoidParams, AvoidResult
 from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
+from soccer.control.predictor import CommandHistory, rollout
 from soccer.control.refbank import RefBank
 from soccer.control.reference import PlannerLimits, Trajectory
 from soccer.control.step import Controller, Prepared
@@ -174,6 +176,13 @@ class ControlLoop:
         self._new_goal = np.zeros(n, dtype=bool)
         self.refs = RefBank(n, self.params.period_s / 4.0)
         self._estimate = np.full((n, 3), np.nan)  # last tick's Y_c(k+1) per slot
+        cp = self.control_params
+        # every command this loop sent (zeros included), whatever the controller and state:
+        # a replan after a stop (stale camera, e-stop) starts where the robot is now, the
+        # delayed pose rolled forward through them, not where the camera saw it
+        self._sent = CommandHistory(n, int(math.ceil(cp.history_s / self.params.period_s)) + 4,
+                                    cp.robot, cp.model_substeps)
+        self._seg_t0 = np.full(n, -np.inf)  # when each slot's current reference began, s
         self.avoider = (
             None if self.params.avoid is None
             else Avoider(n, self.params.period_s, self.params.avoid)
@@ -252,7 +261,7 @@ class ControlLoop:
     def _controller(self, name: str) -> Controller:
         c = self._controllers.get(name)
         if c is None:
-            c = make_controller(name, self.n, self.control_params)
+            c = make_controller(name, self.n, self.control_params, self._sent)
             self._controllers[name] = c
         return c
 
@@ -280,11 +289,16 @@ class ControlLoop:
             self.refs.done(t_capture),
         )
         self._new_goal[:] = False
+        now = rollout(self._sent, pose, t_capture, t) if d.replan.any() else pose
         for i in np.flatnonzero(d.replan).tolist():
-            # a re-approach starts where the robot is now: the previous tick's estimate of
-            # this tick's pose (the delayed pose rolled forward through the commands sent)
+            # a replan starts where the robot is now: for a re-approach the previous tick's
+            # estimate of this tick's pose, otherwise the delayed pose rolled forward through
+            # the commands sent since (the same pose from rest; not the camera's old view of
+            # a robot that drove on until a stale camera or an e-stop stopped it)
             re = bool(d.reapproach[i]) and bool(np.isfinite(self._estimate[i]).all())
-            start = self._estimate[i] if re else pose[i]
+            start = self._estimate[i] if re else (
+                now[i] if np.isfinite(now[i]).all() else pose[i])
+            self._seg_t0[i] = t
             self.refs.set(i, self._plan(i, start, t, re))
             if self.avoider is not None:  # its carrot restarts where the reference does
                 self.avoider.reset(np.arange(n) == i, np.tile(start, (n, 1)))
@@ -314,12 +328,17 @@ class ControlLoop:
             ref_next, ref_vel = av.ref_next, av.ref_vel
         out = self._command(groups, ref_next, ref_vel)
         self._estimate = out[5]
+        self._sent.record(t + self.control_params.actuation_delay_s,
+                          np.stack([out[2], out[3]], axis=1))
         if av is not None:
             d.state[run & av.blocked] = BLOCKED
             ref_then = self.avoider.history_at(t_capture)  # type: ignore[union-attr]
         else:
             ref_then, _ = self.refs.sample(t_capture)
         tracking_error = np.hypot(ref_then[:, 0] - pose[:, 0], ref_then[:, 1] - pose[:, 1])
+        # a frame taken before the current reference's first sample (at its start + T) was
+        # not tracking it (the robot was at rest, stopped, or on a previous reference): no error
+        tracking_error[t_capture < self._seg_t0 + T] = np.nan
         return TickResult(
             t=t,
             decision=d,

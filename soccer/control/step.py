@@ -84,11 +84,19 @@ class ControllerBase:
 
     name = "base"
 
-    def __init__(self, n_robots: int, params: ControlParams) -> None:
+    def __init__(
+        self, n_robots: int, params: ControlParams, history: CommandHistory | None = None
+    ) -> None:
+        """history: the record of the commands actually sent, kept by the caller (a
+        `ControlLoop` records every command it sends, whichever controller made it; a reset
+        does not forget them). None: this controller records its own commands."""
         self.n = n_robots
         self.p = params
-        cap = int(math.ceil(params.history_s / params.period_s)) + 4
-        self.history = CommandHistory(n_robots, cap, params.robot, params.model_substeps)
+        self._own_history = history is None
+        if history is None:
+            cap = int(math.ceil(params.history_s / params.period_s)) + 4
+            history = CommandHistory(n_robots, cap, params.robot, params.model_substeps)
+        self.history = history
         self.last_v = np.zeros(n_robots)
         self.last_omega = np.zeros(n_robots)
 
@@ -115,7 +123,8 @@ class ControllerBase:
     # -- interface ---------------------------------------------------------------------
     def reset(self, mask: BoolArray) -> None:
         mask = np.asarray(mask, dtype=bool)
-        self.history.reset(mask)
+        if self._own_history:
+            self.history.reset(mask)
         self.last_v[mask] = 0.0
         self.last_omega[mask] = 0.0
         self._reset_extra(mask)
@@ -188,7 +197,8 @@ class ControllerBase:
         wl, wr, v, w = self._limit(v, w)
         cmd = np.empty((n, 2))
         cmd[:, 0], cmd[:, 1] = wl, wr
-        self.history.record(t + self.p.actuation_delay_s, cmd)  # when it reaches the wheels
+        if self._own_history:  # when it reaches the wheels
+            self.history.record(t + self.p.actuation_delay_s, cmd)
         self.last_v, self.last_omega = v, w
         ym = prep.ym
         if not all_ok:

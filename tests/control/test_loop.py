@@ -202,3 +202,59 @@ def test_refbank_many_replans_grow_and_compact_the_arena():
             else:
                 assert np.hypot(*(pose[j, :2] - tr.sample(t).pose[:2])) < 3e-4
     assert bank._used <= 2 * (int(bank._k[bank._valid].sum()) + 2) + 4 * 2000
+
+
+def _dropout_run(delay_s: float, t_drop: float, gap_s: float, seed: int = 1):
+    """The experiment's loop and plant with the camera frozen for gap_s from t_drop (the last
+    frame held, as when frames stop arriving): per tick (state, tracking error), the final
+    true pose, and the true pose and the reference start of every replan after the first."""
+    from soccer.simbot.sensor import SensorModel
+    from soccer.tools.experiment import Scenario, experiment_params
+
+    sc = Scenario(controllers=("pfc-delay",), delays_s=(delay_s,), seeds=1)
+    lp = experiment_params(sc, None, delay_s)
+    loop = ControlLoop([0], lp)
+    loop.set_goals(np.array([[2.0, 2.0, math.pi / 2]]), ["pfc-delay"])
+    rng = np.random.default_rng(seed)
+    sensor = SensorModel(60.0, np.array([delay_s]), 0.002, 0.01, rng,
+                         capacity=int((delay_s + 0.5) * 500) + 16)
+    plant = initial_state(np.zeros((1, 3)))
+    T, sub = lp.period_s, 8
+    rows, starts, last = [], [], None
+    for k in range(int(round(14.0 / T))):
+        t = k * T
+        sensor.record(t, plant.pose)
+        meas, tcap, _ = sensor.read(t)
+        if t_drop <= t < t_drop + gap_s and last is not None:
+            meas, tcap = last
+        last = (meas, tcap)
+        res = loop.tick(t, meas, tcap, False)
+        if res.decision.replan[0] and k > 0:
+            starts.append((plant.pose[0].copy(), loop.refs.sample(t)[0][0].copy()))
+        rows.append((int(res.decision.state[0]), float(res.tracking_error[0])))
+        cmd = np.stack([res.omega_left, res.omega_right], axis=1)
+        for j in range(sub):
+            plant = plant_step(plant, cmd, T / sub, sc.robot, rng)
+            if j < sub - 1:
+                sensor.record(t + (j + 1) * T / sub, plant.pose)
+    return rows, plant.pose[0], starts
+
+
+@pytest.mark.parametrize(("delay_s", "t_drop", "gap_s"),
+                         [(2.0, 4.0, 0.4), (2.0, 4.0, 1.0), (0.8, 3.0, 0.4), (0.15, 2.0, 0.5)])
+def test_a_camera_dropout_mid_path_restarts_from_where_the_robot_is(delay_s, t_drop, gap_s):
+    """The camera stops for longer than the staleness margin while the robot drives: the
+    robot stops (stale), and when frames come back its new reference starts where the robot
+    is (the delayed pose rolled through the commands sent, zeros included), not where the
+    camera last saw it, delay seconds back; it tracks on within a few cm and arrives.
+    Before: at 2 s the replan started from the 2 s old pose, 90 cm behind (CI saw 47.8 cm
+    live, tests/control/test_long_delay.py)."""
+    rows, final, starts = _dropout_run(delay_s, t_drop, gap_s)
+    states = [s for s, _ in rows]
+    assert STALE in states  # the dropout was long enough to stop it
+    assert len(starts) == 1, starts
+    true_at, ref_start = starts[0]
+    assert math.hypot(*(true_at[:2] - ref_start[:2])) <= 0.02, (true_at, ref_start)
+    err = [e for s, e in rows if s == TRACKING and math.isfinite(e)]
+    assert max(err) <= 0.04, max(err)
+    assert math.hypot(final[0] - 2.0, final[1] - 2.0) <= 0.02, final
