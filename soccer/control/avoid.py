@@ -123,7 +123,8 @@ class Avoider:
         self._hxy = np.full((h, n, 2), np.nan)
         self._head = 0
         self.world = np.zeros(n, dtype=np.int64)
-        self._opad = np.zeros(0)
+        self._omargin = np.zeros(0)
+        self._oshare = np.zeros(0)
 
     def reset(self, mask: BoolArray, pose: FloatArray) -> None:
         """Carrots of `mask` restart at `pose` (N, 3) at rest (a fresh nominal starts there)."""
@@ -178,9 +179,10 @@ class Avoider:
         vj = allv[idx]
         is_own = own[idx]
         moving_own = is_own & run[np.minimum(idx, n - 1)]
-        pad = np.concatenate([np.zeros(n), self._opad])[idx]
-        radius = 2 * p.radius_m + np.where(is_own, p.margin_m, p.other_margin_m + pad)
-        share = np.where(moving_own, 0.5, np.where(is_own, 1.0, p.other_share))
+        extra = np.concatenate([np.full(n, p.margin_m), self._omargin])[idx]
+        radius = 2 * p.radius_m + extra
+        oshare = np.concatenate([np.ones(n), self._oshare])[idx]
+        share = np.where(moving_own, 0.5, np.where(is_own, 1.0, oshare))
         rel = np.where(valid[..., None], rel, 0.0)
         return rel, np.where(valid[..., None], vj, 0.0), radius, share, valid, min_gap
 
@@ -209,7 +211,7 @@ class Avoider:
         p, n = self.p, self.n
         pos = np.concatenate([self.xy, others_xy])
         reach = 2 * p.radius_m + np.concatenate(
-            [np.full(n, p.margin_m), p.other_margin_m + self._opad])
+            [np.full(n, p.margin_m), self._omargin])
         d = goal[:, None, :2] - pos[None, :, :]
         dist = np.hypot(d[..., 0], d[..., 1])
         dist[np.arange(n), np.arange(n)] = np.inf
@@ -234,7 +236,7 @@ class Avoider:
         come within its braking distance at `brake_accel` of that (it decelerates)."""
         p, n = self.p, self.n
         lim_own = 2 * p.radius_m + 0.5 * p.margin_m
-        lim_oth = 2 * p.radius_m + 0.5 * (p.other_margin_m + self._opad)[None, :]
+        lim_oth = 2 * p.radius_m + 0.5 * self._omargin[None, :]
         reach = (speed_next**2 / (2.0 * p.brake_accel))[:, None]
         stop = np.zeros(n, dtype=bool)
         other_world = self.world[:, None] != self.world[None, :]
@@ -281,6 +283,7 @@ class Avoider:
         run: BoolArray, pose: FloatArray, goal: FloatArray, nominal_done: BoolArray,
         others_xy: FloatArray | None = None, others_vel: FloatArray | None = None,
         world: NDArray[np.int64] | None = None, others_span: FloatArray | None = None,
+        others_peer: BoolArray | None = None, others_moving: BoolArray | None = None,
     ) -> AvoidResult:
         """Shape the references of tick t (s) for t + T.
 
@@ -290,7 +293,9 @@ class Avoider:
         others_xy / others_vel (M, 2): robots not of this instance, extrapolated to t.
         world (N,): field of each slot; carrots of different worlds ignore each other
         (the others are on every world). others_span (M,): how far back each other's pose
-        was taken (t - its capture time, s), for its uncertainty."""
+        was taken (t - its capture time, s), for its uncertainty. others_peer (M,): the row
+        is another instance's carrot (its intent, soccer/control/peers.py): margin_m as
+        between carrots, no uncertainty, and, if others_moving, half of the avoidance."""
         if world is not None:
             self.world = np.asarray(world, dtype=np.int64).reshape(self.n)
         p, T = self.p, self.T
@@ -299,7 +304,14 @@ class Avoider:
         ovel = np.zeros_like(oxy) if others_vel is None else np.asarray(others_vel, float)
         span = (np.zeros(oxy.shape[0]) if others_span is None
                 else np.asarray(others_span, float).reshape(-1))
-        self._opad = p.other_uncertainty * np.hypot(ovel[:, 0], ovel[:, 1]) * span
+        peer = (np.zeros(oxy.shape[0], dtype=bool) if others_peer is None
+                else np.asarray(others_peer, dtype=bool).reshape(-1))
+        moving = (np.zeros_like(peer) if others_moving is None
+                  else np.asarray(others_moving, dtype=bool).reshape(-1) & peer)
+        pad = p.other_uncertainty * np.hypot(ovel[:, 0], ovel[:, 1]) * span
+        # per other: what is added to two radii (margin) and the share of avoidance taken
+        self._omargin = np.where(peer, p.margin_m, p.other_margin_m + pad)
+        self._oshare = np.where(moving, 0.5, np.where(peer, 1.0, p.other_share))
         rest = ~run
         self.xy[rest] = pose[rest, :2]
         self.heading[rest] = np.nan_to_num(pose[rest, 2])

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 
 from soccer.control.avoid import Avoider, AvoidParams, AvoidResult
 from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
+from soccer.control.peers import PeerView, merge
 from soccer.control.predictor import CommandHistory, rollout
 from soccer.control.refbank import RefBank
 from soccer.control.reference import PlannerLimits, Trajectory
@@ -183,6 +184,8 @@ class ControlLoop:
         self._sent = CommandHistory(n, int(math.ceil(cp.history_s / self.params.period_s)) + 4,
                                     cp.robot, cp.model_substeps)
         self._seg_t0 = np.full(n, -np.inf)  # when each slot's current reference began, s
+        self.last_run = np.zeros(n, dtype=bool)
+        """(N,) the rows whose controller ran in the last tick (their carrots move)."""
         self.avoider = (
             None if self.params.avoid is None
             else Avoider(n, self.params.period_s, self.params.avoid)
@@ -268,14 +271,18 @@ class ControlLoop:
     def tick(
         self, t: float, pose: FloatArray, t_capture: FloatArray, estop: bool,
         others_xy: FloatArray | None = None, others_vel: FloatArray | None = None,
-        others_span: FloatArray | None = None,
+        others_span: FloatArray | None = None, others_ids: IntArray | None = None,
+        peers: PeerView | None = None,
     ) -> TickResult:
         """One control period starting at wall time `t` (s).
 
         pose (N,3) / t_capture (N,): latest measurement per robot (NaN rows: none yet).
         others_xy / others_vel (M, 2): robots not driven by this loop (world 0), positions
         (m) and velocities (m/s) extrapolated to `t` (`soccer.control.others`), and how far
-        back their poses were taken (s, `others_span`); used by avoidance.
+        back their poses were taken (s, `others_span`), their ids (`others_ids`); used by
+        avoidance. peers: the intents of other control instances' robots at `t`
+        (`soccer.control.peers`): those robots are avoided as planned, reciprocally, and
+        their rows of `others_*` (matched by `others_ids`) are dropped.
         """
         n, T = self.n, self.params.period_s
         pose = np.asarray(pose, dtype=float).reshape(n, 3)
@@ -319,11 +326,23 @@ class ControlLoop:
                 ref_next=ref_next, ref_vel=ref_vel, goal=self.goal,
             ))
         av = None
+        self.last_run = run
         if self.avoider is not None:
+            nb = None
+            if peers is not None and others_xy is not None:
+                m = np.asarray(others_xy).reshape(-1, 2).shape[0]
+                nb = merge(others_ids, others_xy,
+                           np.zeros((m, 2)) if others_vel is None else others_vel,
+                           np.zeros(m) if others_span is None else others_span, peers)
+            elif peers is not None:
+                nb = merge(None, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), peers)
             av = self.avoider.step(
                 t, self.refs.sample(t)[0], ref_next, ref_vel, run, pose, self.goal,
-                self.refs.done(t + T), others_xy, others_vel, world=self.world,
-                others_span=others_span,
+                self.refs.done(t + T),
+                others_xy if nb is None else nb.xy, others_vel if nb is None else nb.vel,
+                world=self.world, others_span=others_span if nb is None else nb.span,
+                others_peer=None if nb is None else nb.peer,
+                others_moving=None if nb is None else nb.moving,
             )
             ref_next, ref_vel = av.ref_next, av.ref_vel
         out = self._command(groups, ref_next, ref_vel)

@@ -45,6 +45,7 @@ class keys:  # noqa: N801 - a namespace of key-expression helpers
     ALL_ALIVE = "soccer/alive/**"
     ALL_DETECTIONS = "soccer/vision/*/detections"
     ALL_CMD_BATCHES = "soccer/control/*/cmds"
+    ALL_INTENTS = "soccer/control/*/intent"
     DERIVED = b"derived"
     """Attachment of a per-robot `pose`/`cmd` derived from a `detections`/`cmds` message
     (published after it, for tools): the hot-path consumers skip these."""
@@ -58,6 +59,11 @@ class keys:  # noqa: N801 - a namespace of key-expression helpers
     def cmd_batch(instance: str) -> str:
         """One control instance's `CmdBatch` per tick."""
         return f"soccer/control/{instance}/cmds"
+
+    @staticmethod
+    def intent(instance: str) -> str:
+        """One control instance's `Intent` (its robots' carrots) per tick."""
+        return f"soccer/control/{instance}/intent"
 
     @staticmethod
     def robot(robot_id: int, topic: str) -> str:

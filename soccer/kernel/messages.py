@@ -41,6 +41,8 @@ __all__ = [
     "DetectedBall",
     "DetectionFrame",
     "CmdBatch",
+    "IntentRobot",
+    "Intent",
     "Goal",
     "Cmd",
     "Telemetry",
@@ -227,6 +229,32 @@ class CmdBatch(Message):
     cmds: list[Cmd] = Field(max_length=MAX_ROBOTS, description="one per robot of the instance")
 
 
+class IntentRobot(Message):
+    """One robot of an `Intent`: where its reference (avoidance's carrot) is and goes."""
+
+    robot_id: RobotId
+    x: float = Field(description="carrot position at the intent's t, m")
+    y: float = Field(description="m")
+    vx: float = Field(ge=-10.0, le=10.0, description="carrot velocity, m/s (field frame)")
+    vy: float = Field(ge=-10.0, le=10.0, description="m/s")
+    active: bool = Field(description="the robot is driven and avoids (takes its half); "
+                         "false: it stands (an obstacle that does not give way)")
+    path: list[list[float]] | None = Field(
+        default=None, max_length=16,
+        description="its nominal reference ahead: [x, y] at t + k * path_dt_s, k = 1..; m")
+
+
+class Intent(Message):
+    """`soccer/control/{instance}/intent`: every robot of one control instance, once a tick,
+    so that another instance avoids these robots' planned motion instead of extrapolating
+    their delayed poses (docs/control.md, "Avoidance")."""
+
+    instance: str = Field(max_length=200, description="control instance name")
+    t: Stamp = Field(description="the time the carrot positions are for (tick + period), s")
+    path_dt_s: float = Field(default=0.0, ge=0.0, le=10.0, description="path point spacing, s")
+    robots: list[IntentRobot] = Field(max_length=MAX_ROBOTS)
+
+
 class Telemetry(Message):
     """`soccer/robot/{id}/telemetry`, published by control every period."""
 
@@ -360,6 +388,7 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
         Goal,
         Cmd,
         CmdBatch,
+        Intent,
         Telemetry,
         Truth,
         Estop,

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from soccer.control.avoid import AvoidParams
 from soccer.control.loop import ControlLoop
 from soccer.control.others import OtherRobots
+from soccer.control.peers import PeerIntents, intent_of
 from soccer.control.params import loop_params
 from soccer.control.supervisor import HOLDING, STATE_NAMES
 from soccer.kernel.robot import RobotParams
@@ -98,7 +99,11 @@ class RunConfig:
     free_after_s: float = 1.0
     instances: int = 1
     """Control instances, the driven robots sharded among them (contiguous ids); each sees
-    the others' robots only through their delayed poses, like two live processes."""
+    the others' robots through their delayed poses and (with `intent`) their intents,
+    like two live processes."""
+    intent: bool = True
+    """Instances exchange their robots' intent (soccer/control/peers.py), a tick late (as
+    over zenoh); False: each sees the others' robots only through their delayed poses."""
 
 
 def _loop(ids: list[int], cfg: RunConfig) -> ControlLoop:
@@ -119,14 +124,24 @@ class _Shard:
         for i in rows:
             self.loop.set_goal(int(i), goal[i])
         self.others = OtherRobots(exclude={int(i) for i in rows})
+        self.peers = PeerIntents(exclude={int(i) for i in rows}) if cfg.intent else None
         self.seen = np.setdiff1d(np.arange(n), rows)
+        self.name = f"shard-{int(rows[0]) if rows.size else 0}"
 
     def tick(self, t: float, meas: FloatArray, tcap: FloatArray) -> Any:
         for i in self.seen:
             self.others.add(int(i), float(meas[i, 0]), float(meas[i, 1]), float(tcap[i]))
-        _, oxy, ovel = self.others.now(t)
+        ids, oxy, ovel = self.others.now(t)
         return self.loop.tick(t, meas[self.rows], tcap[self.rows], False, oxy, ovel,
-                              self.others.span)
+                              self.others.span, ids,
+                              None if self.peers is None else self.peers.now(t))
+
+    def take(self, intents: list[Any]) -> None:
+        """The other instances' intents of the last tick (what zenoh would have brought)."""
+        if self.peers is not None:
+            for m in intents:
+                if m is not None and m.instance != self.name:
+                    self.peers.add(m.t, m.robots)
 
 
 def run_scenario(  # noqa: PLR0915
@@ -156,15 +171,20 @@ def run_scenario(  # noqa: PLR0915
     state = np.zeros(n, dtype=np.int8)
     blocked_now = np.zeros(n, dtype=bool)
     ref_t = np.full((n, 2), np.nan)
+    intents: list[Any] = []
     for k in range(ticks):
         t = k * T
         sensor.record(t, world.poses)
         meas, tcap, _ = sensor.read(t)
+        sent = []
         for sh in shards:
+            sh.take(intents)
             c0 = clock() if clock is not None else 0.0
             res = sh.tick(t, meas, tcap)
             if clock is not None:
                 tick_s.append(clock() - c0)
+            if len(shards) > 1 and cfg.intent:
+                sent.append(intent_of(sh.loop, sh.name, t))
             rows = sh.rows
             cmd[rows, 0], cmd[rows, 1] = res.omega_left, res.omega_right
             state[rows] = res.decision.state
@@ -176,6 +196,7 @@ def run_scenario(  # noqa: PLR0915
                     np.full(rows.size, t))
             else:
                 ref_t[rows] = sh.loop.refs.sample(t)[0][:, :2]
+        intents = sent
         err = np.hypot(*(ref_t - world.poses[:, :2]).T)
         free = (t - last_active > cfg.free_after_s) & np.isfinite(err)
         for j in driven[free[driven]]:

@@ -62,7 +62,7 @@ def run_swap(robots: int = 6, split: bool = False, delay_ms: float = 150.0,
     last: list[Truth | None] = [None]
     closest = [math.inf]
     result: dict[str, Any] = {"robots": robots, "split": split, "delay_ms": delay_ms,
-                              "avoid": avoid}
+                              "avoid": avoid, "data_dir": data}
 
     def on_truth(s: zenoh.Sample) -> None:
         m = decode(Truth, s.payload.to_bytes())
