@@ -50,8 +50,12 @@ class RefBank:
         k = int(math.ceil(max(t_end - traj.t0, 0.0) / self.dt)) + 2
         p, v = traj.sample_array(traj.t0 + self.dt * np.arange(k))
         p[:, 2] = np.unwrap(p[:, 2])
+        # the slot's old table is dead before the append: a compaction inside it must not
+        # copy that table with the new length (it read past it or broke the copy)
+        self._valid[i] = False
+        off = self._append(p, v)
         self._valid[i], self._t0[i], self._t_end[i], self._k[i] = True, traj.t0, t_end, k
-        self._off[i] = self._append(p, v)
+        self._off[i] = off
 
     def _append(self, p: FloatArray, v: FloatArray) -> int:
         k = len(p)

@@ -204,6 +204,26 @@ def test_refbank_many_replans_grow_and_compact_the_arena():
     assert bank._used <= 2 * (int(bank._k[bank._valid].sum()) + 2) + 4 * 2000
 
 
+def test_refbank_replanning_one_slot_into_a_compaction_keeps_every_table():
+    """A slot replanned (stale <-> tracking cycles under load) with a longer trajectory
+    just when the arena compacts: the compaction must not copy the slot's old table with
+    the new length. It did: the live control process died with 'could not broadcast input
+    array from shape (168,3) into shape (211,3)' (issue 12, the two-instance stall)."""
+    rng = np.random.default_rng(3)
+    bank, trajs = RefBank(3, T / 4), [None] * 3
+    for step in range(300):
+        i = int(rng.integers(3))
+        a = rng.uniform(-1, 1, 3)
+        b = a + np.r_[rng.uniform(-2, 2, 2), 0.0]  # lengths vary: short and long tables
+        trajs[i] = plan_reference(a, b, float(step))
+        bank.set(i, trajs[i])
+        t = float(step) + rng.uniform(0.0, 2.0)
+        pose, _ = bank.sample(t)
+        for j, tr in enumerate(trajs):
+            if tr is not None:
+                assert np.hypot(*(pose[j, :2] - tr.sample(t).pose[:2])) < 3e-4, (step, j)
+
+
 def _dropout_run(delay_s: float, t_drop: float, gap_s: float, seed: int = 1):
     """The experiment's loop and plant with the camera frozen for gap_s from t_drop (the last
     frame held, as when frames stop arriving): per tick (state, tracking error), the final
