@@ -19,6 +19,7 @@ from typing import Protocol
 import numpy as np
 
 from soccer.control.others import OtherRobots
+from soccer.control.peers import IntentRobotLike, PeerIntents, PeerView
 from soccer.kernel.messages import Goal
 
 log = logging.getLogger(__name__)
@@ -238,3 +239,27 @@ class OthersInbox:
         with self._lock:
             ids, xy, vel = self.board.now(t)
             return ids, xy, vel, self.board.span.copy()
+
+
+class PeersInbox:
+    """Intents of other control instances (soccer/control/peers.py): `add` decoded
+    `Intent`s from the bus's threads (our own instance's are skipped), `now` at the tick."""
+
+    def __init__(self, ours: set[int], instance: str) -> None:
+        self.board = PeerIntents(exclude=ours)
+        self.instance = instance
+        self._lock = threading.Lock()
+
+    def add(self, instance: str, t: float, robots: list[IntentRobotLike]) -> None:
+        if instance == self.instance:
+            return
+        with self._lock:
+            self.board.add(t, robots)
+
+    @property
+    def received(self) -> int:
+        return self.board.received
+
+    def now(self, t: float) -> PeerView:
+        with self._lock:
+            return self.board.now(t)

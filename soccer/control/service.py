@@ -35,10 +35,11 @@ from pydantic import model_validator
 from soccer.control.avoid import AvoidParams
 from soccer.control.avoid_view import avoid_telemetry
 from soccer.control.claims import ClaimError, check_claims, rival_claims
-from soccer.control.inbox import EstopFlag, GoalInbox, OthersInbox, PoseBoard
+from soccer.control.inbox import EstopFlag, GoalInbox, OthersInbox, PeersInbox, PoseBoard
 from soccer.control.loop import ControlLoop, LoopParams, TickResult
 from soccer.control.outbox import BATCH, Outbox, Sent, cmd_batch
 from soccer.control.params import loop_params
+from soccer.control.peers import INTENT, intent_of
 from soccer.control.schedule import PhaseAligner, Schedule
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
@@ -164,6 +165,8 @@ class ControlService:
         self.goals = GoalInbox()
         self.estop = EstopFlag(self.wake.set)
         self.others = OthersInbox(set(self.robot_ids))
+        self.peers = PeersInbox(set(self.robot_ids), self.instance)
+        self.intent_pub: Any = None
         self.seq = np.zeros(len(self.robot_ids), dtype=np.int64)
         self.aligner = (
             PhaseAligner(self.period, margin_s=settings.align_margin_ms / 1000.0)
@@ -208,6 +211,8 @@ class ControlService:
         self._decls.append(b.subscribe(keys.ALL_DETECTIONS, self.on_detections))
         if self.loop.avoider is not None:  # every per-robot pose: ours and the others'
             self._decls.append(b.subscribe(keys.ALL_POSES, self.on_any_pose))
+            # and the other control instances' intents (their robots' carrots)
+            self._decls.append(b.subscribe(keys.ALL_INTENTS, self.on_intent))
         else:
             for rid in self.robot_ids:
                 self._decls.append(
@@ -225,6 +230,9 @@ class ControlService:
         self.cmd_pubs = [b.publisher(keys.cmd(r), priority="real_time") for r in self.robot_ids]
         self.tel_pubs = [b.publisher(keys.telemetry(r)) for r in self.robot_ids]
         self._decls.extend([self.batch_pub, *self.cmd_pubs, *self.tel_pubs])
+        if self.loop.avoider is not None:
+            self.intent_pub = b.publisher(keys.intent(self.instance), priority="real_time")
+            self._decls.append(self.intent_pub)
         self.outbox = Outbox(self.robot_ids, self.instance, self._publish_derived)
 
     def _fetch(self, selector: str, cls: type[Any], timeout_s: float) -> dict[Any, Any]:
@@ -289,6 +297,17 @@ class ControlService:
         if msg.robot_id == rid:
             self.others.add(msg.robot_id, msg.x, msg.y, msg.t_capture)
 
+    def on_intent(self, sample: Sample) -> None:
+        """Another control instance's `Intent` (its robots' carrots) for avoidance."""
+        if sample.kind != "put":
+            return
+        try:
+            msg = INTENT.decode(sample.payload)
+        except MessageError as exc:
+            log.warning("dropped intent %s: %s", sample.key, exc)
+            return
+        self.peers.add(msg.instance, msg.t, msg.robots)
+
     def on_pose(self, robot_id: int, sample: Sample) -> None:
         if sample.attachment == keys.DERIVED:
             return  # vision's own per-robot poses: its detection frame already came
@@ -343,14 +362,17 @@ class ControlService:
         t_snap = time.monotonic()
         pose, t_capture, arrival = self.board.snapshot(t_snap)
         if self.loop.avoider is not None:
-            _, oxy, ovel, span = self.others.now(t)
-            res = self.loop.tick(t, pose, t_capture, self.estop.active, oxy, ovel, span)
+            ids, oxy, ovel, span = self.others.now(t)
+            res = self.loop.tick(t, pose, t_capture, self.estop.active, oxy, ovel, span, ids,
+                                 self.peers.now(t))
         else:
             res = self.loop.tick(t, pose, t_capture, self.estop.active)
         self.step_done_s.append(time.time() - t)
         batch = cmd_batch(self.instance, t, self.robot_ids, self.seq.tolist(), res, t_capture)
         self.batch_pub.put(BATCH.encode(batch))
         self.cmd_done_s.append(time.time() - t)
+        if self.intent_pub is not None:  # after the commands: for the other instances
+            self.intent_pub.put(INTENT.encode(intent_of(self.loop, self.instance, t)))
         self.seq += 1
         if self.outbox is not None:
             view = (avoid_telemetry(self.loop, res)

@@ -28,8 +28,8 @@ from numpy.typing import NDArray
 from soccer.control.avoid import AvoidParams
 from soccer.control.loop import ControlLoop
 from soccer.control.others import OtherRobots
-from soccer.control.peers import PeerIntents, intent_of
 from soccer.control.params import loop_params
+from soccer.control.peers import PeerIntents, intent_of
 from soccer.control.supervisor import HOLDING, STATE_NAMES
 from soccer.kernel.robot import RobotParams
 from soccer.simbot.contact import pair_distances

@@ -19,6 +19,7 @@ from soccer.kernel.messages import (
     DetectionFrame,
     Estop,
     Goal,
+    Intent,
     Pose,
     Telemetry,
     decode,
@@ -154,3 +155,35 @@ def test_a_claimed_robot_refuses_to_start() -> None:
     assert {keys.claim(r) for r in range(3)} | {keys.claim_holder(r, "mem") for r in range(3)} \
         == bus.alive("soccer/alive/**", 0)
     svc.undeclare()
+
+
+def test_two_instances_avoid_each_others_robots_from_their_intent() -> None:
+    """Issue 12: instance `a` publishes its robots' intent every tick; instance `b` takes
+    them as peers (not from their delayed poses) and skips its own; a bad intent is
+    dropped and loses nothing."""
+    bus = MemoryBus()
+    a = ControlService(bus, _settings(robots="0-1", instance="a"))
+    b = ControlService(bus, _settings(robots="2-3", instance="b"))
+    for s in (a, b):
+        s.declare()
+    stop = threading.Event()
+    ths = [threading.Thread(target=s.run, args=(stop, 30.0), daemon=True) for s in (a, b)]
+    for th in ths:
+        th.start()
+    try:
+        bus.put(keys.goal(0), encode(Goal(robot_id=0, x=1.0, y=0.0, theta=0.0)))
+        bus.put(keys.intent("x"), b"{not json")
+        for k in range(3):
+            bus.put(keys.detections(0), encode(_frame(k, [0, 1, 2, 3])))
+        assert wait_until(lambda: a.ticks >= 3 and b.ticks >= 3, 10)
+        mine = [decode(Intent, p) for k, p in list(bus.sent) if k == keys.intent("a")]
+        assert mine and {r.robot_id for r in mine[-1].robots} == {0, 1}
+        view = b.peers.now(mine[-1].t)
+        assert view.ids.tolist() == [0, 1]
+        assert a.peers.now(time.time()).ids.tolist() == [2, 3]  # b's, not its own
+    finally:
+        stop.set()
+        for th in ths:
+            th.join(10)
+        for s in (a, b):
+            s.undeclare()
