@@ -296,7 +296,13 @@ class ControlLoop:
             self.refs.done(t_capture),
         )
         self._new_goal[:] = False
-        now = rollout(self._sent, pose, t_capture, t) if d.replan.any() else pose
+        rest = ~(d.run & (d.state == TRACKING))
+        # where every robot is now: its delayed pose rolled forward through the commands sent
+        # (for a replan's start, and for avoidance: a robot that is not driven this tick,
+        # e.g. stopped by a stale camera, is an obstacle where it stopped, not where the
+        # camera last saw it)
+        need = d.replan.any() or (self.avoider is not None and rest.any())
+        now = rollout(self._sent, pose, t_capture, t) if need else pose
         for i in np.flatnonzero(d.replan).tolist():
             # a replan starts where the robot is now: for a re-approach the previous tick's
             # estimate of this tick's pose, otherwise the delayed pose rolled forward through
@@ -337,7 +343,7 @@ class ControlLoop:
             elif peers is not None:
                 nb = merge(None, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), peers)
             av = self.avoider.step(
-                t, self.refs.sample(t)[0], ref_next, ref_vel, run, pose, self.goal,
+                t, self.refs.sample(t)[0], ref_next, ref_vel, run, now, self.goal,
                 self.refs.done(t + T),
                 others_xy if nb is None else nb.xy, others_vel if nb is None else nb.vel,
                 world=self.world, others_span=others_span if nb is None else nb.span,
