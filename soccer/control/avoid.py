@@ -80,6 +80,11 @@ class AvoidParams:
     extrapolated (speed x (now - t_capture)): its velocity may have changed meanwhile."""
     other_share: float = 1.0
     """Share of the avoidance a robot takes against an `others` robot (1: all of it)."""
+    leash_m: float = 0.06
+    """A carrot further than this ahead of its robot (the controllers' predicted pose at
+    t + T) slows down, and stands at twice it: the carrot waits for a robot that fell
+    behind (a starved simulator or radio, a push), so the margins between carrots stay
+    margins between robots (ORCA-DD's bounded tracking error), m. 0: off."""
     goal_tol_m: float = 0.03
     history_s: float = 2.5
     """How far back the carrot positions are kept (tracking error at t_capture), s."""
@@ -106,6 +111,8 @@ class AvoidResult:
     """Closest centre distance to any neighbour (carrots/others), m."""
     v_cmd: FloatArray
     """(N, 2) the chosen velocity (m/s, field frame)."""
+    waiting: BoolArray | None = None
+    """The carrot was held back for its robot (`leash_m`) this tick."""
 
 
 class Avoider:
@@ -284,6 +291,7 @@ class Avoider:
         others_xy: FloatArray | None = None, others_vel: FloatArray | None = None,
         world: NDArray[np.int64] | None = None, others_span: FloatArray | None = None,
         others_peer: BoolArray | None = None, others_moving: BoolArray | None = None,
+        estimate: FloatArray | None = None,
     ) -> AvoidResult:
         """Shape the references of tick t (s) for t + T.
 
@@ -295,7 +303,9 @@ class Avoider:
         (the others are on every world). others_span (M,): how far back each other's pose
         was taken (t - its capture time, s), for its uncertainty. others_peer (M,): the row
         is another instance's carrot (its intent, soccer/control/peers.py): margin_m as
-        between carrots, no uncertainty, and, if others_moving, half of the avoidance."""
+        between carrots, no uncertainty, and, if others_moving, half of the avoidance.
+        estimate (N, 2+): each robot's predicted position at t + T (NaN: unknown), for
+        the leash (`leash_m`)."""
         if world is not None:
             self.world = np.asarray(world, dtype=np.int64).reshape(self.n)
         p, T = self.p, self.T
@@ -343,11 +353,13 @@ class Avoider:
         ref_vel = np.array(nom_vel, dtype=float, copy=True)
         xy_new, h_new, s_new, dh = self._unicycle(v, nom_next, constrained, blocked)
         xy_next = np.where(passing[:, None], p1, xy_new)
+        passing_was = passing.copy()
         stop = slow = np.zeros(self.n, dtype=bool)
         if p.method != "none":
             s_next = np.where(passing, nom_vel[:, 0], s_new)
             stop, slow = self._brake(xy_next, s_next, run, oxy + ovel * T)
-        passing &= ~(stop | slow)
+        wait = self._leash(xy_next, run & ~stop, estimate)
+        passing &= ~(stop | slow | wait)
         if slow.any():  # decelerate along the new heading
             s_slow = np.maximum(self.speed - p.brake_accel * T, 0.0)
             s_new[slow] = np.minimum(s_new[slow], s_slow[slow])
@@ -355,6 +367,13 @@ class Avoider:
             hm = self.heading[slow] + 0.5 * dh[slow]
             xy_new[slow] = self.xy[slow] + ds[:, None] * np.stack([np.cos(hm), np.sin(hm)], -1)
         s_new[stop], xy_new[stop] = 0.0, self.xy[stop]
+        if wait.any():  # along its heading, slower, at the leash's factor
+            f = self._leash_f[wait]
+            s_new[wait] = f * np.minimum(s_new[wait], np.where(
+                passing_was[wait], nom_vel[wait, 0], s_new[wait]))
+            hw = h_new[wait]
+            xy_new[wait] = self.xy[wait] + (s_new[wait] * T)[:, None] * np.stack(
+                [np.cos(hw), np.sin(hw)], -1)
         shaped = run & ~passing
         turn = shaped & snap & ~stop
         if turn.any():
@@ -379,4 +398,22 @@ class Avoider:
         self._hxy[j] = np.where(rest[:, None] & np.isfinite(p1), p1, self.xy)
         self._head = (j + 1) % len(self._ht)
         return AvoidResult(ref_next=ref_next, ref_vel=ref_vel, active=shaped,
-                           constrained=constrained, blocked=blocked, min_gap_m=gap, v_cmd=v)
+                           constrained=constrained, blocked=blocked, min_gap_m=gap, v_cmd=v,
+                           waiting=wait)
+
+    def _leash(self, xy_next: FloatArray, run: BoolArray, estimate: FloatArray | None
+               ) -> BoolArray:
+        """Rows whose carrot would be more than `leash_m` ahead of its robot's estimate and
+        moving away from it; `self._leash_f` (N,) their speed factor (1 at the leash, 0 at
+        twice it)."""
+        p, n = self.p, self.n
+        self._leash_f = np.ones(n)
+        if estimate is None or p.leash_m <= 0:
+            return np.zeros(n, dtype=bool)
+        est = np.asarray(estimate, dtype=float)[:, :2]
+        lag = np.hypot(*(xy_next - est).T)
+        now = np.hypot(*(self.xy - est).T)
+        ok = np.isfinite(lag) & np.isfinite(now)
+        lag, now = np.where(ok, lag, 0.0), np.where(ok, now, 0.0)
+        self._leash_f = np.clip(2.0 - lag / p.leash_m, 0.0, 1.0)
+        return run & ok & (lag > p.leash_m) & (lag > now)

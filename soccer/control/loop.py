@@ -322,10 +322,10 @@ class ControlLoop:
         ref_next, ref_vel = self.refs.sample(t + T)
         run = d.run & (d.state == TRACKING)
         groups = self._prepare(t, run, pose, t_capture, ref_next, ref_vel)
+        est = np.full((n, 3), np.nan)  # Y_c(k+1) of every running row
+        for rows, _, prep in groups:
+            est[rows] = prep.yc[rows]
         if self.shaper is not None and groups:
-            est = np.full((n, 3), np.nan)
-            for rows, _, prep in groups:
-                est[rows] = prep.yc[rows]
             ref_next, ref_vel = self.shaper(ShapeInput(
                 t=t, period_s=T, robot_ids=self.robot_ids, world=self.world, state=d.state,
                 run=run, measured=pose, t_capture=t_capture, estimate=est,
@@ -348,7 +348,7 @@ class ControlLoop:
                 others_xy if nb is None else nb.xy, others_vel if nb is None else nb.vel,
                 world=self.world, others_span=others_span if nb is None else nb.span,
                 others_peer=None if nb is None else nb.peer,
-                others_moving=None if nb is None else nb.moving,
+                others_moving=None if nb is None else nb.moving, estimate=est,
             )
             ref_next, ref_vel = av.ref_next, av.ref_vel
         out = self._command(groups, ref_next, ref_vel)

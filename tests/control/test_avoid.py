@@ -188,3 +188,28 @@ def test_telemetry_fields_of_avoidance() -> None:
     off.set_goal(0, (1.0, 1.0, 0.0))
     assert avoid_telemetry(off, off.tick(1.0, pose[:1], np.array([0.95]), False)) == (
         ["off"], [None], [None])
+
+
+def test_a_carrot_waits_for_a_robot_that_fell_behind() -> None:
+    """The leash (AvoidParams.leash_m): a robot that does not move (a starved simulator,
+    as live under load) keeps its carrot within twice the leash instead of the carrot
+    running on along the nominal; a robot that follows leaves the carrot on the nominal."""
+    s, g = np.array([[0.0, 1.0, 0.0]]), np.array([[2.0, 1.0, 0.0]])
+    p = AvoidParams()
+    for follows in (False, True):
+        av = Avoider(1, T, p)
+        rb = RefBank(1, T / 4)
+        rb.set(0, plan_reference(s[0], g[0], 0.0))
+        av.reset(np.ones(1, dtype=bool), s)
+        waited = 0
+        for k in range(int(3 / T)):
+            t = k * T
+            nxt, vel = rb.sample(t + T)
+            est = nxt[:, :2] if follows else s[:, :2]  # the robot's predicted position
+            res = av.step(t, rb.sample(t)[0], nxt, vel, np.ones(1, dtype=bool), s, g,
+                          rb.done(t + T), estimate=est)
+            waited += int(res.waiting is not None and res.waiting.any())
+            lead = np.hypot(*(res.ref_next[0, :2] - est[0]))
+            if not follows:
+                assert lead <= 2 * p.leash_m + 1e-9, (k, lead)
+        assert (waited == 0) == follows

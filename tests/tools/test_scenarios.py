@@ -52,13 +52,13 @@ def test_single_robot_numbers_do_not_change_with_avoidance() -> None:
     assert on["free_rms_error_m"] == pytest.approx(off["free_rms_error_m"], rel=0.01)
 
 
-@pytest.mark.parametrize("name,delay_s", [("swap22", 0.8), ("cross", 0.15), ("cross", 0.8),
+@pytest.mark.parametrize("name,delay_s", [("swap22", 0.8), ("cross", 0.15), ("swap6", 0.8),
                                           ("swap6", 2.0)])
 def test_two_instances_exchanging_intent_do_not_touch(name: str, delay_s: float) -> None:
     """Issue 12: control split over two instances, each avoiding the other's robots from
     their intent (soccer/control/peers.py, handed over a tick late as zenoh would), not
     their extrapolated delayed poses: no contact, all arrive. Without the intent these
-    runs touch (8, 2, 4 and 4 contacts, docs/control.md)."""
+    runs touch (10, 2, 4 and 4 contacts, docs/control.md)."""
     r = run_scenario(name, RunConfig(delay_s=delay_s, instances=2))
     assert r["instances"] == 2
     assert r["contacts"] == 0 and r["closest_m"] > 2 * ROBOT_RADIUS_M + 0.02, r
@@ -67,5 +67,5 @@ def test_two_instances_exchanging_intent_do_not_touch(name: str, delay_s: float)
 
 def test_two_instances_without_intent_touch() -> None:
     """The measured gap the intent closes (the fall-back when no fresh intent comes)."""
-    r = run_scenario("cross", RunConfig(delay_s=0.8, instances=2, intent=False))
+    r = run_scenario("swap6", RunConfig(delay_s=0.8, instances=2, intent=False))
     assert r["contacts"] > 0, r
