@@ -291,7 +291,7 @@ class Avoider:
         others_xy: FloatArray | None = None, others_vel: FloatArray | None = None,
         world: NDArray[np.int64] | None = None, others_span: FloatArray | None = None,
         others_peer: BoolArray | None = None, others_moving: BoolArray | None = None,
-        estimate: FloatArray | None = None,
+        estimate: FloatArray | None = None, behind: FloatArray | None = None,
     ) -> AvoidResult:
         """Shape the references of tick t (s) for t + T.
 
@@ -304,8 +304,9 @@ class Avoider:
         was taken (t - its capture time, s), for its uncertainty. others_peer (M,): the row
         is another instance's carrot (its intent, soccer/control/peers.py): margin_m as
         between carrots, no uncertainty, and, if others_moving, half of the avoidance.
-        estimate (N, 2+): each robot's predicted position at t + T (NaN: unknown), for
-        the leash (`leash_m`)."""
+        estimate (N, 2+): each robot's predicted position at t + T (NaN: unknown), and
+        behind (N,): how far its last measured pose was from its carrot at that capture
+        time (m, NaN: unknown), for the leash (`leash_m`)."""
         if world is not None:
             self.world = np.asarray(world, dtype=np.int64).reshape(self.n)
         p, T = self.p, self.T
@@ -358,7 +359,7 @@ class Avoider:
         if p.method != "none":
             s_next = np.where(passing, nom_vel[:, 0], s_new)
             stop, slow = self._brake(xy_next, s_next, run, oxy + ovel * T)
-        wait = self._leash(xy_next, run & ~stop, estimate)
+        wait = self._leash(xy_next, run & ~stop, estimate, behind)
         passing &= ~(stop | slow | wait)
         if slow.any():  # decelerate along the new heading
             s_slow = np.maximum(self.speed - p.brake_accel * T, 0.0)
@@ -401,11 +402,12 @@ class Avoider:
                            constrained=constrained, blocked=blocked, min_gap_m=gap, v_cmd=v,
                            waiting=wait)
 
-    def _leash(self, xy_next: FloatArray, run: BoolArray, estimate: FloatArray | None
-               ) -> BoolArray:
-        """Rows whose carrot would be more than `leash_m` ahead of its robot's estimate and
-        moving away from it; `self._leash_f` (N,) their speed factor (1 at the leash, 0 at
-        twice it)."""
+    def _leash(self, xy_next: FloatArray, run: BoolArray, estimate: FloatArray | None,
+               behind: FloatArray | None) -> BoolArray:
+        """Rows whose carrot would move on while more than `leash_m` ahead of its robot:
+        of its predicted position, or as far as the last measured pose was behind it
+        (the predictor assumes the robot drove as commanded; the camera shows when it did
+        not). `self._leash_f` (N,): their speed factor (1 at the leash, 0 at twice it)."""
         p, n = self.p, self.n
         self._leash_f = np.ones(n)
         if estimate is None or p.leash_m <= 0:
@@ -415,5 +417,12 @@ class Avoider:
         now = np.hypot(*(self.xy - est).T)
         ok = np.isfinite(lag) & np.isfinite(now)
         lag, now = np.where(ok, lag, 0.0), np.where(ok, now, 0.0)
+        away = lag > now
+        if behind is not None:
+            b = np.asarray(behind, dtype=float).reshape(n)
+            b = np.where(np.isfinite(b), b, 0.0)
+            moving = np.hypot(*(xy_next - self.xy).T) > 1e-9
+            away = away | ((b > lag) & moving)
+            lag = np.maximum(lag, b)
         self._leash_f = np.clip(2.0 - lag / p.leash_m, 0.0, 1.0)
-        return run & ok & (lag > p.leash_m) & (lag > now)
+        return run & (lag > p.leash_m) & away

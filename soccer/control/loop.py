@@ -334,6 +334,9 @@ class ControlLoop:
         av = None
         self.last_run = run
         if self.avoider is not None:
+            then = self.avoider.history_at(t_capture)  # the carrots when the camera looked
+            behind = np.hypot(then[:, 0] - pose[:, 0], then[:, 1] - pose[:, 1])
+            behind[t_capture < self._seg_t0 + T] = np.nan
             nb = None
             if peers is not None and others_xy is not None:
                 m = np.asarray(others_xy).reshape(-1, 2).shape[0]
@@ -349,6 +352,7 @@ class ControlLoop:
                 world=self.world, others_span=others_span if nb is None else nb.span,
                 others_peer=None if nb is None else nb.peer,
                 others_moving=None if nb is None else nb.moving, estimate=est,
+                behind=behind,
             )
             ref_next, ref_vel = av.ref_next, av.ref_vel
         out = self._command(groups, ref_next, ref_vel)

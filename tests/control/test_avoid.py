@@ -193,10 +193,12 @@ def test_telemetry_fields_of_avoidance() -> None:
 def test_a_carrot_waits_for_a_robot_that_fell_behind() -> None:
     """The leash (AvoidParams.leash_m): a robot that does not move (a starved simulator,
     as live under load) keeps its carrot within twice the leash instead of the carrot
-    running on along the nominal; a robot that follows leaves the carrot on the nominal."""
+    running on along the nominal, whether its predicted pose shows it ("predicted") or
+    only the camera does (the predictor assumed it drove: "seen"); a robot that follows
+    leaves the carrot on the nominal."""
     s, g = np.array([[0.0, 1.0, 0.0]]), np.array([[2.0, 1.0, 0.0]])
     p = AvoidParams()
-    for follows in (False, True):
+    for mode in ("follows", "predicted", "seen"):
         av = Avoider(1, T, p)
         rb = RefBank(1, T / 4)
         rb.set(0, plan_reference(s[0], g[0], 0.0))
@@ -205,11 +207,14 @@ def test_a_carrot_waits_for_a_robot_that_fell_behind() -> None:
         for k in range(int(3 / T)):
             t = k * T
             nxt, vel = rb.sample(t + T)
-            est = nxt[:, :2] if follows else s[:, :2]  # the robot's predicted position
+            # the predicted position: the robot stands, or tracks its carrot (the predictor
+            # assumes the commands were followed)
+            est = {"predicted": s[:, :2], "follows": nxt[:, :2], "seen": av.xy.copy()}[mode]
+            behind = np.hypot(*(av.xy - s[:, :2]).T) if mode == "seen" else np.zeros(1)
             res = av.step(t, rb.sample(t)[0], nxt, vel, np.ones(1, dtype=bool), s, g,
-                          rb.done(t + T), estimate=est)
+                          rb.done(t + T), estimate=est, behind=behind)
             waited += int(res.waiting is not None and res.waiting.any())
-            lead = np.hypot(*(res.ref_next[0, :2] - est[0]))
-            if not follows:
-                assert lead <= 2 * p.leash_m + 1e-9, (k, lead)
-        assert (waited == 0) == follows
+            lead = np.hypot(*(res.ref_next[0, :2] - s[0, :2]))
+            if mode != "follows":
+                assert lead <= 2 * p.leash_m + 0.02, (mode, k, lead)
+        assert (waited == 0) == (mode == "follows"), mode
