@@ -85,6 +85,10 @@ class AvoidParams:
     t + T) slows down, and stands at twice it: the carrot waits for a robot that fell
     behind (a starved simulator or radio, a push), so the margins between carrots stay
     margins between robots (ORCA-DD's bounded tracking error), m. 0: off."""
+    error_decay: float = 0.1
+    """The observed tracking error of a robot (`behind`) is remembered as a peak that
+    decays at this rate, m/s; the part of it over half `margin_m` enlarges the robot's disk
+    (ORCA-DD: disks enlarged by the tracking error; it is that error, measured)."""
     goal_tol_m: float = 0.03
     history_s: float = 2.5
     """How far back the carrot positions are kept (tracking error at t_capture), s."""
@@ -131,6 +135,11 @@ class Avoider:
         self._head = 0
         self.world = np.zeros(n, dtype=np.int64)
         self._omargin = np.zeros(0)
+        self._ox = np.zeros(0)
+        self.error = np.zeros(n)
+        """(N,) the decaying peak of each robot's measured tracking error, m."""
+        self.excess = np.zeros(n)
+        """(N,) how much each robot's disk is enlarged (error over half the margin), m."""
         self._oshare = np.zeros(0)
 
     def reset(self, mask: BoolArray, pose: FloatArray) -> None:
@@ -186,8 +195,8 @@ class Avoider:
         vj = allv[idx]
         is_own = own[idx]
         moving_own = is_own & run[np.minimum(idx, n - 1)]
-        extra = np.concatenate([np.full(n, p.margin_m), self._omargin])[idx]
-        radius = 2 * p.radius_m + extra
+        extra = np.concatenate([np.full(n, p.margin_m) + self.excess, self._omargin + self._ox])
+        radius = 2 * p.radius_m + extra[idx] + self.excess[:, None]
         oshare = np.concatenate([np.ones(n), self._oshare])[idx]
         share = np.where(moving_own, 0.5, np.where(is_own, 1.0, oshare))
         rel = np.where(valid[..., None], rel, 0.0)
@@ -242,8 +251,9 @@ class Avoider:
         margin of a neighbour and closer than now (it stays where it is). `slow`: it would
         come within its braking distance at `brake_accel` of that (it decelerates)."""
         p, n = self.p, self.n
-        lim_own = 2 * p.radius_m + 0.5 * p.margin_m
-        lim_oth = 2 * p.radius_m + 0.5 * self._omargin[None, :]
+        x = self.excess
+        lim_own = 2 * p.radius_m + 0.5 * p.margin_m + x[:, None] + x[None, :]
+        lim_oth = 2 * p.radius_m + 0.5 * self._omargin[None, :] + x[:, None] + self._ox[None, :]
         reach = (speed_next**2 / (2.0 * p.brake_accel))[:, None]
         stop = np.zeros(n, dtype=bool)
         other_world = self.world[:, None] != self.world[None, :]
@@ -292,6 +302,7 @@ class Avoider:
         world: NDArray[np.int64] | None = None, others_span: FloatArray | None = None,
         others_peer: BoolArray | None = None, others_moving: BoolArray | None = None,
         estimate: FloatArray | None = None, behind: FloatArray | None = None,
+        others_excess: FloatArray | None = None,
     ) -> AvoidResult:
         """Shape the references of tick t (s) for t + T.
 
@@ -306,7 +317,9 @@ class Avoider:
         between carrots, no uncertainty, and, if others_moving, half of the avoidance.
         estimate (N, 2+): each robot's predicted position at t + T (NaN: unknown), and
         behind (N,): how far its last measured pose was from its carrot at that capture
-        time (m, NaN: unknown), for the leash (`leash_m`)."""
+        time (m, NaN: unknown), for the leash (`leash_m`) and the disk enlargement
+        (`error_decay`); others_excess (M,): the enlargement of each other robot (a peer's
+        from its intent), m."""
         if world is not None:
             self.world = np.asarray(world, dtype=np.int64).reshape(self.n)
         p, T = self.p, self.T
@@ -323,6 +336,12 @@ class Avoider:
         # per other: what is added to two radii (margin) and the share of avoidance taken
         self._omargin = np.where(peer, p.margin_m, p.other_margin_m + pad)
         self._oshare = np.where(moving, 0.5, np.where(peer, 1.0, p.other_share))
+        self._ox = (np.zeros(oxy.shape[0]) if others_excess is None
+                    else np.nan_to_num(np.asarray(others_excess, float).reshape(-1)))
+        if behind is not None:
+            b = np.nan_to_num(np.asarray(behind, dtype=float).reshape(self.n))
+            self.error = np.maximum(np.where(run, b, 0.0), self.error - p.error_decay * T)
+        self.excess = np.maximum(0.0, self.error - 0.5 * p.margin_m)
         rest = ~run
         self.xy[rest] = pose[rest, :2]
         self.heading[rest] = np.nan_to_num(pose[rest, 2])

@@ -352,7 +352,7 @@ class ControlLoop:
                 world=self.world, others_span=others_span if nb is None else nb.span,
                 others_peer=None if nb is None else nb.peer,
                 others_moving=None if nb is None else nb.moving, estimate=est,
-                behind=behind,
+                behind=behind, others_excess=None if nb is None else nb.excess,
             )
             ref_next, ref_vel = av.ref_next, av.ref_vel
         out = self._command(groups, ref_next, ref_vel)

@@ -46,6 +46,7 @@ class IntentRobotLike(Protocol):
     vx: float
     vy: float
     active: bool
+    excess_m: float
 
 
 @dataclass(frozen=True)
@@ -63,11 +64,8 @@ class PeerView:
     xy: FloatArray
     vel: FloatArray
     active: BoolArray
-
-    @staticmethod
-    def empty() -> PeerView:
-        return PeerView(np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros((0, 2)),
-                        np.zeros(0, dtype=bool))
+    excess: FloatArray
+    """(P,) how much each disk is enlarged (its tracking error), m."""
 
 
 @dataclass(frozen=True)
@@ -82,6 +80,7 @@ class Neighbours:
     span: FloatArray
     peer: BoolArray
     moving: BoolArray
+    excess: FloatArray
 
 
 class PeerIntents:
@@ -94,6 +93,7 @@ class PeerIntents:
         self._xy = np.zeros((MAX_ROBOTS, 2))
         self._vel = np.zeros((MAX_ROBOTS, 2))
         self._active = np.zeros(MAX_ROBOTS, dtype=bool)
+        self._excess = np.zeros(MAX_ROBOTS)
         self.received = 0
 
     def add(self, t: float, robots: Iterable[IntentRobotLike]) -> None:
@@ -107,6 +107,7 @@ class PeerIntents:
             self._xy[rid] = (r.x, r.y)
             self._vel[rid] = (r.vx, r.vy)
             self._active[rid] = bool(r.active)
+            self._excess[rid] = r.excess_m
 
     def now(self, t: float) -> PeerView:
         """The robots with an intent no older than `max_age_s` at t (s), rolled to t."""
@@ -114,7 +115,8 @@ class PeerIntents:
         ids = np.flatnonzero(np.isfinite(self._t) & (age <= self.p.max_age_s))
         span = age[ids][:, None]
         return PeerView(ids.astype(np.int64), self._xy[ids] + self._vel[ids] * span,
-                        self._vel[ids].copy(), self._active[ids].copy())
+                        self._vel[ids].copy(), self._active[ids].copy(),
+                        self._excess[ids].copy())
 
 
 def merge(
@@ -128,7 +130,8 @@ def merge(
     span = np.asarray(others_span, float).reshape(-1)
     m = xy.shape[0]
     if peers is None or peers.ids.size == 0:
-        return Neighbours(xy, vel, span, np.zeros(m, dtype=bool), np.zeros(m, dtype=bool))
+        return Neighbours(xy, vel, span, np.zeros(m, dtype=bool), np.zeros(m, dtype=bool),
+                          np.zeros(m))
     keep = (np.ones(m, dtype=bool) if others_ids is None
             else ~np.isin(np.asarray(others_ids), peers.ids))
     p = peers.ids.size
@@ -137,6 +140,7 @@ def merge(
         np.concatenate([span[keep], np.zeros(p)]),
         np.concatenate([np.zeros(int(keep.sum()), dtype=bool), np.ones(p, dtype=bool)]),
         np.concatenate([np.zeros(int(keep.sum()), dtype=bool), peers.active]),
+        np.concatenate([np.zeros(int(keep.sum())), peers.excess]),
     )
 
 
@@ -155,10 +159,12 @@ def intent_of(loop: ControlLoop, instance: str, t: float, path_points: int = 4,
     ahead = [loop.refs.sample(t_for + k * path_dt_s)[0][:, :2] for k in range(1, path_points + 1)]
     pts = np.round(np.stack(ahead, axis=1), 4) if ahead else np.zeros((loop.n, 0, 2))
     xy, v = np.round(av.xy, 5).tolist(), np.clip(np.round(vel, 5), -10, 10).tolist()
+    ex = np.clip(np.round(av.excess, 4), 0.0, 10.0).tolist()
     robots = []
     for i in np.flatnonzero(ok).tolist():
         good = np.isfinite(pts[i]).all(axis=1)
         robots.append(_IntentRobot(
             robot_id=loop.robot_ids[i], x=xy[i][0], y=xy[i][1], vx=v[i][0], vy=v[i][1],
-            active=bool(active[i]), path=pts[i][good].tolist() if good.any() else None))
+            active=bool(active[i]), excess_m=ex[i],
+            path=pts[i][good].tolist() if good.any() else None))
     return _Intent(instance=instance, t=t_for, path_dt_s=path_dt_s, robots=robots)

@@ -239,6 +239,9 @@ class IntentRobot(Message):
     vy: float = Field(ge=-10.0, le=10.0, description="m/s")
     active: bool = Field(description="the robot is driven and avoids (takes its half); "
                          "false: it stands (an obstacle that does not give way)")
+    excess_m: float = Field(default=0.0, ge=0.0, le=10.0,
+                            description="its disk is enlarged by this (its measured tracking "
+                            "error beyond half the margin), m")
     path: list[list[float]] | None = Field(
         default=None, max_length=16,
         description="its nominal reference ahead: [x, y] at t + k * path_dt_s, k = 1..; m")

@@ -17,7 +17,7 @@ finite = st.floats(-3.0, 3.0, allow_nan=False)
 
 def _robot(rid: int, x: float, y: float, vx: float = 0.0, vy: float = 0.0,
            active: bool = True) -> IntentRobot:
-    return IntentRobot(robot_id=rid, x=x, y=y, vx=vx, vy=vy, active=active)
+    return IntentRobot(robot_id=rid, x=x, y=y, vx=vx, vy=vy, active=active, excess_m=0.0)
 
 
 @settings(max_examples=50, deadline=None)
