@@ -114,3 +114,17 @@ def test_two_seconds_every_run_reaches_within_3_cm_and_pfc_delay_keeps_up():
         for r in rows.values():
             assert r["reached"] == r["runs"] and r["max_error_m_worst"] <= 0.03, (name, r)
         assert rows["pfc-delay"]["max_error_m_mean"] <= 1.1 * rows["kanayama"]["max_error_m_mean"]
+
+
+def test_cli_scenario_honours_an_explicit_delays_ms(tmp_path):
+    """Issue 12 item 5: `--scenario NAME --delays-ms 150,800` runs those two delays (it ran
+    150, 800 and 2000 ms: the explicit value equal to the paper's default was taken for
+    none); without --delays-ms the scenario table's 150, 800, 2000 ms."""
+    js = tmp_path / "s.json"
+    base = [sys.executable, "-m", "soccer.tools.cli", "experiment", "--scenario", "pass",
+            "--json", str(js)]
+    subprocess.run([*base, "--delays-ms", "150,800"], capture_output=True, text=True,
+                   timeout=110, check=True)
+    assert [r["delay_ms"] for r in json.loads(js.read_text())["runs"]] == [150, 800]
+    subprocess.run(base, capture_output=True, text=True, timeout=110, check=True)
+    assert [r["delay_ms"] for r in json.loads(js.read_text())["runs"]] == [150, 800, 2000]

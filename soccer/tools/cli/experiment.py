@@ -21,7 +21,10 @@ def _floats(text: str, n: int | None, what: str) -> list[float]:
     return vals
 
 
-def _scenarios(names: str, avoid: str, delays_ms: str, controllers: str, seed: int,
+PAPER_DELAYS_MS, SCENARIO_DELAYS_MS = "150,800", "150,800,2000"
+
+
+def _scenarios(names: str, avoid: str, delays_ms: str | None, controllers: str, seed: int,
                json_path: Path | None, instances: int = 1) -> None:
     import time
 
@@ -41,8 +44,8 @@ def _scenarios(names: str, avoid: str, delays_ms: str, controllers: str, seed: i
         controllers.split(",")[0].strip())
     if ctl not in CONTROLLER_NAMES:
         raise typer.BadParameter(f"unknown controller {ctl!r}")
-    delays = _floats("150,800,2000" if delays_ms == "150,800" else delays_ms, None,
-                     "--delays-ms")
+    # an explicit --delays-ms is honoured (even "150,800"); without it, the scenario table's
+    delays = _floats(SCENARIO_DELAYS_MS if delays_ms is None else delays_ms, None, "--delays-ms")
     if not delays or min(delays) < 0 or max(delays) > 3000:
         raise typer.BadParameter("--delays-ms: need delays in [0, 3000] ms")
     t0 = time.perf_counter()
@@ -60,7 +63,10 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
     @app.command()
     def experiment(
         controllers: str = typer.Option("pid,fuzzy,pfc,pfc-delay,kanayama", help="comma list"),
-        delays_ms: str = typer.Option("150,800", "--delays-ms", help="sensor delays, comma list"),
+        delays_ms: str | None = typer.Option(
+            None, "--delays-ms", show_default=False,
+            help=f"sensor delays, comma list [default: {PAPER_DELAYS_MS}; with --scenario "
+            f"{SCENARIO_DELAYS_MS}]"),
         start: str = typer.Option("0,0,0", help="x,y,deg"),
         goal: str = typer.Option("2,2,90", help="x,y,deg"),
         seed: int = typer.Option(0, help="first seed"),
@@ -123,7 +129,8 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         bad = [c for c in names if c not in CONTROLLER_NAMES]
         if bad or not names:
             raise typer.BadParameter(f"unknown controller(s) {bad}; choose from {CONTROLLER_NAMES}")
-        delays = _floats(delays_ms, None, "--delays-ms")
+        delays = _floats(PAPER_DELAYS_MS if delays_ms is None else delays_ms, None,
+                         "--delays-ms")
         if sweep:
             delays = [float(d) for d in range(0, 1001, 100)]
         if not delays or min(delays) < 0:
