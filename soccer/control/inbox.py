@@ -18,7 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
-from soccer.control.others import OtherRobots
+from soccer.control.others import OtherRobots, UnidentifiedTracks
 from soccer.control.peers import IntentRobotLike, PeerIntents, PeerView
 from soccer.kernel.messages import Goal
 
@@ -220,13 +220,22 @@ class EstopFlag:
 
 class OthersInbox:
     """Poses of robots this instance does not drive (for avoidance): `add` decoded poses
-    from any intake (detection frames, per-robot pose topics) from the bus's threads;
-    `now` at the tick (soccer/control/others.py)."""
+    from any intake (detection frames, per-robot pose topics), `add_unidentified` the
+    robots vision saw without an id, from the bus's threads; `now` at the tick
+    (soccer/control/others.py)."""
 
     def __init__(self, ours: set[int]) -> None:
         self.board = OtherRobots(exclude=ours)
+        self.unidentified = UnidentifiedTracks()
         self.received = 0
+        self.unidentified_frames = 0
         self._lock = threading.Lock()
+
+    def add_unidentified(self, t_capture: float, xy: np.ndarray) -> None:
+        """One frame's robots without an id: positions (K, 2) m at t_capture (s)."""
+        with self._lock:
+            self.unidentified_frames += 1
+            self.unidentified.add_frame(t_capture, xy)
 
     def add(self, robot_id: int, x: float, y: float, t_capture: float) -> None:
         with self._lock:
@@ -238,7 +247,14 @@ class OthersInbox:
         (M,) s); see OtherRobots."""
         with self._lock:
             ids, xy, vel = self.board.now(t)
-            return ids, xy, vel, self.board.span.copy()
+            span = self.board.span.copy()
+            uxy, uvel, uspan = self.unidentified.now(t)
+        if uxy.shape[0] == 0:
+            return ids, xy, vel, span
+        # unidentified robots have no id: -1 (never one of another instance's robots)
+        return (np.concatenate([ids, np.full(uxy.shape[0], -1, dtype=ids.dtype)]),
+                np.concatenate([xy, uxy]), np.concatenate([vel, uvel]),
+                np.concatenate([span, uspan]))
 
 
 class PeersInbox:

@@ -53,6 +53,7 @@ from soccer.kernel.messages import (
     Goal,
     MessageError,
     Pose,
+    UnidentifiedRobots,
     codec,
     decode,
 )
@@ -145,6 +146,7 @@ class ControlSettings(ServiceSettings):
 
 
 FRAME, POSE, ESTOP = codec(DetectionFrame), codec(Pose), codec(Estop)
+UNIDENTIFIED = codec(UnidentifiedRobots)
 
 
 class ControlService:
@@ -213,6 +215,8 @@ class ControlService:
             self._decls.append(b.subscribe(keys.ALL_POSES, self.on_any_pose))
             # and the other control instances' intents (their robots' carrots)
             self._decls.append(b.subscribe(keys.ALL_INTENTS, self.on_intent))
+            # and the robots vision saw without an id
+            self._decls.append(b.subscribe(keys.ALL_UNIDENTIFIED, self.on_unidentified))
         else:
             for rid in self.robot_ids:
                 self._decls.append(
@@ -307,6 +311,18 @@ class ControlService:
             log.warning("dropped intent %s: %s", sample.key, exc)
             return
         self.peers.add(msg.instance, msg.t, msg.robots)
+
+    def on_unidentified(self, sample: Sample) -> None:
+        """Robots vision saw without an id: obstacles for avoidance (tracked, extrapolated)."""
+        if sample.kind != "put":
+            return
+        try:
+            msg = UNIDENTIFIED.decode(sample.payload)
+        except MessageError as exc:
+            log.warning("dropped unidentified robots %s: %s", sample.key, exc)
+            return
+        xy = np.array([(r.x, r.y) for r in msg.robots], dtype=float).reshape(-1, 2)
+        self.others.add_unidentified(msg.t_capture, xy)
 
     def on_pose(self, robot_id: int, sample: Sample) -> None:
         if sample.attachment == keys.DERIVED:

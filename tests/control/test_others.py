@@ -38,3 +38,56 @@ def test_ours_stale_repeated_and_out_of_order_poses() -> None:
     assert o.now(2.5)[0].size == 0  # not seen for over max_age_s
     o.add(40, 0.0, 0.0, 1.0)  # not a robot id: ignored
     assert o.now(1.2)[0].tolist() == [2]
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10**6), st.floats(0.0, 0.8))
+def test_unidentified_robots_are_tracked_without_ids_and_extrapolated(seed: int,
+                                                                       delay: float) -> None:
+    """Issue 12 item 4: robots vision saw without an id, in any order per frame, become
+    tracks whose motion is extrapolated like any other robot's."""
+    from soccer.control.others import UnidentifiedTracks
+
+    rng = np.random.default_rng(seed)
+    start = np.array([[0.5, 0.5], [1.5, 1.2], [1.0, 2.0]])
+    vel = np.array([[0.6, 0.0], [0.0, -0.5], [0.0, 0.0]])
+    u = UnidentifiedTracks()
+    ts = np.arange(20) / 60.0
+    for t in ts:
+        pts = start + vel * t + rng.normal(0, 0.002, start.shape)
+        u.add_frame(float(t), pts[rng.permutation(3)])
+    now = float(ts[-1] + delay)
+    xy, v, span = u.now(now)
+    assert xy.shape == (3, 2) and np.allclose(span, delay, atol=1e-6)
+    for k in range(3):
+        j = int(np.argmin(np.hypot(*(xy - (start[k] + vel[k] * now)).T)))
+        assert np.allclose(v[j], vel[k], atol=0.15)
+        assert np.hypot(*(xy[j] - (start[k] + vel[k] * now))) <= 0.15 * max(delay, 0.1) + 0.01
+    assert u.now(ts[-1] + 3.1)[0].shape[0] == 0  # not seen for over OthersParams.max_age_s
+
+
+def test_an_unidentified_robot_on_the_path_is_avoided() -> None:
+    """The loop's carrot keeps the margin from a robot known only from vision's
+    unidentified detections (OthersInbox -> ControlLoop.tick's others)."""
+    from soccer.control.avoid import AvoidParams
+    from soccer.control.inbox import OthersInbox
+    from soccer.control.loop import ControlLoop, LoopParams
+    from soccer.kernel.field import ROBOT_RADIUS_M
+
+    T = 1 / 60
+    inbox = OthersInbox({0})
+    loop = ControlLoop([0], LoopParams(avoid=AvoidParams()))
+    loop.set_goal(0, (2.0, 1.0, 0.0))
+    pose = np.array([[0.0, 1.0, 0.0]])
+    closest = np.inf
+    for k in range(int(6 / T)):
+        t = 100.0 + k * T
+        inbox.add_unidentified(t - 0.15, np.array([[1.0, 1.0]]))  # standing on the path
+        ids, oxy, ovel, span = inbox.now(t)
+        assert ids.tolist() == [-1]
+        res = loop.tick(t, pose, np.array([t - 0.15]), False, oxy, ovel, span, ids)
+        if np.isfinite(res.reference[0]).all():
+            pose = res.reference.copy()  # perfect tracking: the robot is its carrot
+        closest = min(closest, float(np.hypot(*(pose[0, :2] - [1.0, 1.0]))))
+    assert closest >= 2 * ROBOT_RADIUS_M + 0.5 * AvoidParams().other_margin_m, closest
+    assert pose[0, 0] > 1.5  # and it got past

@@ -7,6 +7,7 @@ import threading
 import time
 from collections.abc import Iterator
 
+import numpy as np
 import pytest
 
 from soccer.control.service import ClaimError, ControlService, ControlSettings
@@ -22,6 +23,8 @@ from soccer.kernel.messages import (
     Intent,
     Pose,
     Telemetry,
+    UnidentifiedRobots,
+    UnknownRobot,
     decode,
     encode,
 )
@@ -187,3 +190,17 @@ def test_two_instances_avoid_each_others_robots_from_their_intent() -> None:
             th.join(10)
         for s in (a, b):
             s.undeclare()
+
+
+def test_unidentified_robots_reach_avoidance(running) -> None:
+    """Issue 12 item 4: vision's robots without an id are obstacles for avoidance; a bad
+    message is dropped and loses nothing."""
+    bus, svc = running
+    t = time.time()
+    bus.put(keys.unidentified(0), b"{not json")
+    msg = UnidentifiedRobots(camera=0, frame=1, t_capture=t, t_sent=t,
+                             robots=[UnknownRobot(team="yellow", x=1.5, y=0.5)])
+    bus.put(keys.unidentified(0), encode(msg))
+    ids, xy, _, _ = svc.others.now(t + 0.1)
+    assert ids.tolist() == [-1] and np.allclose(xy, [[1.5, 0.5]])
+    assert svc.others.unidentified_frames == 1
