@@ -24,7 +24,7 @@ from soccer.vision import marker
 from soccer.vision.geometry import CameraModel
 
 if TYPE_CHECKING:
-    from soccer.vision.detect import Blobs
+    from soccer.vision.detections import Blobs
 
 MIN_FILL = 0.5
 """Blob area / bounding-box area below which an orange blob is not a ball (disc: 0.785)."""

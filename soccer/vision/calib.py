@@ -179,8 +179,8 @@ def distortion_from_lines(
     def undist(ks: NDArray[np.float64]) -> list[NDArray[np.float64]]:
         d = np.array([ks[0], ks[1] if k2 else 0.0, 0.0, 0.0, 0.0])
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-10)
-        return [cv2.undistortPoints(p.reshape(-1, 1, 2), k, d, None, None, k, crit).reshape(-1, 2)
-                for p in pts]
+        return [np.asarray(cv2.undistortPoints(p.reshape(-1, 1, 2), k, d, None, None, k, crit),
+                           float).reshape(-1, 2) for p in pts]
 
     def residuals(ks: NDArray[np.float64]) -> NDArray[np.float64]:
         out = []

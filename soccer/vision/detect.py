@@ -7,12 +7,10 @@ Pure: a BGR frame in, detections out (field metres / radians).
 2. Per region: the LUT classifies every pixel, `cv2.connectedComponentsWithStats`
    per colour present gives blobs (area, centroid); centroids go through the camera
    model (undistortion + homography) into field metres.
-3. Pattern match (any `marker.MarkerSpec`): each team-colour blob takes the spot blobs
-   at about the spot distance; exactly n_spots are needed. Sorted by angle, the widest
-   gap marks the front, which fixes the correspondence; a 2-D least-squares rigid fit
-   of the template (centre + spots) gives x, y, theta, and its residual the confidence.
-   Spot colours give the id. Anything ambiguous gets no id, never a guessed one: it is
-   reported as an unidentified robot of its team (theta when the fit was good).
+3. Pattern match (soccer/vision/match.py, any `marker.MarkerSpec`): each team-colour
+   blob takes the spot blobs at about the spot distance; the widest gap marks the front;
+   a rigid template fit gives x, y, theta and the confidence; spot colours the id.
+   Anything ambiguous is reported as an unidentified robot of its team, never guessed.
 4. Ball (soccer/vision/ball.py): orange blobs of the ball's size and shape, on the
    field, not on a robot's top, mapped at the ball centre's height; the best one.
 """
@@ -20,177 +18,21 @@ Pure: a BGR frame in, detections out (field metres / radians).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from soccer.kernel.field import Field
-from soccer.kernel.kinematics import wrap_angle
 from soccer.vision import marker
 from soccer.vision.ball import ball_candidates
+from soccer.vision.detections import Blobs, Detections, DetectorParams
 from soccer.vision.geometry import CameraModel
 from soccer.vision.lut import ColorLut, GainAdaptiveLut
+from soccer.vision.match import Match, dedupe, fit_template, match_markers
 
-
-@dataclass(frozen=True)
-class DetectorParams:
-    stride: int = 0
-    """Coarse-pass pixel step; 0 = from the camera scale (a spot always hits the grid)."""
-    min_area_frac: float = 0.4
-    max_area_frac: float = 3.0
-    """Blob areas accepted, as fractions of the expected area at the camera's scale."""
-    min_blob_px: float = 6.0
-    """Absolute floor on blob area: colours of smaller blobs are not trusted."""
-    spot_dist_tol: float = 0.35
-    """Spot distance accepted: SPOT_DISTANCE_M * (1 +- tol)."""
-    max_residual_m: float = 0.004
-    """RMS residual of the template fit above which a match is rejected."""
-    min_gap_margin_deg: float = 10.0
-    """The front gap must be this much wider than any other (design: 114 vs 90 deg)."""
-    residual_scale_m: float = 0.0015
-    """confidence = exp(-(rms / scale)**2)."""
-    min_spots_unknown: int = 2
-    """A team-colour blob with fewer spots around it is not reported as a robot at all."""
-    ball_field_margin_m: float = 0.10
-    """A ball farther than this outside the field is clutter, not the ball."""
-
-
-@dataclass
-class Detections:
-    ids: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
-    poses: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
-    """(K, 3) x, y (m), theta (rad, (-pi, pi])."""
-    confidence: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    ball: NDArray[np.float64] | None = None
-    """(2,) metres or None."""
-    ball_confidence: float = 0.0
-    balls: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
-    """(B, 3) every plausible ball candidate: x, y (m, at the ball centre's height), score
-    (best first); `ball` is the first, a tracker may pick another (soccer/vision/ball.py)."""
-    rejected: int = 0
-    """Team blobs that did not give a valid marker."""
-    unknown_team: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
-    """(U,) team colour class (marker.BLUE / marker.YELLOW) of robots seen without an id."""
-    unknown_poses: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
-    """(U, 3) x, y (m), theta (rad, NaN when the spots do not fix the heading)."""
-    unknown_confidence: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    ball_uv: NDArray[np.float64] | None = None
-    """(2,) pixel of `ball`."""
-    robot_uv: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
-    """(K, 2) pixel of each identified robot's centre patch."""
-    unknown_uv: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
-
-
-@dataclass
-class Blobs:
-    cls: NDArray[np.uint8]
-    area: NDArray[np.float64]
-    uv: NDArray[np.float64]
-    """(K, 2) pixel centroids."""
-    wh: NDArray[np.float64] | None = None
-    """(K, 2) bounding-box width and height, px."""
-
-
-def fit_template(
-    points: NDArray[np.float64], pattern: marker.MarkerSpec = marker.PROJECT
-) -> NDArray[np.float64]:
-    """Rigid 2-D fits of pattern.template_points() to `points` (K, n+1, 2), same order.
-
-    Returns (K, 4): x, y, theta, rms residual (metres / radians), vectorised over K.
-    """
-    t = pattern.template_points()
-    pts = np.asarray(points, float).reshape(-1, len(t), 2)
-    ta = t - t.mean(0)
-    pm = pts.mean(axis=1)
-    pa = pts - pm[:, None]
-    s = np.sum(ta[:, 0] * pa[..., 1] - ta[:, 1] * pa[..., 0], axis=1)
-    c = np.sum(ta[:, 0] * pa[..., 0] + ta[:, 1] * pa[..., 1], axis=1)
-    th = np.arctan2(s, c)
-    cos, sin = np.cos(th), np.sin(th)
-    rot = np.stack([np.stack([cos, -sin], -1), np.stack([sin, cos], -1)], -2)  # (K, 2, 2)
-    trans = pm - np.einsum("kij,j->ki", rot, t.mean(0))
-    model = np.einsum("kij,nj->kni", rot, t) + trans[:, None]
-    rms = np.sqrt(np.mean(np.sum((pts - model) ** 2, axis=2), axis=1))
-    return np.column_stack([trans, wrap_angle(th), rms])
-
-
-Match = tuple[int, float, float, float, float, int]
-"""(id or -1, x, y, theta (NaN = unknown), confidence, team blob index)."""
-
-
-def match_markers(
-    blobs_xy: NDArray[np.float64],
-    blobs_cls: NDArray[np.uint8],
-    params: DetectorParams,
-    blobs_area: NDArray[np.float64] | None = None,
-    pattern: marker.MarkerSpec = marker.PROJECT,
-) -> tuple[list[Match], int, list[Match]]:
-    """Blobs in field metres -> identified [(id, x, y, theta, confidence, blob)], the
-    rejected count, and the team blobs without an id [(-1, x, y, theta | NaN, conf, blob)]
-    (theta when the spots fixed the heading but their colours are no code)."""
-    team_idx = np.flatnonzero(np.isin(blobs_cls, marker.TEAM_CLASSES))
-    spot_idx = np.flatnonzero(np.isin(blobs_cls, marker.SPOT_CLASSES))
-    area = np.ones(len(blobs_cls)) if blobs_area is None else blobs_area
-    n_spots = pattern.n_spots
-    unknown: list[Match] = []
-    if not len(team_idx):
-        return [], 0, unknown
-    lo = pattern.spot_distance_m * (1 - params.spot_dist_tol)
-    hi = pattern.spot_distance_m * (1 + params.spot_dist_tol)
-    centres = blobs_xy[team_idx]
-    spots_xy = blobs_xy[spot_idx]
-    dist = np.linalg.norm(centres[:, None] - spots_xy[None], axis=2)  # (T, S)
-    near_all = (dist >= lo) & (dist <= hi)
-    keep_t, keep_s = [], []
-    for row, ti in enumerate(team_idx):
-        near = np.flatnonzero(near_all[row])
-        if len(near) < n_spots:
-            if len(near) >= params.min_spots_unknown:  # a robot, but which one is not known
-                unknown.append((-1, *(float(v) for v in blobs_xy[ti]), math.nan, 0.0, int(ti)))
-            continue
-        if len(near) > n_spots:  # a fragment: keep the largest n, the fit judges
-            near = near[np.argsort(-area[spot_idx[near]], kind="stable")[:n_spots]]
-        keep_t.append(ti)
-        keep_s.append(spot_idx[near])
-    if not keep_t:
-        return [], len(team_idx), unknown
-    ti_arr = np.array(keep_t)
-    si = np.array(keep_s)  # (K, n) blob indices
-    c = blobs_xy[ti_arr]
-    rel = blobs_xy[si] - c[:, None]
-    ang = np.arctan2(rel[..., 1], rel[..., 0])
-    order = np.argsort(ang, axis=1)
-    ang_sorted = np.take_along_axis(ang, order, axis=1)
-    gaps = np.diff(np.concatenate([ang_sorted, ang_sorted[:, :1] + 2 * np.pi], axis=1), axis=1)
-    widest = np.argmax(gaps, axis=1)
-    second = np.sort(gaps, axis=1)[:, -2]
-    clear_front = gaps.max(axis=1) - second >= math.radians(params.min_gap_margin_deg)
-    # the spot after the widest gap (counter-clockwise) is the pattern's first spot
-    k = (widest[:, None] + 1 + np.arange(n_spots)[None]) % n_spots
-    seq = np.take_along_axis(order, k, axis=1)
-    si = np.take_along_axis(si, seq, axis=1)
-    pts = np.concatenate([c[:, None], blobs_xy[si]], axis=1)
-    fits = fit_template(pts, pattern)
-    rms = fits[:, 3]
-    conf = np.exp(-((rms / params.residual_scale_m) ** 2))
-    good = (rms <= params.max_residual_m) & clear_front
-    pink = blobs_cls[si] == marker.PINK
-    code = pattern.code_table[(pink << np.arange(n_spots)).sum(axis=1)]
-    team = blobs_cls[ti_arr]
-    out: list[Match] = []
-    for j in np.flatnonzero(~good):
-        tb = int(ti_arr[j])
-        unknown.append((-1, *(float(v) for v in blobs_xy[tb]), math.nan, 0.0, tb))
-    for j in np.flatnonzero(good):
-        x, y, th = (float(v) for v in fits[j, :3])
-        if code[j] < 0:  # geometry fine, colours no code: team and heading, no id
-            unknown.append((-1, x, y, th, float(conf[j]), int(ti_arr[j])))
-            continue
-        rid = marker.TEAM_CLASSES.index(int(team[j])) * pattern.ids_per_team + int(code[j])
-        out.append((rid, x, y, th, float(conf[j]), int(ti_arr[j])))
-    return out, len(team_idx) - len(out), unknown
+__all__ = ["Blobs", "ColorDetector", "Detections", "DetectorParams", "Match", "fit_template",
+           "match_markers", "merge_boxes"]
 
 
 _GROUPS = ((marker.BLUE, marker.YELLOW), (marker.GREEN, marker.PINK), (marker.ORANGE,))
@@ -341,7 +183,7 @@ class ColorDetector:
     def detect_blobs(self, b: Blobs) -> Detections:
         xy = self.model.pixel_to_field(b.uv) if len(b.uv) else np.zeros((0, 2))
         found, rejected, unknown = match_markers(xy, b.cls, self.params, b.area, self.pattern)
-        found, dropped = _dedupe(found)
+        found, dropped = dedupe(found)
         unknown += [(-1, *f[1:]) for f in dropped]
         det = Detections(rejected=rejected + len(dropped))
         if found:
@@ -385,22 +227,3 @@ def merge_boxes(boxes: list[tuple[int, int, int, int]]) -> list[tuple[int, int, 
             if merged:
                 break
     return out
-
-
-def _dedupe(found: list[Match]) -> tuple[list[Match], list[Match]]:
-    """Same marker seen from two overlapping regions -> once; same id far apart -> no id
-    for either (returned second: a robot is there, which one is not known)."""
-    if len({f[0] for f in found}) == len(found):
-        return found, []
-    by_id: dict[int, list[Match]] = {}
-    for f in found:
-        by_id.setdefault(f[0], []).append(f)
-    out: list[Match] = []
-    dropped: list[Match] = []
-    for fs in by_id.values():
-        xy = np.array([f[1:3] for f in fs])
-        if np.all(np.linalg.norm(xy - xy[0], axis=1) < 0.01):
-            out.append(max(fs, key=lambda f: f[4]))
-        else:
-            dropped += fs
-    return out, dropped

@@ -245,13 +245,13 @@ def build_lut_clusters(
         if len(pts) < 4:
             raise LutError(f"class {name}: need >= 4 samples, got {len(pts)}")
         k = int(max(1, min(max_clusters, len(pts) // 30)))
-        labels = np.zeros(len(pts), np.int32)
+        labels: NDArray[np.int64] = np.zeros(len(pts), np.int64)
         if k > 1:
             cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
             crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.5)
             _c, lab, _ = cv2.kmeans(pts.astype(np.float32), k, None, crit, 3,
                                     cv2.KMEANS_PP_CENTERS)
-            labels = lab.ravel()
+            labels = np.asarray(lab, np.int64).ravel()
         for j in range(k):
             p = pts[labels == j]
             if len(p) < 4:

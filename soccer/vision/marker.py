@@ -162,8 +162,8 @@ class MarkerSpec:
                                    "colours, each green or pink")
         object.__setattr__(self, "_lookup", {tuple(c): k for k, c in enumerate(self.codes)})
         table = np.full(1 << n, -1, np.int64)
-        for k, c in enumerate(self.codes):
-            table[sum(1 << j for j, v in enumerate(c) if v == PINK)] = k
+        for idx, code in enumerate(self.codes):
+            table[sum(1 << j for j, v in enumerate(code) if v == PINK)] = idx
         object.__setattr__(self, "code_table", table)
 
     code_table: NDArray[np.int64] = field(init=False, repr=False, compare=False)
