@@ -97,6 +97,7 @@ services:
       SOCCER_RADIO: udp://0.0.0.0:47300
       SOCCER_DELAY_MS: ${SOCCER_DELAY_MS:-150}
       SOCCER_CAMERA: "true"
+      SOCCER_PATTERN: ${SOCCER_PATTERN:-project}  # marker pattern drawn (vision: the same)
       # Zenoh shared memory only helps subscribers on the same host and IPC namespace;
       # vision runs in another container, so frames go as plain bytes (and no warning)
       SOCCER_SHM: "false"
@@ -120,6 +121,7 @@ services:
       <<: *env
       SOCCER_CAMERA: "0"
       SOCCER_SOURCE: zenoh
+      SOCCER_PATTERN: ${SOCCER_PATTERN:-project}
     healthcheck: *health
 
   # --- profile hw: the real field (radio dongle on serial, a USB camera); README: "Containers"
@@ -144,6 +146,7 @@ services:
       <<: *env
       SOCCER_CAMERA: "0"
       SOCCER_SOURCE: device:0
+      SOCCER_PATTERN: ${SOCCER_PATTERN:-project}  # project | ssl2010 (docs/vision.md)
       # from `soccer-host vision calibrate-intrinsics` + `calibrate-field`, written to
       # ./calibration/camera.json on the host (README, "Containers"; docs/running.md)
       SOCCER_CALIBRATION: /calibration/camera.json

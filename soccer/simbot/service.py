@@ -88,12 +88,23 @@ class SimbotSettings(ServiceSettings):
     TCP transport); falls back to plain bytes if SHM is unavailable."""
     seed: int = 0
     """Seed of the simulated noise."""
+    pattern: str = "project"
+    """Colour pattern the camera draws: "project", "ssl2010" or a JSON MarkerSpec file
+    (soccer/vision/marker.py); give vision the same one."""
 
     @field_validator("noise_mode")
     @classmethod
     def _mode(cls, v: str) -> str:
         if v not in ("static", "frame"):
             raise ValueError("noise_mode must be 'static' or 'frame'")
+        return v
+
+    @field_validator("pattern")
+    @classmethod
+    def _pattern(cls, v: str) -> str:
+        from soccer.vision.marker import load_pattern
+
+        load_pattern(v)  # PatternError (a ValueError) says why
         return v
 
     @field_validator("key_hex")
@@ -337,7 +348,7 @@ def _camera_loop(settings, session, ids, history, lock, stop, stats) -> None:  #
     params = RenderParams(
         pixel_noise_std=settings.pixel_noise if per_frame else 0.0, blur_sigma_px=settings.blur,
         pose_noise_m=settings.noise_mm / 1000.0, pose_noise_rad=math.radians(settings.noise_deg),
-        noise_seed=settings.seed,
+        noise_seed=settings.seed, pattern=settings.pattern,
     )
     renderer = Renderer(model, params)
     if not per_frame and settings.pixel_noise > 0:

@@ -60,6 +60,7 @@ class UpOptions:
     settings: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     env: Mapping[str, Mapping[str, str]] = field(default_factory=dict)  # per-child raw env
     record: str | None = None  # also record every topic to this MCAP file
+    pattern: str = "project"  # marker pattern simbot draws and vision decodes (docs/vision.md)
 
 
 def connect_endpoint(listen: str) -> str:
@@ -110,7 +111,7 @@ def plan(opts: UpOptions) -> list[Child]:
         child(
             "simbot", SimbotSettings,
             {"robots": opts.robots, "radio": radio, "delay_ms": opts.delay_ms,
-             "camera": opts.camera},
+             "camera": opts.camera, "pattern": opts.pattern},
             ("router",),
         ),
         child(
@@ -120,7 +121,7 @@ def plan(opts: UpOptions) -> list[Child]:
     ]
     if opts.camera:
         children.append(child(
-            "vision", VisionSettings, {"camera": 0, "source": "zenoh"}, ("router", "simbot")
+            "vision", VisionSettings, {"camera": 0, "source": "zenoh", "pattern": opts.pattern}, ("router", "simbot")
         ))
     ids = f"0-{opts.robots - 1}" if opts.robots > 1 else "0"
     children += [

@@ -104,6 +104,20 @@ def test_plan_is_a_valid_start_order_with_real_option_names() -> None:
         up_plan.plan(UpOptions(robots=0))
 
 
+def test_pattern_goes_to_simbot_and_vision_and_a_bad_one_fails_first() -> None:
+    env = {c.name: c.env for c in up_plan.plan(UpOptions(pattern="ssl2010"))}
+    assert env["simbot"]["SOCCER_PATTERN"] == env["vision"]["SOCCER_PATTERN"] == "ssl2010"
+    assert up_plan.plan(UpOptions())[1].env["SOCCER_PATTERN"] == "project"
+    with pytest.raises(ValueError, match="unknown pattern"):
+        up_plan.plan(UpOptions(pattern="ssl2099"))
+    out = subprocess.run(
+        [sys.executable, "-m", "soccer.tools.cli", "up", "--dry-run", "--pattern", "ssl2099"],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert out.returncode == 2 and "unknown pattern" in out.stderr, out.stderr
+    assert "Traceback" not in out.stderr
+
+
 def test_connect_endpoint_for_wildcard_listen() -> None:
     assert up_plan.connect_endpoint("tcp/0.0.0.0:7447") == "tcp/127.0.0.1:7447"
     assert up_plan.connect_endpoint("tcp/10.0.0.2:7000") == "tcp/10.0.0.2:7000"

@@ -45,7 +45,9 @@ def spread_poses(n: int) -> str:
 def run_live(
     robots: int = 22, seconds: float = 10.0, delay_ms: float = 150.0, noise_mm: float = 2.0,
     noise_deg: float = 0.57, fps: float = 60.0, log_dir: Path | None = None,
+    pattern: str = "project",
 ) -> dict[str, Any]:
+    """`pattern`: the marker pattern simbot draws and vision decodes (docs/vision.md)."""
     from soccer.fabric import router
 
     rt = router.BackgroundRouter()
@@ -75,14 +77,14 @@ def run_live(
         subs = [bus.subscribe(session, keys.TRUTH, Truth, on_truth),
                 bus.subscribe(session, keys.ALL_POSES, Pose, on_pose)]
         vision = spawn("vision", "vision", "--camera", "0", "--source", "zenoh",
-                       "--connect", endpoint)
+                       "--connect", endpoint, "--pattern", pattern)
         if not vision.wait_alive(session, keys.alive("vision", "0"), 60):
             raise RuntimeError(f"vision did not become ready (log in {log_dir})")
         spawn("simbot", "simbot", "--robots", str(robots), "--connect", endpoint,
               "--radio", f"udp://127.0.0.1:{bus.free_port(socket.SOCK_DGRAM)}",
               "--start", spread_poses(robots), "--delay-ms", str(delay_ms),
               "--noise-mm", str(noise_mm), "--noise-deg", str(noise_deg),
-              "--camera-fps", str(fps))
+              "--camera-fps", str(fps), "--pattern", pattern)
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not poses:
             time.sleep(0.05)
@@ -100,6 +102,7 @@ def run_live(
         session.close()
         rt.stop()
     res = score(got, tt, tp, robots, delay_ms / 1000.0, seconds, fps)
+    res["pattern"] = pattern
     for name in ("vision", "simbot"):
         text = (log_dir / f"vision-live-{name}.log").read_text(errors="replace").splitlines()
         key = "stopped:" if name == "vision" else "simbot stats:"

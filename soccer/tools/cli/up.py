@@ -69,6 +69,10 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         ),
         start_timeout: float = typer.Option(90.0, "--start-timeout", min=1),
         dry_run: bool = typer.Option(False, "--dry-run", help="print the command lines only"),
+        pattern: str = typer.Option(
+            "project", "--pattern",
+            help="marker pattern simbot draws and vision decodes: project | ssl2010 | JSON file",
+        ),
     ) -> None:
         """Run the whole system on this machine: router, simbot, radio, vision, control, web."""
         from soccer.tools import up as up_mod
@@ -78,8 +82,13 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             robots=robots, delay_ms=delay_ms, port=port, host=host, listen=listen,
             radio_port=radio_port, camera=camera, data_dir=str(data_dir),
             extra=_parse_child_args(child_args), record=str(record) if record else None,
+            pattern=pattern,
         )
-        children = up_plan.plan(opts)
+        try:
+            children = up_plan.plan(opts)
+        except ValueError as exc:  # a bad value for a child's setting, e.g. --pattern
+            typer.echo(f"[up] cannot start: {exc}", err=True)
+            raise typer.Exit(2) from None
         if dry_run:
             for c in children:
                 deps = f"  (after {', '.join(c.depends_on)})" if c.depends_on else ""

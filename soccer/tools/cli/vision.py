@@ -206,11 +206,12 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         noise_deg: float = typer.Option(0.57, help="simbot heading noise, deg"),
         fps: float = typer.Option(60.0, help="camera frame rate"),
         json_path: Path | None = typer.Option(None, "--json", help="also write results here"),
+        pattern: str = typer.Option("project", help="marker pattern: project | ssl2010"),
     ) -> None:
         """End to end: simbot camera -> vision poses; added latency and accuracy vs truth."""
         from soccer.tools.bench.vision_live import run_live
 
-        res = run_live(robots, seconds, delay_ms, noise_mm, noise_deg, fps)
+        res = run_live(robots, seconds, delay_ms, noise_mm, noise_deg, fps, pattern=pattern)
         typer.echo(json.dumps(res, indent=2))
         if json_path is not None:
             json_path.write_text(json.dumps(res, indent=2))
