@@ -121,7 +121,8 @@ def plan(opts: UpOptions) -> list[Child]:
     ]
     if opts.camera:
         children.append(child(
-            "vision", VisionSettings, {"camera": 0, "source": "zenoh", "pattern": opts.pattern}, ("router", "simbot")
+            "vision", VisionSettings, {"camera": 0, "source": "zenoh", "pattern": opts.pattern},
+            ("router", "simbot"),
         ))
     ids = f"0-{opts.robots - 1}" if opts.robots > 1 else "0"
     children += [
