@@ -54,7 +54,7 @@ class ColorDetector:
         self.params = params or DetectorParams()
         self.pattern = pattern
         self.field = fld
-        ppm = model.pixels_per_metre()
+        ppm = self._ppm = model.pixels_per_metre()
         self._area = {
             c: math.pi * (r * ppm) ** 2
             for c, r in (
@@ -67,6 +67,9 @@ class ColorDetector:
         }
         # regions grow by about half a spot beyond the coarse hits
         self._pad = int(math.ceil(max(0.012, 0.75 * pattern.spot_radius_m) * ppm)) + 2
+        # the second pass looks this far (px) around a team blob: the outer spot edges
+        self._reach = int(math.ceil((pattern.spot_distance_m + 2 * pattern.spot_radius_m)
+                                    * ppm)) + 2
         spot_px = 2 * pattern.spot_radius_m * ppm
         self.stride = self.params.stride or int(np.clip(spot_px / math.sqrt(2), 1, 4))
         self._kernel = np.ones((3, 3), np.uint8)
@@ -110,16 +113,26 @@ class ColorDetector:
         return merge_boxes(boxes), (cls if s == 1 else None)
 
     def blobs(self, img: NDArray[np.uint8], lut: ColorLut | None = None) -> Blobs:
-        """Blobs of every class in the regions of interest.
-
-        The regions are packed side by side (one empty column between them) into one
-        small canvas, classified with one lookup and labelled with one
-        connected-components pass per class, whatever the number of regions.
-        """
+        """Blobs of every class in the regions of interest (`regions`, then `label`)."""
         lut = lut or self.table_for(img)
         boxes, full_cls = self.regions(img, lut)
+        return self.label(img, lut, boxes, full_cls)
+
+    def label(
+        self, img: NDArray[np.uint8], lut: ColorLut, boxes: list[tuple[int, int, int, int]],
+        full_cls: NDArray[np.uint8] | None = None, open_spots: bool = False,
+    ) -> Blobs:
+        """Blobs of every class in `boxes` (non-overlapping, full-resolution pixels).
+
+        The boxes are packed side by side (one empty column between them) into one
+        small canvas, classified with one lookup and labelled with one
+        connected-components pass per class group, whatever the number of boxes.
+        `open_spots`: a 3x3 morphological opening of the spot colours first, which cuts
+        the one- or two-pixel bridges a blurred, dim halo makes between neighbouring
+        spots (the second pass, `detect`).
+        """
         if not boxes:
-            return Blobs(np.zeros(0, np.uint8), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)))
+            return _no_blobs()
         ch = max(y1 - y0 for _x0, y0, _x1, y1 in boxes)
         widths = np.array([x1 - x0 + 1 for x0, _y0, x1, _y1 in boxes])
         starts = np.concatenate([[0], np.cumsum(widths)[:-1]])
@@ -143,9 +156,11 @@ class ColorDetector:
             mask = cls == group[0]
             if len(group) > 1:
                 mask |= cls == group[1]
-            n, labels, stats, cent = cv2.connectedComponentsWithStats(
-                mask.view(np.uint8), connectivity=8
-            )
+            m8 = mask.view(np.uint8)
+            if open_spots and group[0] == marker.GREEN:
+                m8 = cv2.morphologyEx(m8, cv2.MORPH_OPEN, self._kernel)
+                mask = m8.view(bool)
+            n, labels, stats, cent = cv2.connectedComponentsWithStats(m8, connectivity=8)
             if n <= 1:
                 continue
             a = stats[1:, cv2.CC_STAT_AREA].astype(float)
@@ -153,7 +168,7 @@ class ColorDetector:
             ok = (a >= max(lo * exp, self.params.min_blob_px)) & (a <= hi * exp)
             k = np.full(n - 1, group[0], np.uint8)
             if len(group) > 1:
-                frac = np.bincount(labels[cls == group[0]], minlength=n)[1:] / a
+                frac = np.bincount(labels[mask & (cls == group[0])], minlength=n)[1:] / a
                 k[frac <= 0.2] = group[1]
                 ok &= (frac >= 0.8) | (frac <= 0.2)  # a mixed blob is not trusted
             if not ok.any():
@@ -165,7 +180,7 @@ class ColorDetector:
             uv_l.append(c + offs[which])
             wh_l.append(stats[1:][ok][:, [cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT]].astype(float))
         if not cls_l:
-            return Blobs(np.zeros(0, np.uint8), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)))
+            return _no_blobs()
         return Blobs(np.concatenate(cls_l), np.concatenate(area_l), np.vstack(uv_l),
                      np.vstack(wh_l))
 
@@ -178,11 +193,19 @@ class ColorDetector:
                 f"frame is {img.shape[1]}x{img.shape[0]}, calibration is "
                 f"{self.model.width}x{self.model.height}"
             )
-        return self.detect_blobs(self.blobs(img))
+        lut = self.table_for(img)
+        return self.detect_blobs(self.blobs(img, lut), img, lut)
 
-    def detect_blobs(self, b: Blobs) -> Detections:
+    def detect_blobs(
+        self, b: Blobs, img: NDArray[np.uint8] | None = None, lut: ColorLut | None = None,
+    ) -> Detections:
+        """Blobs -> detections. With the frame (`img`, `lut`), team blobs whose spots did
+        not decode get a second pass (`second_pass`)."""
         xy = self.model.pixel_to_field(b.uv) if len(b.uv) else np.zeros((0, 2))
         found, rejected, unknown = match_markers(xy, b.cls, self.params, b.area, self.pattern)
+        if unknown and img is not None and lut is not None and self.params.second_pass:
+            b, found, unknown, rescued = self.second_pass(img, lut, b, found, unknown)
+            rejected -= rescued
         found, dropped = dedupe(found)
         unknown += [(-1, *f[1:]) for f in dropped]
         det = Detections(rejected=rejected + len(dropped))
@@ -207,6 +230,78 @@ class ColorDetector:
             det.ball_uv = b.uv[idx[0]].copy()
             det.ball_confidence = float(min(1.0, cand[0, 2]))
         return det
+
+
+    def second_pass(
+        self, img: NDArray[np.uint8], lut: ColorLut, b: Blobs, found: list[Match],
+        unknown: list[Match],
+    ) -> tuple[Blobs, list[Match], list[Match], int]:
+        """Robots seen without an id, once more: around each, label again with the spot
+        colours opened (`label(open_spots=True)`, cuts thin bridges) and match again; with
+        a light-following table, then also with the tables for 1 and 2 steps more light
+        (a dim, blurred spot's halo blends into the plate along the brightness axis, so a
+        stricter dark end shrinks it back to the disc). Only robots that were unknown can
+        change; new blobs are appended to `b` (the matches index into it). Returns (blobs,
+        found, still unknown, how many were rescued)."""
+        tables = [lut]
+        if isinstance(self.lut, GainAdaptiveLut):
+            level = self.lut.light_level(img)
+            tables += [self.lut.for_gain(level * (1 + self.lut.step) ** k) for k in (1, 2)]
+        # a marker cut by the image border cannot decode, whatever the table
+        reach = self._reach
+        h, w = img.shape[:2]
+        uv = b.uv[[f[5] for f in unknown]]
+        inside = ((uv[:, 0] >= reach) & (uv[:, 0] < w - reach) & (uv[:, 1] >= reach)
+                  & (uv[:, 1] < h - reach))
+        todo = [f for f, ok in zip(unknown, inside, strict=True) if ok]
+        cut = [f for f, ok in zip(unknown, inside, strict=True) if not ok]
+        rescued = 0
+        for table in tables:
+            if not todo:
+                break
+            b, found, todo, n = self._rescue(img, table, b, found, todo)
+            rescued += n
+        return b, found, todo + cut, rescued
+
+    def _rescue(
+        self, img: NDArray[np.uint8], lut: ColorLut, b: Blobs, found: list[Match],
+        unknown: list[Match],
+    ) -> tuple[Blobs, list[Match], list[Match], int]:
+        """One table of `second_pass`."""
+        reach = self._reach
+        h, w = img.shape[:2]
+        boxes = merge_boxes([
+            (max(int(u) - reach, 0), max(int(v) - reach, 0), min(int(u) + reach + 1, w),
+             min(int(v) + reach + 1, h)) for u, v in b.uv[[f[5] for f in unknown]]
+        ])
+        b2 = self.label(img, lut, boxes, open_spots=True)
+        keep = b2.cls != marker.ORANGE  # the ball's blobs are in `b` already
+        if not keep.any():
+            return b, found, unknown, 0
+        n0 = len(b.cls)
+        wh = b.wh if b.wh is not None else np.zeros((n0, 2))
+        b2wh = b2.wh if b2.wh is not None else np.zeros((len(b2.cls), 2))
+        b = Blobs(np.concatenate([b.cls, b2.cls[keep]]), np.concatenate([b.area, b2.area[keep]]),
+                  np.vstack([b.uv, b2.uv[keep]]), np.vstack([wh, b2wh[keep]]))
+        xy2 = self.model.pixel_to_field(b.uv[n0:])
+        again, _rej, _unk = match_markers(xy2, b.cls[n0:], self.params, b.area[n0:],
+                                          self.pattern)
+        if not again:
+            return b, found, unknown, 0
+        at = np.array([f[1:3] for f in unknown])
+        still = np.ones(len(unknown), bool)
+        for f in again:
+            d = np.hypot(*(at - np.array(f[1:3])).T)
+            j = int(np.argmin(d))
+            if d[j] < 0.01 and still[j] and int(b.cls[n0 + f[5]]) == int(b.cls[unknown[j][5]]):
+                still[j] = False
+                found.append((f[0], f[1], f[2], f[3], f[4], n0 + f[5]))
+        rest = [u for u, s in zip(unknown, still, strict=True) if s]
+        return b, found, rest, int((~still).sum())
+
+
+def _no_blobs() -> Blobs:
+    return Blobs(np.zeros(0, np.uint8), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)))
 
 
 def merge_boxes(boxes: list[tuple[int, int, int, int]]) -> list[tuple[int, int, int, int]]:

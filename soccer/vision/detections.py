@@ -33,6 +33,9 @@ class DetectorParams:
     """A team-colour blob with fewer spots around it is not reported as a robot at all."""
     ball_field_margin_m: float = 0.10
     """A ball farther than this outside the field is clutter, not the ball."""
+    second_pass: bool = True
+    """Label the surroundings of robots seen without an id again, spot colours opened
+    (dim, blurred markers whose spots merged); see ColorDetector.second_pass."""
 
 
 @dataclass
