@@ -95,6 +95,12 @@ class keys:  # noqa: N801 - a namespace of key-expression helpers
         return f"soccer/vision/{int(camera)}/unidentified"
 
     @staticmethod
+    def snapshot(camera: int) -> str:
+        """Queryable of the vision service: its latest camera frame as PNG (the attachment
+        is the frame's `FrameHeader`), e.g. for the dashboard's /calibrate page."""
+        return f"soccer/vision/{int(camera)}/snapshot"
+
+    @staticmethod
     def alive(service: str, instance: str) -> str:
         return f"soccer/alive/{service}/{instance}"
 

@@ -99,6 +99,56 @@ def unidentified_message(
                               robots=robots)
 
 
+class Snapshots:
+    """The latest frame, PNG-encoded on request (the `soccer/vision/{camera}/snapshot`
+    queryable). Holds a reference only (sources hand out a new array per frame); the
+    encoding is done once per frame, however many ask."""
+
+    def __init__(self, camera: int) -> None:
+        self.camera = camera
+        self._lock = threading.Lock()
+        self._frame: tuple[NDArray[np.uint8], int, float] | None = None
+        self._png: tuple[int, bytes, bytes] | None = None  # frame number, png, header JSON
+
+    def offer(self, image: NDArray[np.uint8], frame: int, t_capture: float) -> None:
+        self._frame = (image, frame, t_capture)  # one reference swap per frame
+
+    def png(self) -> tuple[bytes, bytes] | None:
+        """(PNG bytes, FrameHeader JSON) of the latest frame, or None before the first."""
+        import cv2
+
+        from soccer.kernel.messages import FrameHeader
+
+        latest = self._frame
+        if latest is None:
+            return None
+        image, frame, t_capture = latest
+        with self._lock:
+            if self._png is None or self._png[0] != frame:
+                ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+                if not ok:
+                    return None
+                hdr = FrameHeader(camera=self.camera, frame=frame, t_capture=t_capture,
+                                  width=image.shape[1], height=image.shape[0],
+                                  pixel_format="gray8" if image.ndim == 2 else "bgr8")
+                self._png = (frame, buf.tobytes(), hdr.model_dump_json().encode())
+            return self._png[1], self._png[2]
+
+    def on_query(self, query) -> None:  # noqa: ANN001 - a zenoh.Query
+        import zenoh
+
+        try:
+            got = self.png()
+        except Exception as exc:  # noqa: BLE001 - the service keeps running
+            log.warning("snapshot failed: %s", exc)
+            got = None
+        key = keys.snapshot(self.camera)
+        if got is None:
+            query.reply_err(f"camera {self.camera}: no frame yet".encode())
+            return
+        query.reply(key, got[0], encoding=zenoh.Encoding.IMAGE_PNG, attachment=got[1])
+
+
 class DetectorFactory:
     """Builds (and caches per frame size) the detector for the configured marker type."""
 
@@ -192,6 +242,8 @@ def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> Servic
         raise ConfigError(str(exc)) from None
     out = FramePublisher(ZenohBus(session), cam, delay_s=settings.derived_delay_ms / 1e3)
     unknown_pub = out.bus.publisher(keys.unidentified(cam))
+    snaps = Snapshots(cam)
+    snap_q = session.declare_queryable(keys.snapshot(cam), snaps.on_query)
     tracker = BallTracker()  # the ball is the nearest plausible candidate to its track
     run.announce(f"vision camera {cam} ready: source {settings.source}, "
                  f"marker {settings.marker}")
@@ -211,6 +263,7 @@ def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> Servic
                     break
                 continue
             h, w = frame.image.shape[:2]
+            snaps.offer(frame.image, frame.frame, frame.t_capture)
             try:
                 det = factory.for_frame(w, h).detect(frame.image)
             except ValueError as exc:
@@ -238,7 +291,7 @@ def _run(settings: VisionSettings, factory: DetectorFactory, run: Run) -> Servic
         source.close()
         out.close()
         run.close()
-        bus.close_quietly([unknown_pub])
+        bus.close_quietly([unknown_pub, snap_q])
         log.info("vision camera %d stopped: %s, source %s", cam, stats, source.stats)
     stats.bad_frames += source.stats.bad
     return stats

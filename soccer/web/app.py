@@ -359,9 +359,16 @@ def create_app(backend: Backend, config: AppConfig | None = None) -> FastAPI:
     def index() -> FileResponse:
         return FileResponse(STATIC / "index.html")
 
+    from soccer.web.calibrate import frame_router
     from soccer.web.calibrate import router as calibrate_router  # the colour-sample page
 
+    def snapshot(camera: int) -> Any:
+        get = getattr(backend, "snapshot", None)  # a backend without cameras: none
+        return get(camera) if get is not None else "this server has no camera link"
+
     app.include_router(calibrate_router)
+    app.include_router(frame_router(snapshot, Auth, {
+        **r401, 404: {"model": Problem, "description": "no live frame from that camera"}}))
     app.mount("/static/docs", StaticFiles(directory=SWAGGER_STATIC), name="docs-static")
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     return app

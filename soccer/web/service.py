@@ -36,6 +36,7 @@ from soccer.kernel.messages import (
     UnidentifiedRobots,
     encode,
 )
+from soccer.web.frames import FrameError, LiveFrame, live_frame
 from soccer.web.goals import GoalServer, GoalStore
 from soccer.web.state import WebState, is_loopback
 
@@ -75,6 +76,10 @@ class WebSettings(ServiceSettings):
     503; the zenoh router is always required."""
     resume_goals: bool = False
     """Drive the goals restored from the store at start (default: shown, held until armed)."""
+    frame_timeout_s: float = Field(default=2.0, gt=0.0, le=10.0)
+    """How long GET /api/vision/{camera}/frame waits for vision's snapshot, s."""
+    max_frame_bytes: int = Field(default=32 << 20, ge=1 << 16, le=256 << 20)
+    """A live frame (PNG) over this many bytes is refused."""
 
     @field_validator("robots", mode="before")
     @classmethod
@@ -191,6 +196,29 @@ class ZenohBackend:
         if e is not None and e.active:
             with self._lock:
                 self._estop_pub.put(encode(e))
+
+    def snapshot(self, camera: int) -> LiveFrame | str:
+        """The latest frame of `camera` from its vision service's snapshot queryable, or
+        why there is none (bounded: `frame_timeout_s`, `max_frame_bytes`)."""
+        why = "no vision service answered (is `soccer-host vision --camera N` running?)"
+        try:
+            replies = self.session.get(keys.snapshot(camera),
+                                       timeout=self.settings.frame_timeout_s)
+            for reply in replies:
+                if reply.ok is None:
+                    why = reply.err.payload.to_bytes().decode("utf-8", "replace")[:200]
+                    continue
+                att = reply.ok.attachment
+                try:
+                    return live_frame(reply.ok.payload.to_bytes(),
+                                      att.to_bytes() if att is not None else None,
+                                      self.settings.max_frame_bytes)
+                except FrameError as exc:
+                    why = str(exc)
+                    log.warning("camera %d snapshot refused: %s", camera, exc)
+        except zenoh.ZError as exc:
+            why = f"zenoh: {exc}"
+        return why
 
     def close(self) -> None:
         bus.close_quietly([*self._decls, self.goals, self._estop_pub])

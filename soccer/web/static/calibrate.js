@@ -9,6 +9,7 @@ const $ = (id) => document.getElementById(id);
 const canvas = $("frame");
 const ctx = canvas.getContext("2d");
 let img = null, fileName = "FRAME.png", current = "ball";
+let frameBlob = null;  // the live frame's PNG, to download for calibrate-colors
 const samples = [];  // {u, v, cls}
 
 function buttons() {
@@ -74,36 +75,85 @@ canvas.addEventListener("contextmenu", (ev) => {
   draw();
 });
 
-$("file").addEventListener("change", () => {
-  const f = $("file").files[0];
-  if (!f) return;
-  fileName = f.name.replace(/[^\w.\-]/g, "_");
+function show(blob, name) {
+  // a data: URL (the page's CSP allows data: images, not blob:)
   const reader = new FileReader();
   reader.onload = () => {
     const im = new Image();
     im.onload = () => {
       img = im;
+      fileName = name;
       canvas.width = im.naturalWidth;
       canvas.height = im.naturalHeight;
-      $("size").textContent = `${im.naturalWidth} x ${im.naturalHeight} px`;
+      $("size").textContent = `${name}: ${im.naturalWidth} x ${im.naturalHeight} px`;
       samples.length = 0;
       draw();
     };
+    im.onerror = () => { $("status").textContent = "that file is not an image"; };
     im.src = reader.result;
   };
-  reader.readAsDataURL(f);
+  reader.readAsDataURL(blob);
+}
+
+$("file").addEventListener("change", () => {
+  const f = $("file").files[0];
+  if (!f) return;
+  frameBlob = null;
+  $("saveframe").hidden = true;
+  $("status").textContent = "";
+  show(f, f.name.replace(/[^\w.\-]/g, "_"));
 });
+
+async function liveFrame() {
+  const cam = Math.trunc(Number($("camera").value));
+  if (!(cam >= 0 && cam <= 63)) { $("status").textContent = "camera must be 0..63"; return; }
+  const headers = {};
+  const tok = localStorage.getItem("soccer_token");  // set on the dashboard
+  if (tok) headers.Authorization = "Bearer " + tok;
+  $("status").textContent = `asking camera ${cam} ...`;
+  let res;
+  try {
+    res = await fetch(`/api/vision/${cam}/frame`, { headers, cache: "no-store" });
+  } catch (e) {
+    $("status").textContent = "the server cannot be reached";
+    return;
+  }
+  if (!res.ok) {
+    let why = `HTTP ${res.status}`;
+    try { why = (await res.json()).detail || why; } catch (e) { /* not JSON */ }
+    if (res.status === 401) why = "unauthorised: set the API token on the dashboard";
+    $("status").textContent = String(why);
+    return;
+  }
+  frameBlob = await res.blob();
+  const n = res.headers.get("X-Frame") || "0";
+  $("status").textContent = `camera ${cam}, frame ${n}`;
+  $("saveframe").hidden = false;
+  show(frameBlob, `camera${cam}-frame${n.replace(/\D/g, "")}.png`);
+}
+
+function download(blob, name) {
+  const a = document.createElement("a");
+  a.href = URL.createObjectURL(blob);
+  a.download = name;
+  a.click();
+  setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+}
+
+$("live").addEventListener("click", liveFrame);
+$("saveframe").addEventListener("click", () => { if (frameBlob) download(frameBlob, fileName); });
 
 $("radius").addEventListener("input", draw);
 $("undo").addEventListener("click", () => { samples.pop(); draw(); });
 $("clear").addEventListener("click", () => { samples.length = 0; draw(); });
 $("save").addEventListener("click", () => {
-  const text = "u,v,class\n" + samples.map((s) => `${s.u},${s.v},${s.cls}`).join("\n") + "\n";
-  const a = document.createElement("a");
-  a.href = URL.createObjectURL(new Blob([text], { type: "text/csv" }));
-  a.download = "SAMPLES.csv";
-  a.click();
-  setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+  download(new Blob([samplesCsv()], { type: "text/csv" }), "SAMPLES.csv");
 });
 
+function samplesCsv() {
+  return "u,v,class\n" + samples.map((s) => `${s.u},${s.v},${s.cls}`).join("\n") + "\n";
+}
+
 buttons();
+window.calib = { samples, samplesCsv, get width() { return canvas.width; },
+                 get height() { return canvas.height; }, get fileName() { return fileName; } };
