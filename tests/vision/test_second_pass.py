@@ -7,40 +7,18 @@ from dataclasses import replace
 import numpy as np
 
 from soccer.kernel.field import FIELD
-from soccer.simbot.camera import Renderer, visible
-from soccer.tools.bench.vision import SCENARIOS, Score, make_scene
+from soccer.simbot.camera import Renderer
+from soccer.tools.bench.vision import SCENARIOS, make_scene, second_pass
 from soccer.vision.detect import ColorDetector, DetectorParams
 from soccer.vision.lut import GainAdaptiveLut
 
 
-def _score(frames: int, seed: int) -> dict[str, dict[str, float | int]]:
-    """The same rendered frames through the detector with and without the second pass."""
-    kw = SCENARIOS["dim_blur_tilted"]
-    model, prm = kw["model"], kw["params"]
-    rend = Renderer(model, prm)  # type: ignore[arg-type]
-    lut = GainAdaptiveLut()
-    dets = {
-        "one": ColorDetector(model, lut, DetectorParams(second_pass=False), fld=FIELD),  # type: ignore[arg-type]
-        "two": ColorDetector(model, lut, DetectorParams(), fld=FIELD),  # type: ignore[arg-type]
-    }
-    scores = {k: Score() for k in dets}
-    rng = np.random.default_rng(seed)
-    for _ in range(frames):
-        sc = make_scene(rng)
-        img = rend.render(sc.poses, sc.ids, sc.ball, rng)
-        vis = visible(sc.poses, model)  # type: ignore[arg-type]
-        for k, d in dets.items():
-            scores[k].add(d.detect(img), sc, vis)
-    return {k: s.summary() for k, s in scores.items()}
-
-
 def test_second_pass_finds_dim_blurred_tilted_markers_without_a_wrong_id() -> None:
-    s = _score(frames=8, seed=31)
-    one, two = s["one"], s["two"]
-    found = {k: 1 - v["missed_visible"] / v["visible_robots"] for k, v in s.items()}
-    print(found, one, two)
-    assert found["one"] < 0.85  # the known gap (docs/vision.md: 70.9 %)
-    assert found["two"] >= 0.93
+    s = second_pass(frames=8, scenario="dim_blur_tilted", seed=31)  # the same frames twice
+    one, two = s["without"], s["with"]
+    print(one, two)
+    assert one["detected_pct"] < 85  # the known gap (docs/vision.md: 70.9 %)
+    assert two["detected_pct"] >= 93
     assert one["wrong_id"] == two["wrong_id"] == 0
     assert two["pos_err_p95_mm"] <= 5.0 and two["heading_err_p95_deg"] <= 1.5
     assert two["ball_missed"] == 0

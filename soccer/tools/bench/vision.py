@@ -18,7 +18,7 @@ from soccer.kernel.field import FIELD, Field
 from soccer.kernel.kinematics import wrap_angle
 from soccer.simbot.camera import Renderer, RenderParams, visible
 from soccer.tools.bench.naive_vision import NaiveDetector
-from soccer.vision.detect import ColorDetector, Detections
+from soccer.vision.detect import ColorDetector, Detections, DetectorParams
 from soccer.vision.geometry import CameraModel
 from soccer.vision.lut import GainAdaptiveLut
 
@@ -117,19 +117,32 @@ class Score:
 def accuracy(
     frames: int = 1000, width: int = 1280, height: int = 1024, seed: int = 1,
     params: RenderParams | None = None, fld: Field = FIELD, model: CameraModel | None = None,
+    detector: DetectorParams | None = None,
 ) -> dict[str, float | int]:
     """Detections vs the true poses over `frames` seeded scenes (drawn = true + pose noise).
 
     `model`: the camera (default: the ideal virtual one; `CameraModel.mounted()` is a
-    tilted, distorted camera 3 m up)."""
+    tilted, distorted camera 3 m up). `detector`: the detector's parameters."""
+    return score_variants(frames, width, height, seed, params, fld, model,
+                          {"": detector or DetectorParams()})[""]
+
+
+def score_variants(
+    frames: int, width: int, height: int, seed: int, params: RenderParams | None,
+    fld: Field, model: CameraModel | None, variants: dict[str, DetectorParams],
+) -> dict[str, dict[str, float | int]]:
+    """`accuracy` for several detector parameter sets on the very same frames; each
+    summary also has `detected_pct` and the detector's `cpu_ms_median` (thread CPU)."""
     prm = params or RenderParams()
     model = model or CameraModel.virtual(width, height, fld)
     noisy = Renderer(model, prm)  # only for its pose-noise model
     rend = Renderer(model, replace(prm, pose_noise_m=0.0, pose_noise_rad=0.0))
     spec = rend.pattern
-    det = ColorDetector(model, GainAdaptiveLut(), pattern=spec, fld=fld)
+    lut = GainAdaptiveLut()
+    dets = {k: ColorDetector(model, lut, v, pattern=spec, fld=fld) for k, v in variants.items()}
+    scores = {k: Score() for k in dets}
+    cpu: dict[str, list[float]] = {k: [] for k in dets}
     rng = np.random.default_rng(seed)
-    score = Score()
     spacing = 0.09 if spec.plate_shape == "square" else spec.plate_size_m + 0.01
     for _ in range(frames):
         sc = make_scene(rng, fld=fld, spacing_m=spacing, n_ids=spec.max_id + 1)
@@ -137,8 +150,30 @@ def accuracy(
         img = rend.render(drawn, sc.ids, sc.ball, rng)
         # score against the true pose (what soccer/sim/truth says), which with pose noise
         # differs from the drawn one; visibility is judged on what was drawn
-        score.add(det.detect(img), sc, visible(drawn, model, spec=spec))
-    return score.summary()
+        vis = visible(drawn, model, spec=spec)
+        for k, d in dets.items():
+            c0 = time.thread_time()
+            det = d.detect(img)
+            cpu[k].append(time.thread_time() - c0)
+            scores[k].add(det, sc, vis)
+    out = {}
+    for k, sc_ in scores.items():
+        s = sc_.summary()
+        s["detected_pct"] = 100.0 * (1 - s["missed_visible"] / max(1, s["visible_robots"]))
+        s["cpu_ms_median"] = 1e3 * float(np.median(cpu[k])) if cpu[k] else float("nan")
+        out[k] = s
+    return out
+
+
+def second_pass(frames: int = 400, scenario: str = "dim_blur_tilted",
+                seed: int | None = None) -> dict[str, dict[str, float | int]]:
+    """One scenario of SCENARIOS (or "ideal"), detector without and with the second pass,
+    same frames; the seed is the one `run` uses for that scenario by default."""
+    kw: dict[str, object] = {} if scenario == "ideal" else dict(SCENARIOS[scenario])
+    s = seed if seed is not None else (1 if scenario == "ideal" else 3)
+    return score_variants(
+        frames, 1280, 1024, s, kw.get("params"), FIELD, kw.get("model"),  # type: ignore[arg-type]
+        {"without": DetectorParams(second_pass=False), "with": DetectorParams()})
 
 
 def timing(
