@@ -203,9 +203,19 @@ class ColorDetector:
         not decode get a second pass (`second_pass`)."""
         xy = self.model.pixel_to_field(b.uv) if len(b.uv) else np.zeros((0, 2))
         found, rejected, unknown = match_markers(xy, b.cls, self.params, b.area, self.pattern)
-        if unknown and img is not None and lut is not None and self.params.second_pass:
-            b, found, unknown, rescued = self.second_pass(img, lut, b, found, unknown)
-            rejected -= rescued
+        if img is not None and lut is not None and self.params.second_pass:
+            # robots without an id, and team blobs with too few spots to be reported at
+            # all (an all-pink marker whose halos merged into one oversized blob)
+            used = {f[5] for f in found} | {f[5] for f in unknown}
+            lonely: list[Match] = [
+                (-1, float(xy[i, 0]), float(xy[i, 1]), math.nan, 0.0, int(i))
+                for i in np.flatnonzero(np.isin(b.cls, marker.TEAM_CLASSES)) if int(i) not in used
+            ]
+            if unknown or lonely:
+                b, found, rest, rescued = self.second_pass(img, lut, b, found, unknown + lonely)
+                alone = {f[5] for f in lonely}
+                unknown = [u for u in rest if u[5] not in alone]
+                rejected -= rescued
         found, dropped = dedupe(found)
         unknown += [(-1, *f[1:]) for f in dropped]
         det = Detections(rejected=rejected + len(dropped))

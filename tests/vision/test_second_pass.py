@@ -18,7 +18,7 @@ def test_second_pass_finds_dim_blurred_tilted_markers_without_a_wrong_id() -> No
     one, two = s["without"], s["with"]
     print(one, two)
     assert one["detected_pct"] < 85  # the known gap (docs/vision.md: 70.9 %)
-    assert two["detected_pct"] >= 93
+    assert two["detected_pct"] >= 97
     assert one["wrong_id"] == two["wrong_id"] == 0
     assert two["pos_err_p95_mm"] <= 5.0 and two["heading_err_p95_deg"] <= 1.5
     assert two["ball_missed"] == 0
