@@ -167,10 +167,11 @@ def score_variants(
 
 def second_pass(frames: int = 400, scenario: str = "dim_blur_tilted",
                 seed: int | None = None) -> dict[str, dict[str, float | int]]:
-    """One scenario of SCENARIOS (or "ideal"), detector without and with the second pass,
-    same frames; the seed is the one `run` uses for that scenario by default."""
-    kw: dict[str, object] = {} if scenario == "ideal" else dict(SCENARIOS[scenario])
-    s = seed if seed is not None else (1 if scenario == "ideal" else 3)
+    """One scenario of SCENARIOS (or "ideal", "pose_noise"), detector without and with the
+    second pass, same frames; the seed is the one `run` uses for that scenario by default."""
+    kw: dict[str, object] = dict(EXTRA_SCENARIOS.get(scenario) or SCENARIOS[scenario])
+    default_seed = {"ideal": 1, "pose_noise": 2}.get(scenario, 3)
+    s = seed if seed is not None else default_seed
     return score_variants(
         frames, 1280, 1024, s, kw.get("params"), FIELD, kw.get("model"),  # type: ignore[arg-type]
         {"without": DetectorParams(second_pass=False), "with": DetectorParams()})
@@ -222,6 +223,13 @@ SCENARIOS: dict[str, dict[str, object]] = {
 }
 """Harder cameras (issue 14): 3 m up, tilted 4 deg, rolled 1.5 deg, barrel lens; a dim
 hall (gain 0.45); a soft focus (blur sigma 1.5 px)."""
+
+
+EXTRA_SCENARIOS: dict[str, dict[str, object]] = {
+    "ideal": {},
+    "pose_noise": {"params": RenderParams(pose_noise_m=0.002, pose_noise_rad=0.01)},
+}
+"""The first two accuracy rows of `run` (the ideal camera; simbot's pose noise)."""
 
 
 def run(frames: int = 200, accuracy_frames: int = 1000, seed: int = 1) -> dict[str, object]:

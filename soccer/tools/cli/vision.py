@@ -199,16 +199,17 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
 
     @bench.command("vision-passes")
     def bench_vision_passes(
-        scenario: str = typer.Option("dim_blur_tilted", help="ideal | tilted | dim | blur | "
-                                     "dim_blur_tilted | ssl2010"),
+        scenario: str = typer.Option("dim_blur_tilted", help="ideal | pose_noise | tilted | "
+                                     "dim | blur | dim_blur_tilted | ssl2010"),
         frames: int = typer.Option(400, min=1, help="frames scored"),
         seed: int | None = typer.Option(None, help="default: the one `bench vision` uses"),
     ) -> None:
         """Accuracy without and with the detector's second pass, on the same frames."""
-        from soccer.tools.bench.vision import SCENARIOS, second_pass
+        from soccer.tools.bench.vision import EXTRA_SCENARIOS, SCENARIOS, second_pass
 
-        if scenario != "ideal" and scenario not in SCENARIOS:
-            _fail(f"unknown scenario {scenario!r}: ideal, {', '.join(SCENARIOS)}")
+        names = [*EXTRA_SCENARIOS, *SCENARIOS]
+        if scenario not in names:
+            _fail(f"unknown scenario {scenario!r}: {', '.join(names)}")
         for name, s in second_pass(frames, scenario, seed).items():
             typer.echo(json.dumps({"scenario": scenario, "second_pass": name == "with",
                                    **{k: round(v, 3) for k, v in s.items()}}))
