@@ -153,13 +153,12 @@ class ColorDetector:
         # colours that never touch on a valid field share one labelling pass: the two team
         # colours (centres >= 7.5 cm apart), the two spot colours (>= 14 mm gaps), orange
         for group in _GROUPS:
-            mask = cls == group[0]
-            if len(group) > 1:
-                mask |= cls == group[1]
+            first = cls == group[0]
+            mask = first | (cls == group[1]) if len(group) > 1 else first
             m8 = mask.view(np.uint8)
             if open_spots and group[0] == marker.GREEN:
                 m8 = cv2.morphologyEx(m8, cv2.MORPH_OPEN, self._kernel)
-                mask = m8.view(bool)
+                first = first & m8.view(bool)
             n, labels, stats, cent = cv2.connectedComponentsWithStats(m8, connectivity=8)
             if n <= 1:
                 continue
@@ -168,7 +167,7 @@ class ColorDetector:
             ok = (a >= max(lo * exp, self.params.min_blob_px)) & (a <= hi * exp)
             k = np.full(n - 1, group[0], np.uint8)
             if len(group) > 1:
-                frac = np.bincount(labels[mask & (cls == group[0])], minlength=n)[1:] / a
+                frac = np.bincount(labels[first], minlength=n)[1:] / a
                 k[frac <= 0.2] = group[1]
                 ok &= (frac >= 0.8) | (frac <= 0.2)  # a mixed blob is not trusted
             if not ok.any():
