@@ -11,6 +11,7 @@ stays within 5 cm.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -51,6 +52,60 @@ def test_reaches_the_goal_behind_a_long_camera_delay(router_endpoint, session, p
         assert t_hold - t_set <= 15.0
         assert math.hypot(final[0] - GOAL[0], final[1] - GOAL[1]) <= 0.02, final
         assert max(err) <= 0.05, max(err)
+        p.stop()
+    finally:
+        h.close()
+        tel.close()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_a_camera_dropout_mid_path_at_2_s_restarts_where_the_robot_is(
+    router_endpoint, session, procs
+):
+    """The camera stops for 0.6 s (beyond the 0.25 s staleness margin) while the robot drives
+    behind a 2 s delay: control stops it (`stale`), and when frames come back it replans from
+    where the robot is (the delayed pose rolled through the commands sent), not from the 2 s
+    old view: it does not drive back, tracks within 5 cm and arrives. Before the fix CI saw a
+    47.8 cm tracking error and a 2.6 s longer trip after such a blip."""
+    delay_s = 2.0
+    tel = Telemetries(session)
+    h = PlantHarness(session, [0], np.zeros((1, 3)), delay_s=delay_s, seed=12).start()
+    try:
+        p = procs("control", "--robots", "0", "--connect", router_endpoint, "--instance",
+                  "drop", env={"SOCCER_DELAY_MS": "2000"}, name="control-drop")
+        wait_ready(session, p, "drop")
+        assert wait_until(lambda: tel.state(0) == "idle", delay_s + 15), p.output()
+        bus.put(session, keys.goal(0), Goal(robot_id=0, x=GOAL[0], y=GOAL[1], theta=GOAL[2]))
+        t_set = tel.of(0)[-1].t
+        # well under way: 1.2 m from the goal
+        assert wait_until(
+            lambda: math.hypot(*(h.pose_of(0)[:2] - GOAL[:2])) < 1.2, 15), p.output()
+        h.publishing.clear()
+        t_off = time.time()
+        assert wait_until(lambda: tel.state(0) == "stale", 5), p.output()
+        with h._lock:
+            n_stop = len(h.truth)
+        d_stop = math.hypot(*(h.pose_of(0)[:2] - GOAL[:2]))
+        # the outage lasts 0.6 s of wall time (the scenario, not a synchronisation)
+        assert wait_until(lambda: time.time() - t_off >= 0.6, 2)
+        h.publishing.set()
+        assert wait_until(lambda: tel.state(0) == "tracking", 5), p.output()
+        assert wait_until(lambda: tel.state(0) == "holding", 20), (tel.state(0), p.output())
+        ms = tel.of(0)
+        t_hold = next(m.t for m in ms if m.state == "holding" and m.t > t_set)
+        final = h.pose_of(0)
+        err = [m.tracking_error for m in ms if m.state == "tracking"
+               and m.tracking_error is not None]
+        with h._lock:
+            after = [math.hypot(*(pose[0, :2] - GOAL[:2])) for _, pose in h.truth[n_stop:]]
+        print(f"dropout at 2 s: holding after {t_hold - t_set:.2f} s, final {final}, "
+              f"max tracking error {max(err) * 100:.2f} cm, {d_stop:.3f} m from the goal "
+              f"when it went stale, at most {max(after):.3f} m after, harness {h.overload()}")
+        assert math.hypot(final[0] - GOAL[0], final[1] - GOAL[1]) <= 0.02, final
+        assert max(err) <= 0.05, max(err)
+        # it never drove back towards where the camera last saw it (0.9 m back before)
+        assert max(after) <= d_stop + 0.05, (max(after), d_stop)
         p.stop()
     finally:
         h.close()
