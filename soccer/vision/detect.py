@@ -133,21 +133,7 @@ class ColorDetector:
         """
         if not boxes:
             return _no_blobs()
-        ch = max(y1 - y0 for _x0, y0, _x1, y1 in boxes)
-        widths = np.array([x1 - x0 + 1 for x0, _y0, x1, _y1 in boxes])
-        starts = np.concatenate([[0], np.cumsum(widths)[:-1]])
-        cw = int(widths.sum())
-        if full_cls is None:
-            canvas = np.zeros((ch, cw, 3), np.uint8)
-            for (x0, y0, x1, y1), sx in zip(boxes, starts, strict=True):
-                canvas[: y1 - y0, sx : sx + x1 - x0] = img[y0:y1, x0:x1]
-            cls = lut.classify(canvas)
-        else:
-            cls = np.zeros((ch, cw), np.uint8)
-            for (x0, y0, x1, y1), sx in zip(boxes, starts, strict=True):
-                cls[: y1 - y0, sx : sx + x1 - x0] = full_cls[y0:y1, x0:x1]
-        offs = np.array([(x0 - sx, y0) for (x0, y0, _x1, _y1), sx in zip(boxes, starts,
-                                                                          strict=True)], float)
+        cls, starts, offs = _packed_classes(img, lut, boxes, full_cls)
         cls_l, area_l, uv_l, wh_l = [], [], [], []
         lo, hi = self.params.min_area_frac, self.params.max_area_frac
         # colours that never touch on a valid field share one labelling pass: the two team
@@ -307,6 +293,30 @@ class ColorDetector:
                 found.append((f[0], f[1], f[2], f[3], f[4], n0 + f[5]))
         rest = [u for u, s in zip(unknown, still, strict=True) if s]
         return b, found, rest, int((~still).sum())
+
+
+def _packed_classes(
+    img: NDArray[np.uint8], lut: ColorLut, boxes: list[tuple[int, int, int, int]],
+    full_cls: NDArray[np.uint8] | None,
+) -> tuple[NDArray[np.uint8], NDArray[np.int64], NDArray[np.float64]]:
+    """The boxes side by side (one empty column between them) in one class image: (class
+    canvas, x start of each box in it, (K, 2) offset from canvas to frame pixels)."""
+    ch = max(y1 - y0 for _x0, y0, _x1, y1 in boxes)
+    widths = np.array([x1 - x0 + 1 for x0, _y0, x1, _y1 in boxes])
+    starts = np.concatenate([[0], np.cumsum(widths)[:-1]])
+    cw = int(widths.sum())
+    if full_cls is None:
+        canvas = np.zeros((ch, cw, 3), np.uint8)
+        for (x0, y0, x1, y1), sx in zip(boxes, starts, strict=True):
+            canvas[: y1 - y0, sx : sx + x1 - x0] = img[y0:y1, x0:x1]
+        cls = lut.classify(canvas)
+    else:
+        cls = np.zeros((ch, cw), np.uint8)
+        for (x0, y0, x1, y1), sx in zip(boxes, starts, strict=True):
+            cls[: y1 - y0, sx : sx + x1 - x0] = full_cls[y0:y1, x0:x1]
+    offs = np.array([(x0 - sx, y0) for (x0, y0, _x1, _y1), sx in zip(boxes, starts,
+                                                                      strict=True)], float)
+    return cls, starts, offs
 
 
 def _no_blobs() -> Blobs:
