@@ -197,6 +197,23 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             json_path.write_text(json.dumps(res, indent=2))
             typer.echo(f"wrote {json_path}")
 
+    @bench.command("vision-passes")
+    def bench_vision_passes(
+        scenario: str = typer.Option("dim_blur_tilted", help="ideal | pose_noise | tilted | "
+                                     "dim | blur | dim_blur_tilted | ssl2010"),
+        frames: int = typer.Option(400, min=1, help="frames scored"),
+        seed: int | None = typer.Option(None, help="default: the one `bench vision` uses"),
+    ) -> None:
+        """Accuracy without and with the detector's second pass, on the same frames."""
+        from soccer.tools.bench.vision import EXTRA_SCENARIOS, SCENARIOS, second_pass
+
+        names = [*EXTRA_SCENARIOS, *SCENARIOS]
+        if scenario not in names:
+            _fail(f"unknown scenario {scenario!r}: {', '.join(names)}")
+        for name, s in second_pass(frames, scenario, seed).items():
+            typer.echo(json.dumps({"scenario": scenario, "second_pass": name == "with",
+                                   **{k: round(v, 3) for k, v in s.items()}}))
+
     @bench.command("vision-live")
     def bench_vision_live(
         robots: int = typer.Option(22, help="simulated robots"),
@@ -206,11 +223,12 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         noise_deg: float = typer.Option(0.57, help="simbot heading noise, deg"),
         fps: float = typer.Option(60.0, help="camera frame rate"),
         json_path: Path | None = typer.Option(None, "--json", help="also write results here"),
+        pattern: str = typer.Option("project", help="marker pattern: project | ssl2010"),
     ) -> None:
         """End to end: simbot camera -> vision poses; added latency and accuracy vs truth."""
         from soccer.tools.bench.vision_live import run_live
 
-        res = run_live(robots, seconds, delay_ms, noise_mm, noise_deg, fps)
+        res = run_live(robots, seconds, delay_ms, noise_mm, noise_deg, fps, pattern=pattern)
         typer.echo(json.dumps(res, indent=2))
         if json_path is not None:
             json_path.write_text(json.dumps(res, indent=2))
