@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.control.guards import error_peak, leash
 from soccer.control.orca import orca_lines, pair_gaps, rot, sample_velocity, solve_lines
 from soccer.kernel.field import FIELD, ROBOT_RADIUS_M
 from soccer.kernel.kinematics import wrap_angle
@@ -338,10 +339,8 @@ class Avoider:
         self._oshare = np.where(moving, 0.5, np.where(peer, 1.0, p.other_share))
         self._ox = (np.zeros(oxy.shape[0]) if others_excess is None
                     else np.nan_to_num(np.asarray(others_excess, float).reshape(-1)))
-        if behind is not None:
-            b = np.nan_to_num(np.asarray(behind, dtype=float).reshape(self.n))
-            self.error = np.maximum(np.where(run, b, 0.0), self.error - p.error_decay * T)
-        self.excess = np.maximum(0.0, self.error - 0.5 * p.margin_m)
+        self.error, self.excess = error_peak(self.error, behind, run, p.error_decay * T,
+                                             0.5 * p.margin_m)
         rest = ~run
         self.xy[rest] = pose[rest, :2]
         self.heading[rest] = np.nan_to_num(pose[rest, 2])
@@ -378,7 +377,7 @@ class Avoider:
         if p.method != "none":
             s_next = np.where(passing, nom_vel[:, 0], s_new)
             stop, slow = self._brake(xy_next, s_next, run, oxy + ovel * T)
-        wait = self._leash(xy_next, run & ~stop, estimate, behind)
+        wait, leash_f = leash(self.xy, xy_next, run & ~stop, estimate, behind, p.leash_m)
         passing &= ~(stop | slow | wait)
         if slow.any():  # decelerate along the new heading
             s_slow = np.maximum(self.speed - p.brake_accel * T, 0.0)
@@ -388,7 +387,7 @@ class Avoider:
             xy_new[slow] = self.xy[slow] + ds[:, None] * np.stack([np.cos(hm), np.sin(hm)], -1)
         s_new[stop], xy_new[stop] = 0.0, self.xy[stop]
         if wait.any():  # along its heading, slower, at the leash's factor
-            f = self._leash_f[wait]
+            f = leash_f[wait]
             s_new[wait] = f * np.minimum(s_new[wait], np.where(
                 passing_was[wait], nom_vel[wait, 0], s_new[wait]))
             hw = h_new[wait]
@@ -420,28 +419,3 @@ class Avoider:
         return AvoidResult(ref_next=ref_next, ref_vel=ref_vel, active=shaped,
                            constrained=constrained, blocked=blocked, min_gap_m=gap, v_cmd=v,
                            waiting=wait)
-
-    def _leash(self, xy_next: FloatArray, run: BoolArray, estimate: FloatArray | None,
-               behind: FloatArray | None) -> BoolArray:
-        """Rows whose carrot would move on while more than `leash_m` ahead of its robot:
-        of its predicted position, or as far as the last measured pose was behind it
-        (the predictor assumes the robot drove as commanded; the camera shows when it did
-        not). `self._leash_f` (N,): their speed factor (1 at the leash, 0 at twice it)."""
-        p, n = self.p, self.n
-        self._leash_f = np.ones(n)
-        if estimate is None or p.leash_m <= 0:
-            return np.zeros(n, dtype=bool)
-        est = np.asarray(estimate, dtype=float)[:, :2]
-        lag = np.hypot(*(xy_next - est).T)
-        now = np.hypot(*(self.xy - est).T)
-        ok = np.isfinite(lag) & np.isfinite(now)
-        lag, now = np.where(ok, lag, 0.0), np.where(ok, now, 0.0)
-        away = lag > now
-        if behind is not None:
-            b = np.asarray(behind, dtype=float).reshape(n)
-            b = np.where(np.isfinite(b), b, 0.0)
-            moving = np.hypot(*(xy_next - self.xy).T) > 1e-9
-            away = away | ((b > lag) & moving)
-            lag = np.maximum(lag, b)
-        self._leash_f = np.clip(2.0 - lag / p.leash_m, 0.0, 1.0)
-        return run & (lag > p.leash_m) & away
