@@ -90,10 +90,6 @@ class AvoidParams:
     """The observed tracking error of a robot (`behind`) is remembered as a peak that
     decays at this rate, m/s; the part of it over half `margin_m` enlarges the robot's disk
     (ORCA-DD: disks enlarged by the tracking error; it is that error, measured)."""
-    unapplied_max_s: float = 0.05
-    """A robot whose radio feedback shows commands unapplied for longer than this (sent, not
-    yet acknowledged as applied: radio or the robot end starved) has its carrot stand and its
-    disk enlarged by its speed x that time (it runs on its last command), s."""
     goal_tol_m: float = 0.03
     history_s: float = 2.5
     """How far back the carrot positions are kept (tracking error at t_capture), s."""
@@ -307,7 +303,7 @@ class Avoider:
         world: NDArray[np.int64] | None = None, others_span: FloatArray | None = None,
         others_peer: BoolArray | None = None, others_moving: BoolArray | None = None,
         estimate: FloatArray | None = None, behind: FloatArray | None = None,
-        others_excess: FloatArray | None = None, unapplied_s: FloatArray | None = None,
+        others_excess: FloatArray | None = None,
     ) -> AvoidResult:
         """Shape the references of tick t (s) for t + T.
 
@@ -324,8 +320,7 @@ class Avoider:
         behind (N,): how far its last measured pose was from its carrot at that capture
         time (m, NaN: unknown), for the leash (`leash_m`) and the disk enlargement
         (`error_decay`); others_excess (M,): the enlargement of each other robot (a peer's
-        from its intent), m. unapplied_s (N,): how long each robot's newest applied command
-        (radio feedback) is behind the newest sent, s (NaN/None: unknown)."""
+        from its intent), m."""
         if world is not None:
             self.world = np.asarray(world, dtype=np.int64).reshape(self.n)
         p, T = self.p, self.T
@@ -346,11 +341,6 @@ class Avoider:
                     else np.nan_to_num(np.asarray(others_excess, float).reshape(-1)))
         self.error, self.excess = error_peak(self.error, behind, run, p.error_decay * T,
                                              0.5 * p.margin_m)
-        lost = np.zeros(self.n, dtype=bool)
-        if unapplied_s is not None:
-            u = np.nan_to_num(np.asarray(unapplied_s, dtype=float).reshape(self.n))
-            lost = run & (u > p.unapplied_max_s)
-            self.excess = self.excess + np.where(lost, self.speed * np.minimum(u, 0.2), 0.0)
         rest = ~run
         self.xy[rest] = pose[rest, :2]
         self.heading[rest] = np.nan_to_num(pose[rest, 2])
@@ -388,8 +378,6 @@ class Avoider:
             s_next = np.where(passing, nom_vel[:, 0], s_new)
             stop, slow = self._brake(xy_next, s_next, run, oxy + ovel * T)
         wait, leash_f = leash(self.xy, xy_next, run & ~stop, estimate, behind, p.leash_m)
-        wait |= lost & ~stop  # its commands are not getting through: the carrot stands
-        leash_f[lost] = 0.0
         passing &= ~(stop | slow | wait)
         if slow.any():  # decelerate along the new heading
             s_slow = np.maximum(self.speed - p.brake_accel * T, 0.0)

@@ -272,7 +272,7 @@ class ControlLoop:
         self, t: float, pose: FloatArray, t_capture: FloatArray, estop: bool,
         others_xy: FloatArray | None = None, others_vel: FloatArray | None = None,
         others_span: FloatArray | None = None, others_ids: IntArray | None = None,
-        peers: PeerView | None = None, unapplied_s: FloatArray | None = None,
+        peers: PeerView | None = None,
     ) -> TickResult:
         """One control period starting at wall time `t` (s).
 
@@ -282,8 +282,7 @@ class ControlLoop:
         back their poses were taken (s, `others_span`), their ids (`others_ids`); used by
         avoidance. peers: the intents of other control instances' robots at `t`
         (`soccer.control.peers`): those robots are avoided as planned, reciprocally, and
-        their rows of `others_*` (matched by `others_ids`) are dropped. unapplied_s (N,):
-        how far each robot's applied commands (radio feedback) lag those sent, s (avoidance).
+        their rows of `others_*` (matched by `others_ids`) are dropped.
         """
         n, T = self.n, self.params.period_s
         pose = np.asarray(pose, dtype=float).reshape(n, 3)
@@ -354,7 +353,6 @@ class ControlLoop:
                 others_peer=None if nb is None else nb.peer,
                 others_moving=None if nb is None else nb.moving, estimate=est,
                 behind=behind, others_excess=None if nb is None else nb.excess,
-                unapplied_s=unapplied_s,
             )
             ref_next, ref_vel = av.ref_next, av.ref_vel
         out = self._command(groups, ref_next, ref_vel)

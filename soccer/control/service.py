@@ -50,7 +50,6 @@ from soccer.fabric.zenoh_bus import ZenohBus
 from soccer.kernel.messages import (
     DetectionFrame,
     Estop,
-    Feedback,
     Goal,
     MessageError,
     Pose,
@@ -147,7 +146,7 @@ class ControlSettings(ServiceSettings):
 
 
 FRAME, POSE, ESTOP = codec(DetectionFrame), codec(Pose), codec(Estop)
-UNIDENTIFIED, FEEDBACK = codec(UnidentifiedRobots), codec(Feedback)
+UNIDENTIFIED = codec(UnidentifiedRobots)
 
 
 class ControlService:
@@ -171,8 +170,6 @@ class ControlService:
         self.peers = PeersInbox(set(self.robot_ids), self.instance)
         self.intent_pub: Any = None
         self.seq = np.zeros(len(self.robot_ids), dtype=np.int64)
-        self.applied = np.full(len(self.robot_ids), -1, dtype=np.int64)
-        """Newest command seq each robot reported applied (radio feedback); -1: none yet."""
         self.aligner = (
             PhaseAligner(self.period, margin_s=settings.align_margin_ms / 1000.0)
             if settings.align
@@ -220,8 +217,6 @@ class ControlService:
             self._decls.append(b.subscribe(keys.ALL_INTENTS, self.on_intent))
             # and the robots vision saw without an id
             self._decls.append(b.subscribe(keys.ALL_UNIDENTIFIED, self.on_unidentified))
-            # radio's feedback: which of our commands the robots applied
-            self._decls.append(b.subscribe(keys.ALL_FEEDBACK, self.on_feedback))
         else:
             for rid in self.robot_ids:
                 self._decls.append(
@@ -329,18 +324,6 @@ class ControlService:
         xy = np.array([(r.x, r.y) for r in msg.robots], dtype=float).reshape(-1, 2)
         self.others.add_unidentified(msg.t_capture, xy)
 
-    def on_feedback(self, sample: Sample) -> None:
-        """Radio's feedback of one of our robots: the newest command seq it applied."""
-        if sample.kind != "put":
-            return
-        try:
-            msg = FEEDBACK.decode(sample.payload)
-        except MessageError:
-            return  # a bad report: the robot's commands are just not confirmed
-        i = self.board.slot.get(msg.robot_id)
-        if i is not None and msg.last_seq > self.applied[i]:
-            self.applied[i] = msg.last_seq
-
     def on_pose(self, robot_id: int, sample: Sample) -> None:
         if sample.attachment == keys.DERIVED:
             return  # vision's own per-robot poses: its detection frame already came
@@ -396,10 +379,8 @@ class ControlService:
         pose, t_capture, arrival = self.board.snapshot(t_snap)
         if self.loop.avoider is not None:
             ids, oxy, ovel, span = self.others.now(t)
-            ap = self.applied
-            unapplied = np.where(ap >= 0, (self.seq - 1 - ap) * self.period, np.nan)
             res = self.loop.tick(t, pose, t_capture, self.estop.active, oxy, ovel, span, ids,
-                                 self.peers.now(t), unapplied)
+                                 self.peers.now(t))
         else:
             res = self.loop.tick(t, pose, t_capture, self.estop.active)
         self.step_done_s.append(time.time() - t)

@@ -218,27 +218,3 @@ def test_a_carrot_waits_for_a_robot_that_fell_behind() -> None:
             if mode != "follows":
                 assert lead <= 2 * p.leash_m + 0.02, (mode, k, lead)
         assert (waited == 0) == (mode == "follows"), mode
-
-
-def test_a_carrot_stands_while_its_commands_are_not_applied() -> None:
-    """Radio feedback shows the robot's commands unapplied for longer than
-    AvoidParams.unapplied_max_s (radio or the robot end starved): its carrot stands and its
-    disk grows; with its commands confirmed it runs on the nominal."""
-    s, g = np.array([[0.0, 1.0, 0.0]]), np.array([[2.0, 1.0, 0.0]])
-    p = AvoidParams()
-    ends = {}
-    for late in (0.0, 0.2):
-        av = Avoider(1, T, p)
-        rb = RefBank(1, T / 4)
-        rb.set(0, plan_reference(s[0], g[0], 0.0))
-        av.reset(np.ones(1, dtype=bool), s)
-        for k in range(int(1.5 / T)):
-            t = k * T
-            nxt, vel = rb.sample(t + T)
-            unapplied = np.array([late if k > 30 else 0.0])  # from 0.5 s on
-            res = av.step(t, rb.sample(t)[0], nxt, vel, np.ones(1, dtype=bool), s, g,
-                          rb.done(t + T), estimate=nxt[:, :2], unapplied_s=unapplied)
-        ends[late] = (float(av.xy[0, 0]), float(av.excess[0]), float(rb.sample(0.5)[0][0, 0]))
-    assert ends[0.0][0] > 0.5 and ends[0.0][1] == 0.0
-    x_stood, excess, x_at_half = ends[0.2]
-    assert x_stood <= x_at_half + 0.02 and excess == 0.0  # stood (speed 0: no growth now)
