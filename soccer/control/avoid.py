@@ -83,9 +83,10 @@ class AvoidParams:
     """Share of the avoidance a robot takes against an `others` robot (1: all of it)."""
     leash_m: float = 0.06
     """A carrot further than this ahead of its robot (the controllers' predicted pose at
-    t + T) slows down, and stands at twice it: the carrot waits for a robot that fell
-    behind (a starved simulator or radio, a push), so the margins between carrots stay
-    margins between robots (ORCA-DD's bounded tracking error), m. 0: off."""
+    t + T), with another robot within `sense_m`, slows down, and stands at twice it: the
+    carrot waits for a robot that fell behind (a starved simulator or radio, a push), so the
+    margins between carrots stay margins between robots (ORCA-DD's bounded tracking error),
+    m. 0: off."""
     error_decay: float = 0.1
     """The observed tracking error of a robot (`behind`) is remembered as a peak that
     decays at this rate, m/s; the part of it over half `margin_m` enlarges the robot's disk
@@ -377,7 +378,10 @@ class Avoider:
         if p.method != "none":
             s_next = np.where(passing, nom_vel[:, 0], s_new)
             stop, slow = self._brake(xy_next, s_next, run, oxy + ovel * T)
-        wait, leash_f = leash(self.xy, xy_next, run & ~stop, estimate, behind, p.leash_m)
+        # only with another robot within sensing range: alone, a carrot needs no margin kept
+        # (and the paper's single-robot runs keep their reference, docs/control.md)
+        wait, leash_f = leash(self.xy, xy_next, run & ~stop & (gap <= p.sense_m), estimate,
+                              behind, p.leash_m)
         passing &= ~(stop | slow | wait)
         if slow.any():  # decelerate along the new heading
             s_slow = np.maximum(self.speed - p.brake_accel * T, 0.0)

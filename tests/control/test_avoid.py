@@ -195,7 +195,7 @@ def test_a_carrot_waits_for_a_robot_that_fell_behind() -> None:
     as live under load) keeps its carrot within twice the leash instead of the carrot
     running on along the nominal, whether its predicted pose shows it ("predicted") or
     only the camera does (the predictor assumed it drove: "seen"); a robot that follows
-    leaves the carrot on the nominal."""
+    leaves the carrot on the nominal. Alone, a carrot does not wait (the paper's runs)."""
     s, g = np.array([[0.0, 1.0, 0.0]]), np.array([[2.0, 1.0, 0.0]])
     p = AvoidParams()
     for mode in ("follows", "predicted", "seen"):
@@ -211,10 +211,26 @@ def test_a_carrot_waits_for_a_robot_that_fell_behind() -> None:
             # assumes the commands were followed)
             est = {"predicted": s[:, :2], "follows": nxt[:, :2], "seen": av.xy.copy()}[mode]
             behind = np.hypot(*(av.xy - s[:, :2]).T) if mode == "seen" else np.zeros(1)
+            # a standing robot 1 m to the side: within sensing range, never in the way (the
+            # leash only holds with another robot around)
             res = av.step(t, rb.sample(t)[0], nxt, vel, np.ones(1, dtype=bool), s, g,
-                          rb.done(t + T), estimate=est, behind=behind)
+                          rb.done(t + T), np.array([[1.0, 2.0]]), np.zeros((1, 2)),
+                          estimate=est, behind=behind)
             waited += int(res.waiting is not None and res.waiting.any())
             lead = np.hypot(*(res.ref_next[0, :2] - s[0, :2]))
             if mode != "follows":
                 assert lead <= 2 * p.leash_m + 0.02, (mode, k, lead)
         assert (waited == 0) == (mode == "follows"), mode
+
+
+def test_alone_a_carrot_does_not_wait() -> None:
+    s, g = np.array([[0.0, 1.0, 0.0]]), np.array([[2.0, 1.0, 0.0]])
+    av, rb = Avoider(1, T), RefBank(1, T / 4)
+    rb.set(0, plan_reference(s[0], g[0], 0.0))
+    av.reset(np.ones(1, dtype=bool), s)
+    for k in range(int(2 / T)):
+        t = k * T
+        nxt, vel = rb.sample(t + T)
+        res = av.step(t, rb.sample(t)[0], nxt, vel, np.ones(1, dtype=bool), s, g,
+                      rb.done(t + T), estimate=s[:, :2], behind=np.array([0.5]))
+        assert np.array_equal(res.ref_next, nxt)

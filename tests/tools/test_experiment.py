@@ -128,3 +128,14 @@ def test_cli_scenario_honours_an_explicit_delays_ms(tmp_path):
     assert [r["delay_ms"] for r in json.loads(js.read_text())["runs"]] == [150, 800]
     subprocess.run(base, capture_output=True, text=True, timeout=110, check=True)
     assert [r["delay_ms"] for r in json.loads(js.read_text())["runs"]] == [150, 800, 2000]
+
+
+def test_paper_table_identical_with_the_services_avoidance_on():
+    """The paper's experiment runs each robot alone on its world with the service's
+    avoidance on: every number as with it off, the diverging controllers included (the
+    carrot's leash waited for PID's robot and changed its row: 11.3 -> 153.7 cm at 150 ms)."""
+    keys = ("max_error_m", "rms_error_m", "final_error_m", "time_to_goal_s")
+    base = Scenario(controllers=("pid", "pfc", "pfc-delay"), delays_s=(0.15, 0.8), seeds=1)
+    on = run_experiment(base, keep_series=False)
+    off = run_experiment(replace(base, avoid="off"), keep_series=False)
+    assert [[r[k] for k in keys] for r in on] == [[r[k] for k in keys] for r in off]
