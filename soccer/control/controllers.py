@@ -22,9 +22,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from soccer.control.fuzzy import TABLE_I, FuzzyController, paper_fuzzy
+from soccer.control import kernels
+from soccer.control.fuzzy import METHODS, TABLE_I, FuzzyController, paper_fuzzy
 from soccer.control.predictor import CommandHistory, DelayAwarePredictor, compensate, predict
-from soccer.control.step import Controller, ControllerBase
+from soccer.control.step import Controller, ControllerBase, ControlOutput, Prepared, _c
 from soccer.kernel.kinematics import (
     pose_error,
     unicycle_step,
@@ -178,6 +179,36 @@ class PfcDelayCtl(_DelayAware):
             self._literal.last_v, self._literal.last_omega = self.last_v, self.last_omega
             return self._literal._estimate(t, pose, t_capture, ok)
         return super()._estimate(t, pose, t_capture, ok)
+
+    def command(self, prep: Prepared, ref_next: FloatArray, ref_vel: FloatArray) -> ControlOutput:
+        """`ControllerBase.command` with this target and `_law`, compiled in one pass
+        (`kernels.pfc_delay_command`; tests/control/test_kernels.py: the same commands)."""
+        p, n, ok = self.p, self.n, prep.ok
+        all_ok = bool(ok.all())
+        fz = self.fz
+        ok2, out, err = kernels.pfc_delay_command(
+            all_ok, ok, prep.yc, _c(ref_next, (n, 3)), _c(ref_vel, (n, 2)), self._ahead(),
+            p.pfc_lateral_gain, p.pfc_lateral_fade_mps, p.pfc_gain_theta, p.pfc_gain_d,
+            p.pfc_feedforward, p.max_speed, p.robot.wheel_radius, p.robot.wheel_base,
+            p.robot.max_wheel_speed, *fz.compiled, METHODS.index(fz.method),
+            fz.v.half_range, fz.omega.half_range)
+        v, w, wl, wr = out[:, 0], out[:, 1], out[:, 2], out[:, 3]
+        if self._own_history:  # when it reaches the wheels
+            self.history.record(prep.t + p.actuation_delay_s, out[:, 2:])
+        self.last_v, self.last_omega = v, w
+        ym, yc = prep.ym, prep.yc
+        if not all_ok:
+            nan = np.where(ok2[:, None], 0.0, np.nan)
+            ym, yc, err = ym + nan, yc + nan, err + nan
+        return ControlOutput(
+            v=v, omega=w, omega_left=wl, omega_right=wr, predicted=ym, compensated=yc, error=err
+        )
+
+    def command_numpy(
+        self, prep: Prepared, ref_next: FloatArray, ref_vel: FloatArray
+    ) -> ControlOutput:
+        """`command` in numpy (`ControllerBase.command` with `_law`: the reference)."""
+        return ControllerBase.command(self, prep, ref_next, ref_vel)
 
     def _law(self, err, yc, ref, ref_vel, goal, ok):  # type: ignore[no-untyped-def]
         p = self.p

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from soccer.control import kernels
+
 FloatArray = NDArray[np.float64]
 SET_NAMES = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")
 _IDX = {n: i for i, n in enumerate(SET_NAMES)}
@@ -144,6 +146,10 @@ class FuzzyController:
             self._c_omega[k, _IDX[co]] = 1.0
             self._c_v[k, _IDX[cv]] = 1.0
         self._cons = np.concatenate([self._c_omega, self._c_v], axis=1)  # (R, 14)
+        # what the compiled engine (soccer/control/kernels.py) takes: input widths, rules,
+        # the unit universe's centres and width, the output ranges
+        self.compiled = (self.e_theta.width, self.e_d.width, self._a_theta.astype(np.int64),
+                         self._a_d.astype(np.int64), self._cons, _UNIT.centres, _UNIT.width)
 
     def strengths(self, e_theta: ArrayLike, e_d: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Aggregated clip level per output set: (omega (N, 7), V (N, 7))."""
@@ -162,7 +168,22 @@ class FuzzyController:
     def infer(
         self, e_theta: ArrayLike, e_d: ArrayLike, method: str | None = None
     ) -> tuple[FloatArray, FloatArray]:
-        """Crisp (V m/s, omega rad/s), each (N,), for heading errors (rad) and E_d (m)."""
+        """Crisp (V m/s, omega rad/s), each (N,), for heading errors (rad) and E_d (m);
+        compiled (`kernels.fuzzy_kernel`), the same as `infer_numpy`."""
+        m = method or self.method
+        if m not in METHODS:
+            raise ValueError(f"unknown defuzzification method {m!r}")
+        et = np.ascontiguousarray(e_theta, dtype=float).reshape(-1)
+        ed = np.ascontiguousarray(e_d, dtype=float).reshape(-1)
+        if et.size != ed.size:  # one of them a scalar
+            et, ed = (np.ascontiguousarray(a) for a in np.broadcast_arrays(et, ed))
+        return kernels.fuzzy_kernel(et, ed, *self.compiled, METHODS.index(m),
+                                    self.v.half_range, self.omega.half_range)
+
+    def infer_numpy(
+        self, e_theta: ArrayLike, e_d: ArrayLike, method: str | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """`infer` in numpy: `strengths`, then `Universe.defuzzify` (the reference)."""
         m = method or self.method
         s_omega, s_v = self.strengths(e_theta, e_d)
         n = s_v.shape[0]
@@ -172,6 +193,7 @@ class FuzzyController:
 
 
 _UNIT = Universe(1.0)
+METHODS = ("mom", "centroid", "weighted")  # the kernels' method codes 0, 1, 2
 
 
 def paper_fuzzy(method: str = "mom") -> FuzzyController:

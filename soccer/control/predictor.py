@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.control import kernels
 from soccer.kernel.kinematics import unicycle_step, wrap_angle
 from soccer.kernel.robot import RobotParams
 
@@ -64,6 +65,13 @@ class CommandHistory:
         self.count = 0
         self.valid_from = np.full(n_robots, -np.inf)  # history before this time is unknown
         self.fresh = np.ones(n_robots, dtype=bool)  # no command recorded since reset
+        r = robot
+        # the model's constants as `_response` and `_arc` compute them, for the kernels
+        # (soccer/control/kernels.py): sub-steps, -1/tau (0: no lag), accel limit in wheel
+        # rad/s^2, v and dtheta per summed wheel speed
+        self.model = (self.substeps, -1.0 / r.motor_tau if r.motor_tau > 0.0 else 0.0,
+                      r.max_accel / r.wheel_radius, 0.25 * r.wheel_radius,
+                      0.5 * r.wheel_radius / r.wheel_base)
 
     def reset(self, mask: NDArray[np.bool_]) -> None:
         """Forget the commands of the robots in `mask` (the model then starts at rest)."""
@@ -79,20 +87,17 @@ class CommandHistory:
         """Append the command (N, 2) issued at time t (s, increasing) for every robot."""
         cmd = np.asarray(wheel_cmd, dtype=float).reshape(self.n, 2)
         c = self.head
-        if self.count:
+        if self.count:  # the model's state at t: column c from the last one (kernels.py)
             j = self._last()
-            dt = t - self.t[j]
-            w1, p1 = self._advance(self.wheels[:, j], self.cmd[:, j], self.odom[:, j], dt)
-            w1[self.fresh] = 0.0
+            kernels.record_step(self.wheels, self.cmd, self.odom, j, c, float(t - self.t[j]),
+                                self.fresh, *self.model)
         else:
-            w1 = np.zeros((self.n, 2))
-            p1 = np.zeros((self.n, 3))
+            self.wheels[:, c] = 0.0
+            self.odom[:, c] = 0.0
         self.valid_from[self.fresh] = t
         self.fresh[:] = False
         self.t[c] = t
         self.cmd[:, c] = cmd
-        self.wheels[:, c] = w1
-        self.odom[:, c] = p1
         self.head = (c + 1) % self.capacity
         self.count += 1
 
@@ -106,7 +111,14 @@ class CommandHistory:
     def odometry_at(self, tq: FloatArray) -> FloatArray:
         """Model odometry poses (M, 3) at times tq (M,) for robots i = m mod N, within the
         recorded span (earlier times are clamped to the oldest known command, later ones
-        extrapolate the newest command)."""
+        extrapolate the newest command). Compiled (`kernels.odometry_at`); the numpy
+        statement of the same is `odometry_at_numpy`."""
+        return kernels.odometry_at(self.t, self.head, self.count, self.valid_from, self.wheels,
+                                   self.cmd, self.odom, np.ascontiguousarray(tq, dtype=float),
+                                   *self.model)
+
+    def odometry_at_numpy(self, tq: FloatArray) -> FloatArray:
+        """`odometry_at` in numpy (the reference the kernel is tested against)."""
         n_rec = min(self.count, self.capacity)
         idx = (self.head - n_rec + np.arange(n_rec)) % self.capacity
         ts = self.t[idx]
@@ -181,9 +193,23 @@ def rollout(
     pose = np.asarray(pose, dtype=float)
     if history.count == 0:
         return pose.copy()
+    h = history
+    return kernels.rollout_kernel(h.t, h.head, h.count, h.valid_from, h.fresh, h.wheels, h.cmd,
+                                  h.odom, np.ascontiguousarray(pose, dtype=float),
+                                  np.ascontiguousarray(t_capture, dtype=float),
+                                  float(t_target), *h.model)
+
+
+def rollout_numpy(
+    history: CommandHistory, pose: FloatArray, t_capture: FloatArray, t_target: float
+) -> FloatArray:
+    """`rollout` in numpy (the reference the kernel is tested against)."""
+    pose = np.asarray(pose, dtype=float)
+    if history.count == 0:
+        return pose.copy()
     n = history.n
     tc = np.minimum(np.asarray(t_capture, dtype=float), t_target)
-    both = history.odometry_at(np.concatenate([tc, np.full(n, float(t_target))]))
+    both = history.odometry_at_numpy(np.concatenate([tc, np.full(n, float(t_target))]))
     p_c, p_t = both[:n], both[n:]
     dx, dy = p_t[:, 0] - p_c[:, 0], p_t[:, 1] - p_c[:, 1]
     c, s = np.cos(p_c[:, 2]), np.sin(p_c[:, 2])
@@ -241,9 +267,23 @@ class DelayAwarePredictor:
         h = self.h
         if h.count == 0 or (self.gain >= 1.0 and self.gain_theta >= 1.0):
             return rollout(h, pose, t_capture, t_target)
+        return kernels.delay_aware_kernel(
+            h.t, h.head, h.count, h.valid_from, h.fresh, h.wheels, h.cmd, h.odom, self.T,
+            self.known, self.last_tc, np.ascontiguousarray(pose, dtype=float),
+            np.ascontiguousarray(t_capture, dtype=float), float(t_target),
+            np.ascontiguousarray(ok, dtype=bool),
+            self.gain, self.gain_theta, self.snap_m, self.snap_rad, *h.model)
+
+    def predict_numpy(
+        self, pose: FloatArray, t_capture: FloatArray, t_target: float, ok: NDArray[np.bool_]
+    ) -> FloatArray:
+        """`predict` in numpy (the reference the kernel is tested against)."""
+        h = self.h
+        if h.count == 0 or (self.gain >= 1.0 and self.gain_theta >= 1.0):
+            return rollout_numpy(h, pose, t_capture, t_target)
         n = h.n
         tc = np.minimum(np.asarray(t_capture, dtype=float), t_target)
-        both = h.odometry_at(np.concatenate([tc, np.full(n, float(t_target))]))
+        both = h.odometry_at_numpy(np.concatenate([tc, np.full(n, float(t_target))]))
         o_c, o_t = both[:n], both[n:]
         fresh = h.fresh | ~self.known
         new = ok & (fresh | (tc != self.last_tc))

@@ -10,6 +10,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.control import kernels
 from soccer.control.reference import Trajectory
 from soccer.kernel.kinematics import wrap_angle
 
@@ -87,7 +88,15 @@ class RefBank:
         return self._valid & (t >= self._t_end)
 
     def sample(self, t: float | FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Poses (N,3) and (v, omega) (N,2) at time(s) t; rows without a reference: NaN / 0."""
+        """Poses (N,3) and (v, omega) (N,2) at time(s) t; rows without a reference: NaN / 0
+        (compiled: `kernels.ref_sample`, the same as `sample_numpy`)."""
+        tt = (np.full(self.n, float(t)) if np.ndim(t) == 0
+              else np.ascontiguousarray(t, dtype=float).reshape(self.n))
+        return kernels.ref_sample(tt, self._t0, self.dt, self._k, self._off, self._valid,
+                                  self._pose, self._vel)
+
+    def sample_numpy(self, t: float | FloatArray) -> tuple[FloatArray, FloatArray]:
+        """`sample` in numpy (the reference)."""
         u = np.clip((np.asarray(t, dtype=float) - self._t0) / self.dt, 0.0, self._k - 1.0)
         u = np.where(np.isfinite(u), u, 0.0)
         i0 = np.minimum(u.astype(np.int64), self._k - 2)  # u >= 0: truncation is floor

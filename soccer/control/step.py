@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.control import kernels
 from soccer.control.predictor import CommandHistory
 from soccer.kernel.kinematics import body_to_wheels, pose_error, wheels_to_body
 
@@ -23,6 +24,11 @@ if TYPE_CHECKING:
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+
+def _c(a: object, shape: tuple[int, ...]) -> FloatArray:
+    """A C-contiguous float array of `shape` (what the kernels are compiled for)."""
+    return np.ascontiguousarray(a, dtype=float).reshape(shape)
 
 
 @dataclass
@@ -155,21 +161,9 @@ class ControllerBase:
         updates the predictor with the measurement). Rows with a non-finite pose,
         t_capture or reference are not run (zero command, NaN estimates)."""
         n = self.n
-        pose = np.asarray(pose, dtype=float).reshape(n, 3)
-        tc = np.asarray(t_capture, dtype=float).reshape(n)
-        ref = np.asarray(ref_next, dtype=float).reshape(n, 3)
-        rv = np.asarray(ref_vel, dtype=float).reshape(n, 2)
-        gl = np.asarray(goal, dtype=float).reshape(n, 3)
-        ok = (
-            np.isfinite(pose).all(axis=1) & np.isfinite(tc) & np.isfinite(ref).all(axis=1)
-            & np.isfinite(rv).all(axis=1)
-        )
-        if not ok.all():
-            okc = ok[:, None]
-            pose = np.where(okc, pose, 0.0)
-            tc = np.where(ok, tc, t)
-            ref = np.where(okc, ref, 0.0)
-        gl = np.where(np.isfinite(gl), gl, ref)
+        ok, pose, tc, gl = kernels.validate(
+            float(t), _c(pose, (n, 3)), _c(t_capture, (n,)), _c(ref_next, (n, 3)),
+            _c(ref_vel, (n, 2)), _c(goal, (n, 3)))
         ym, yc = self._estimate(t, pose, tc, ok)
         return Prepared(t=t, ok=ok, pose=pose, ym=ym, yc=yc, goal=gl)
 

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.control import kernels
 from soccer.kernel.kinematics import wrap_angle
 
 IDLE, TRACKING, HOLDING, STALE, ESTOP, BLOCKED = 0, 1, 2, 3, 4, 5
@@ -97,7 +98,14 @@ def pose_fresh(t: float, t_capture: FloatArray, max_age_s: float) -> BoolArray:
 
 
 def goal_errors(pose: FloatArray, goal: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """(distance to goal m, |heading error| rad) per robot; NaN rows give NaN."""
+    """(distance to goal m, |heading error| rad) per robot; NaN rows give NaN (compiled:
+    `kernels.goal_errors_kernel`, the same as `goal_errors_numpy`)."""
+    return kernels.goal_errors_kernel(np.ascontiguousarray(pose, dtype=float).reshape(-1, 3),
+                                      np.ascontiguousarray(goal, dtype=float).reshape(-1, 3))
+
+
+def goal_errors_numpy(pose: FloatArray, goal: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """`goal_errors` in numpy (the reference)."""
     p = np.asarray(pose, dtype=float).reshape(-1, 3)
     g = np.asarray(goal, dtype=float).reshape(-1, 3)
     dist = np.hypot(g[:, 0] - p[:, 0], g[:, 1] - p[:, 1])
@@ -137,8 +145,43 @@ class Supervisor:
         the previous tick. ref_done: the robot's reference has reached its end time.
         goal_dist_m / goal_heading_rad: measured pose vs goal (NaN without a pose).
         ref_seen_done: the reference had ended at the pose's t_capture (default: no
-        re-approach; SupervisorParams.reapproach_m).
+        re-approach; SupervisorParams.reapproach_m). Compiled (`kernels.supervise`), the
+        same as `step_numpy`.
         """
+        p = self.params
+        n = self.n
+        seen = (np.zeros(n, dtype=bool) if ref_seen_done is None
+                else np.ascontiguousarray(ref_seen_done, dtype=bool).reshape(n))
+
+        def b(a: BoolArray) -> BoolArray:
+            return np.ascontiguousarray(a, dtype=bool).reshape(n)
+
+        def f(a: FloatArray) -> FloatArray:
+            return np.ascontiguousarray(a, dtype=float).reshape(n)
+
+        state, replan, reset, reapproach = kernels.supervise(
+            float(t), f(t_capture), b(has_goal), b(new_goal), b(ref_done), f(goal_dist_m),
+            f(goal_heading_rad), bool(estop), seen, ref_seen_done is not None, self.state,
+            self._seen_done, p.max_pose_age_s, p.goal_tol_m, p.goal_tol_rad, p.release_factor,
+            p.reapproach_m)
+        self.state = state
+        run = state == TRACKING
+        return Decision(state=state.copy(), run=run, zero=~run, replan=replan, reset=reset,
+                        reapproach=reapproach)
+
+    def step_numpy(
+        self,
+        t: float,
+        t_capture: FloatArray,
+        has_goal: BoolArray,
+        new_goal: BoolArray,
+        ref_done: BoolArray,
+        goal_dist_m: FloatArray,
+        goal_heading_rad: FloatArray,
+        estop: bool,
+        ref_seen_done: BoolArray | None = None,
+    ) -> Decision:
+        """`step` in numpy (the reference the kernel is tested against)."""
         p = self.params
         n = self.n
         prev = self.state
