@@ -148,8 +148,10 @@ class FuzzyController:
         self._cons = np.concatenate([self._c_omega, self._c_v], axis=1)  # (R, 14)
         # what the compiled engine (soccer/control/kernels.py) takes: input widths, rules,
         # the unit universe's centres and width, the output ranges
+        sets = np.array([[_IDX[co], 7 + _IDX[cv]] for _, _, co, cv in self.rules],
+                        dtype=np.int64).reshape(r, 2)
         self.compiled = (self.e_theta.width, self.e_d.width, self._a_theta.astype(np.int64),
-                         self._a_d.astype(np.int64), self._cons, _UNIT.centres, _UNIT.width)
+                         self._a_d.astype(np.int64), sets, _UNIT.centres, _UNIT.width)
 
     def strengths(self, e_theta: ArrayLike, e_d: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Aggregated clip level per output set: (omega (N, 7), V (N, 7))."""

@@ -40,6 +40,8 @@ IDLE, TRACKING, HOLDING, STALE, ESTOP = 0, 1, 2, 3, 4  # soccer.control.supervis
 @njit(cache=True, inline="always")
 def wrap(a: float) -> float:
     """`soccer.kernel.kinematics.wrap_angle` of one angle (rad) to (-pi, pi]."""
+    if -PI < a <= PI:  # fmod and the corrections leave it as it is
+        return a
     w = np.fmod(a, TWO_PI)
     if w > PI:
         w -= TWO_PI
@@ -238,8 +240,8 @@ def _centroid_row(s, c, w):  # type: ignore[no-untyped-def]
         i1 = a * p + 0.5 * a * a
         i2 = b - 0.5 * b * b
         i3 = h - h * h
-        m1 = 0.5 * a * p * p + 0.5 * a * a - a**3.0 / 3.0
-        m2 = b**3.0 / 3.0 + 0.5 * b * (1.0 - b * b)
+        m1 = 0.5 * a * p * p + 0.5 * a * a - a * a * a / 3.0  # (numpy's a**3 within 1 ulp)
+        m2 = b * b * b / 3.0 + 0.5 * b * (1.0 - b * b)
         m3 = 0.5 * i3
         area = i1 + i2 - i3
         mom = m1 + m2 - m3
@@ -304,7 +306,9 @@ def _defuzz(s, c, w, method):  # type: ignore[no-untyped-def]
 @njit(cache=True, inline="always")
 def _infer_row(et, ed, w_theta, w_d, a_theta, a_d, cons, c, w, method, v_half, w_half,  # type: ignore[no-untyped-def]
                mu, agg):
-    """Crisp (V, omega) of one robot: `FuzzyController.infer` on the unit universe."""
+    """Crisp (V, omega) of one robot: `FuzzyController.infer` on the unit universe.
+    cons (R, 2): each rule's omega set (0-6) and V set (7-13) in the aggregate; a rule's
+    strength clips its sets, max aggregation (as max over rules of strength x one-hot)."""
     z0 = _min(_max(et / w_theta, -3.0), 3.0)
     z1 = _min(_max(ed / w_d, -3.0), 3.0)
     for k in range(7):
@@ -315,11 +319,8 @@ def _infer_row(et, ed, w_theta, w_d, a_theta, a_d, cons, c, w, method, v_half, w
     agg[:] = 0.0
     for r in range(a_theta.shape[0]):
         f = _min(mu[0, a_theta[r]], mu[1, a_d[r]])
-        for j in range(14):
-            if r == 0:
-                agg[j] = f * cons[r, j]
-            else:
-                agg[j] = _max(agg[j], f * cons[r, j])
+        for j in (cons[r, 0], cons[r, 1]):
+            agg[j] = _max(agg[j], f)
     v = _defuzz(agg[7:], c, w, method) * v_half
     om = _defuzz(agg[:7], c, w, method) * w_half
     return v, om

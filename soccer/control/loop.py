@@ -289,8 +289,9 @@ class ControlLoop:
             self.refs.done(t_capture),
         )
         self._new_goal[:] = False
-        now = rollout(self._sent, pose, t_capture, t) if d.replan.any() else pose
-        for i in np.flatnonzero(d.replan).tolist():
+        replan = np.flatnonzero(d.replan).tolist()
+        now = rollout(self._sent, pose, t_capture, t) if replan else pose
+        for i in replan:
             # a replan starts where the robot is now: for a re-approach the previous tick's
             # estimate of this tick's pose, otherwise the delayed pose rolled forward through
             # the commands sent since (the same pose from rest; not the camera's old view of
@@ -307,7 +308,7 @@ class ControlLoop:
                 c.reset(d.reset)
 
         ref_next, ref_vel = self.refs.sample(t + T)
-        run = d.run & (d.state == TRACKING)
+        run = d.run  # (state == TRACKING)
         groups = self._prepare(t, run, pose, t_capture, ref_next, ref_vel)
         if self.shaper is not None and groups:
             est = np.full((n, 3), np.nan)
@@ -328,8 +329,9 @@ class ControlLoop:
             ref_next, ref_vel = av.ref_next, av.ref_vel
         out = self._command(groups, ref_next, ref_vel)
         self._estimate = out[5]
-        self._sent.record(t + self.control_params.actuation_delay_s,
-                          np.stack([out[2], out[3]], axis=1))
+        cmd = np.empty((n, 2))
+        cmd[:, 0], cmd[:, 1] = out[2], out[3]
+        self._sent.record(t + self.control_params.actuation_delay_s, cmd)
         if av is not None:
             d.state[run & av.blocked] = BLOCKED
             ref_then = self.avoider.history_at(t_capture)  # type: ignore[union-attr]
@@ -365,8 +367,11 @@ class ControlLoop:
     ) -> list[tuple[NDArray[np.bool_], Controller, Prepared]]:
         """`prepare` of every controller in use, on its rows (others NaN)."""
         groups = []
-        for k in np.unique(self.controller_k[run]).tolist():
-            rows = run & (self.controller_k == k)
+        ck = self.controller_k
+        uniform = bool((ck == ck[0]).all())  # (np.unique is slow for the common case)
+        ks = ([int(ck[0])] if run.any() else []) if uniform else np.unique(ck[run]).tolist()
+        for k in ks:
+            rows = run if uniform else run & (ck == k)
             ctl = self._controller(CONTROLLER_NAMES[k])
             if rows.all():
                 p, rn, rv = pose, ref_next, ref_vel
