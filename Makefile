@@ -17,12 +17,14 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 run: $(STAMP)
+	$(BIN)/python -m soccer.control.warm
 	$(BIN)/soccer-host up
 
 experiment: $(STAMP)
 	$(BIN)/soccer-host experiment --json out/experiment.json --plot out/experiment.png
 
 test: $(STAMP)
+	$(BIN)/python -m soccer.control.warm
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)

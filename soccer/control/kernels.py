@@ -40,13 +40,12 @@ IDLE, TRACKING, HOLDING, STALE, ESTOP = 0, 1, 2, 3, 4  # soccer.control.supervis
 @njit(cache=True, inline="always")
 def wrap(a: float) -> float:
     """`soccer.kernel.kinematics.wrap_angle` of one angle (rad) to (-pi, pi]."""
-    if -PI < a <= PI:  # fmod and the corrections leave it as it is
-        return a
+    if -PI < a <= PI:  # fmod and the corrections leave it as it is (-0.0 becomes 0.0)
+        return a + 0.0
     w = np.fmod(a, TWO_PI)
     if w > PI:
         w -= TWO_PI
-    if w <= -PI:
-        w += TWO_PI
+    w += TWO_PI if w <= -PI else 0.0
     return w
 
 
@@ -511,3 +510,36 @@ def ref_sample(t, t0, dt, k, off, valid, table_pose, table_vel):  # type: ignore
             v0 = table_vel[a, c]
             vel[i, c] = v0 + f * (table_vel[a + 1, c] - v0) if valid[i] else 0.0
     return pose, vel
+
+
+@njit(cache=True)
+def tracking_error(t_capture, pose, seg_t0, period, t0, dt, k, off, valid, table_pose):  # type: ignore[no-untyped-def]
+    """|reference(t_capture) - measured| in the plane per slot, m (`ControlLoop.tick`);
+    NaN for a frame taken before the slot's current reference's first sample (seg_t0 +
+    period) or without a reference or pose."""
+    n = t0.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        u = (t_capture[i] - t0[i]) / dt
+        u = _min(_max(u, 0.0), k[i] - 1.0)
+        if not math.isfinite(u):
+            u = 0.0
+        i0 = min(int(u), k[i] - 2)
+        f = u - i0
+        a = off[i] + i0
+        x0, y0 = table_pose[a, 0], table_pose[a, 1]
+        x = x0 + f * (table_pose[a + 1, 0] - x0)
+        y = y0 + f * (table_pose[a + 1, 1] - y0)
+        out[i] = math.hypot(x - pose[i, 0], y - pose[i, 1])
+        if t_capture[i] < seg_t0[i] + period:
+            out[i] = math.nan
+    return out
+
+
+@njit(cache=True)
+def zero_nonfinite(v, w, wl, wr):  # type: ignore[no-untyped-def]
+    """Never send NaN to a robot: non-finite commands become 0 (in place)."""
+    for a in (v, w, wl, wr):
+        for i in range(a.shape[0]):
+            if not math.isfinite(a[i]):
+                a[i] = 0.0

@@ -37,13 +37,13 @@ from numpy.typing import NDArray
 
 from soccer.control.avoid import Avoider, AvoidParams, AvoidResult
 from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
+from soccer.control.kernels import zero_nonfinite
 from soccer.control.predictor import CommandHistory, rollout
 from soccer.control.refbank import RefBank
 from soccer.control.reference import PlannerLimits, Trajectory
 from soccer.control.step import Controller, Prepared
 from soccer.control.supervisor import (
     BLOCKED,
-    TRACKING,
     Decision,
     Supervisor,
     SupervisorParams,
@@ -195,7 +195,11 @@ class ControlLoop:
 
     def warm_up(self, t: float = 0.0) -> None:
         """Build the default controller and run the planner and a tick once, so the first
-        real goal does not pay for first-call costs (imports, allocations) in its tick."""
+        real goal does not pay for first-call costs (imports, allocations, the kernels'
+        compilation: soccer/control/warm.py) in its tick."""
+        from soccer.control.warm import warm_kernels
+
+        warm_kernels(self.params, t)
         c = self._controller(self.params.default_controller)
         self.params.planner.plan(np.zeros(3), np.array([1.0, 1.0, 1.0]), t)
         n = self.n
@@ -335,12 +339,12 @@ class ControlLoop:
         if av is not None:
             d.state[run & av.blocked] = BLOCKED
             ref_then = self.avoider.history_at(t_capture)  # type: ignore[union-attr]
-        else:
-            ref_then, _ = self.refs.sample(t_capture)
-        tracking_error = np.hypot(ref_then[:, 0] - pose[:, 0], ref_then[:, 1] - pose[:, 1])
-        # a frame taken before the current reference's first sample (at its start + T) was
-        # not tracking it (the robot was at rest, stopped, or on a previous reference): no error
-        tracking_error[t_capture < self._seg_t0 + T] = np.nan
+            tracking_error = np.hypot(ref_then[:, 0] - pose[:, 0], ref_then[:, 1] - pose[:, 1])
+            # a frame taken before the current reference's first sample (at its start + T)
+            # was not tracking it (at rest, stopped, or on a previous reference): no error
+            tracking_error[t_capture < self._seg_t0 + T] = np.nan
+        else:  # the same against the reference at t_capture, compiled
+            tracking_error = self.refs.tracking_error(t_capture, pose, self._seg_t0, T)
         return TickResult(
             t=t,
             decision=d,
@@ -391,10 +395,8 @@ class ControlLoop:
         n = self.n
         if len(groups) == 1 and bool(groups[0][0].all()):
             o = groups[0][1].command(groups[0][2], ref_next, ref_vel)
-            outs = [o.v, o.omega, o.omega_left, o.omega_right]
-            for a in outs:
-                a[~np.isfinite(a)] = 0.0  # never send NaN to a robot
-            return (*outs, o.predicted, o.compensated, o.error)
+            zero_nonfinite(o.v, o.omega, o.omega_left, o.omega_right)  # never send NaN
+            return o.v, o.omega, o.omega_left, o.omega_right, o.predicted, o.compensated, o.error
         v, w, wl, wr = (np.zeros(n) for _ in range(4))
         ym, yc = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
         err = np.full((n, 4), np.nan)
@@ -404,8 +406,7 @@ class ControlLoop:
             for dst, src in ((v, o.v), (w, o.omega), (wl, o.omega_left), (wr, o.omega_right),
                              (ym, o.predicted), (yc, o.compensated), (err, o.error)):
                 dst[rows] = src[rows]
-        for a in (v, w, wl, wr):
-            a[~np.isfinite(a)] = 0.0  # never send NaN to a robot
+        zero_nonfinite(v, w, wl, wr)  # never send NaN to a robot
         return v, w, wl, wr, ym, yc, err
 
     def _plan(self, i: int, start: FloatArray, t: float, turn_first: bool = False) -> Trajectory:

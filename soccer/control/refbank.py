@@ -95,6 +95,14 @@ class RefBank:
         return kernels.ref_sample(tt, self._t0, self.dt, self._k, self._off, self._valid,
                                   self._pose, self._vel)
 
+    def tracking_error(self, t_capture: FloatArray, pose: FloatArray, seg_t0: FloatArray,
+                       period_s: float) -> FloatArray:
+        """|sample(t_capture) - pose| in the plane per slot, m; NaN where t_capture is
+        before seg_t0 + period_s (a frame taken before the slot's current reference's
+        first sample) and without a reference or pose (`kernels.tracking_error`)."""
+        return kernels.tracking_error(t_capture, pose, seg_t0, period_s, self._t0, self.dt,
+                                      self._k, self._off, self._valid, self._pose)
+
     def sample_numpy(self, t: float | FloatArray) -> tuple[FloatArray, FloatArray]:
         """`sample` in numpy (the reference)."""
         u = np.clip((np.asarray(t, dtype=float) - self._t0) / self.dt, 0.0, self._k - 1.0)

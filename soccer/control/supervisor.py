@@ -114,6 +114,14 @@ def goal_errors_numpy(pose: FloatArray, goal: FloatArray) -> tuple[FloatArray, F
     return dist, dth
 
 
+def _b(a: BoolArray, n: int) -> BoolArray:
+    return np.ascontiguousarray(a, dtype=bool).reshape(n)
+
+
+def _f(a: FloatArray, n: int) -> FloatArray:
+    return np.ascontiguousarray(a, dtype=float).reshape(n)
+
+
 class Supervisor:
     """The state machine for N robots (slots 0..N-1), advanced once per control tick."""
 
@@ -150,20 +158,12 @@ class Supervisor:
         """
         p = self.params
         n = self.n
-        seen = (np.zeros(n, dtype=bool) if ref_seen_done is None
-                else np.ascontiguousarray(ref_seen_done, dtype=bool).reshape(n))
-
-        def b(a: BoolArray) -> BoolArray:
-            return np.ascontiguousarray(a, dtype=bool).reshape(n)
-
-        def f(a: FloatArray) -> FloatArray:
-            return np.ascontiguousarray(a, dtype=float).reshape(n)
-
+        seen = self._seen_done if ref_seen_done is None else _b(ref_seen_done, n)
         state, replan, reset, reapproach = kernels.supervise(
-            float(t), f(t_capture), b(has_goal), b(new_goal), b(ref_done), f(goal_dist_m),
-            f(goal_heading_rad), bool(estop), seen, ref_seen_done is not None, self.state,
-            self._seen_done, p.max_pose_age_s, p.goal_tol_m, p.goal_tol_rad, p.release_factor,
-            p.reapproach_m)
+            float(t), _f(t_capture, n), _b(has_goal, n), _b(new_goal, n), _b(ref_done, n),
+            _f(goal_dist_m, n), _f(goal_heading_rad, n), bool(estop), seen,
+            ref_seen_done is not None, self.state, self._seen_done, p.max_pose_age_s,
+            p.goal_tol_m, p.goal_tol_rad, p.release_factor, p.reapproach_m)
         self.state = state
         run = state == TRACKING
         return Decision(state=state.copy(), run=run, zero=~run, replan=replan, reset=reset,

@@ -1,0 +1,204 @@
+"""The compiled kernels (soccer/control/kernels.py) compute what the numpy statements do.
+
+Each kernel is checked against the numpy code it replaced, kept next to it as `*_numpy`
+(`FuzzyController.infer_numpy`, `CommandHistory.odometry_at_numpy`, `rollout_numpy`,
+`DelayAwarePredictor.predict_numpy`, `PfcDelayCtl.command_numpy`, `Supervisor.step_numpy`,
+`goal_errors_numpy`, `RefBank.sample_numpy`), on random (seeded, hypothesis) inputs with
+NaN rows, resets and wrapped angles. Equal up to a few ulp: numpy's vectorised
+transcendentals and `a**3` differ from libm's in the last bit now and then.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from soccer.control import kernels
+from soccer.control.controllers import ControlParams, make_controller
+from soccer.control.fuzzy import METHODS, paper_fuzzy
+from soccer.control.loop import ControlLoop, LoopParams
+from soccer.control.predictor import (
+    CommandHistory,
+    DelayAwarePredictor,
+    rollout,
+    rollout_numpy,
+)
+from soccer.control.reference import PlannerLimits
+from soccer.control.refbank import RefBank
+from soccer.control.supervisor import Supervisor, goal_errors, goal_errors_numpy
+from soccer.kernel.kinematics import wrap_angle
+from soccer.kernel.robot import RobotParams
+
+TOL = dict(rtol=1e-12, atol=1e-12, equal_nan=True)
+angles = st.floats(-1e4, 1e4, allow_nan=False) | st.sampled_from(
+    [math.pi, -math.pi, 0.0, -0.0, 2 * math.pi, -3 * math.pi, math.nextafter(math.pi, 4.0)])
+
+
+@settings(deadline=None)
+@given(a=angles)
+def test_wrap_is_wrap_angle_bit_for_bit(a: float) -> None:
+    assert kernels.wrap(a) == float(wrap_angle(a))
+    assert math.copysign(1.0, kernels.wrap(a)) == math.copysign(1.0, float(wrap_angle(a)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 40))
+def test_fuzzy_kernel_is_the_numpy_engine(seed: int, n: int) -> None:
+    rng = np.random.default_rng(seed)
+    et = rng.uniform(-4.0, 4.0, n)
+    ed = rng.uniform(-0.3, 0.3, n)
+    et[rng.random(n) < 0.2] = 0.0  # the no-rule corner and exact set centres
+    ed[rng.random(n) < 0.2] = 0.0
+    et[rng.random(n) < 0.1] = math.pi / 3
+    for m in METHODS:
+        f = paper_fuzzy(m)
+        for a, b in zip(f.infer(et, ed), f.infer_numpy(et, ed), strict=True):
+            np.testing.assert_allclose(a, b, **TOL)
+
+
+def _history(seed: int, n: int, substeps: int, fresh: float) -> CommandHistory:
+    rng = np.random.default_rng(seed)
+    h = CommandHistory(n, 30, RobotParams(), substeps)
+    T = 1 / 60
+    for k in range(int(rng.integers(1, 60))):  # wraps the ring of 30 now and then
+        if rng.random() < fresh:
+            h.reset(rng.random(n) < 0.3)
+        h.record(k * T, rng.uniform(-90.0, 90.0, (n, 2)))
+    return h
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 12), substeps=st.integers(1, 3))
+def test_odometry_and_rollout_kernels_are_the_numpy_ones(seed: int, n: int,
+                                                         substeps: int) -> None:
+    rng = np.random.default_rng(seed)
+    h = _history(seed, n, substeps, fresh=0.1)
+    t_last = float(np.nanmax(h.t))
+    tq = rng.uniform(-0.2, t_last + 0.1, 2 * n)
+    tq[rng.random(2 * n) < 0.1] = np.nan
+    np.testing.assert_allclose(h.odometry_at(tq), h.odometry_at_numpy(tq), **TOL)
+    pose = rng.uniform(-3.0, 3.0, (n, 3))
+    tc = t_last - rng.uniform(0.0, 0.8, n)
+    tc[rng.random(n) < 0.1] = np.nan
+    np.testing.assert_allclose(rollout(h, pose, tc, t_last + 1 / 60),
+                               rollout_numpy(h, pose, tc, t_last + 1 / 60), **TOL)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 12))
+def test_delay_aware_kernel_is_the_numpy_predictor(seed: int, n: int) -> None:
+    rng = np.random.default_rng(seed)
+    h = _history(seed, n, 1, fresh=0.05)
+    a = DelayAwarePredictor(h, gain=0.5, gain_theta=0.25)
+    b = copy.deepcopy(a)
+    b.h = h
+    t = float(np.nanmax(h.t))
+    truth = rng.uniform(-2.0, 2.0, (n, 3))
+    for k in range(6):  # repeated frames, new frames, jumps above the snap, rows not ok
+        tc = np.full(n, t - 0.3 + (k // 2) * 0.05)
+        pose = truth + rng.normal(0.0, 0.3 if k == 3 else 0.01, (n, 3))
+        ok = rng.random(n) > 0.15
+        pa = a.predict(pose, tc, t + 1 / 60, ok)
+        pb = b.predict_numpy(pose, tc, t + 1 / 60, ok)
+        np.testing.assert_allclose(pa, pb, **TOL)
+        np.testing.assert_allclose(a.T, b.T, **TOL)
+        assert np.array_equal(a.known, b.known)
+        np.testing.assert_array_equal(a.last_tc, b.last_tc)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 12),
+       actuation=st.sampled_from([0.0, 0.004]), all_ok=st.booleans())
+def test_pfc_delay_command_kernel_is_the_numpy_law(seed: int, n: int, actuation: float,
+                                                   all_ok: bool) -> None:
+    rng = np.random.default_rng(seed)
+    c = make_controller("pfc-delay", n, ControlParams(actuation_delay_s=actuation))
+    pose = rng.uniform(-2.0, 2.0, (n, 3))
+    ref = pose + rng.normal(0.0, 0.2, (n, 3))
+    ref[:, 2] = wrap_angle(ref[:, 2] + rng.normal(0.0, 2.0, n))
+    vel = np.column_stack([rng.uniform(-1.0, 1.5, n), rng.uniform(-4.0, 4.0, n)])
+    vel[rng.random(n) < 0.2, 0] = 0.0
+    tc = np.full(n, -0.1)
+    if not all_ok:
+        pose[rng.random(n) < 0.3] = np.nan
+    prep = c.prepare(0.0, pose, tc, ref, vel, np.full((n, 3), np.nan))
+    ref2 = ref.copy()
+    if not all_ok:  # the reference reshaped after prepare, NaN on some rows
+        ref2[rng.random(n) < 0.3] = np.nan
+    c2 = copy.deepcopy(c)
+    a = c.command(prep, ref2, vel)  # type: ignore[attr-defined]
+    b = c2.command_numpy(prep, ref2, vel)  # type: ignore[attr-defined]
+    for name in ("v", "omega", "omega_left", "omega_right", "predicted", "compensated", "error"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), **TOL, err_msg=name)
+    np.testing.assert_allclose(c.history.cmd, c2.history.cmd, **TOL)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 20), estop=st.booleans(),
+       seen=st.booleans())
+def test_supervisor_kernel_is_the_numpy_state_machine(seed: int, n: int, estop: bool,
+                                                      seen: bool) -> None:
+    rng = np.random.default_rng(seed)
+    a = Supervisor(n)
+    a.state = rng.integers(0, 5, n).astype(np.int8)
+    a._seen_done = rng.random(n) < 0.5
+    b = copy.deepcopy(a)
+    t = 10.0
+    tc = t - rng.uniform(0.0, 0.6, n)
+    tc[rng.random(n) < 0.2] = np.nan
+    pose = rng.uniform(-0.1, 0.1, (n, 3))
+    pose[rng.random(n) < 0.1] = np.nan
+    goal = rng.uniform(-0.1, 0.1, (n, 3))
+    dist, head = goal_errors(pose, goal)
+    dn, hn = goal_errors_numpy(pose, goal)
+    np.testing.assert_array_equal(dist, dn)
+    np.testing.assert_array_equal(head, hn)
+    args = (t, tc, rng.random(n) < 0.8, rng.random(n) < 0.3, rng.random(n) < 0.5, dist, head,
+            estop, (rng.random(n) < 0.5) if seen else None)
+    da, db = a.step(*args), b.step_numpy(*args)
+    for f in ("state", "run", "zero", "replan", "reset", "reapproach"):
+        np.testing.assert_array_equal(getattr(da, f), getattr(db, f), err_msg=f)
+    np.testing.assert_array_equal(a._seen_done, b._seen_done)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 6))
+def test_reference_lookup_kernel_is_the_numpy_one(seed: int, n: int) -> None:
+    rng = np.random.default_rng(seed)
+    bank = RefBank(n, 1 / 240)
+    lim = PlannerLimits()
+    for i in range(n):
+        if rng.random() < 0.8:
+            bank.set(i, lim.plan(rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), 0.0))
+    for t in (-1.0, 0.0, 0.37, 2.5, 100.0, np.inf):
+        for a, b in zip(bank.sample(t), bank.sample_numpy(t), strict=True):
+            np.testing.assert_array_equal(a, b)
+    tt = rng.uniform(-0.5, 4.0, n)
+    tt[rng.random(n) < 0.2] = np.nan
+    for a, b in zip(bank.sample(tt), bank.sample_numpy(tt), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("n", [1, 5])
+def test_loop_tick_tracking_error_is_the_numpy_one(n: int) -> None:
+    """The tick's tracking error (compiled) against the reference sampled in numpy."""
+    rng = np.random.default_rng(n)
+    loop = ControlLoop(range(n), LoopParams())
+    pose = rng.uniform(-1.0, 1.0, (n, 3))
+    loop.tick(0.0, pose, np.zeros(n), False)
+    loop.set_goals(pose + [1.0, 0.5, 0.0])
+    T = loop.params.period_s
+    for k in range(1, 40):
+        tc = np.full(n, k * T - 0.1)
+        p = loop.refs.sample_numpy(tc)[0] + rng.normal(0.0, 0.01, (n, 3))
+        p[rng.random(n) < 0.1] = np.nan
+        res = loop.tick(k * T, np.where(np.isfinite(p), p, pose), tc, False)
+        ref_then = loop.refs.sample_numpy(tc)[0]
+        want = np.hypot(ref_then[:, 0] - res.measured[:, 0], ref_then[:, 1] - res.measured[:, 1])
+        want[tc < loop._seg_t0 + T] = np.nan
+        np.testing.assert_array_equal(res.tracking_error, want)
