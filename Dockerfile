@@ -43,10 +43,16 @@ RUN useradd --create-home --groups dialout,video soccer \
  && mkdir -p /data && chown soccer /data
 USER soccer
 WORKDIR /home/soccer
-# the heartbeat file of soccer/fabric/health.py; /dev/shm is fresh on every container start
-ENV SOCCER_HEALTH_FILE=/dev/shm/soccer-health
+# the heartbeat file of soccer/fabric/health.py; /dev/shm is fresh on every container start.
+# NUMBA_CACHE_DIR: the loop step's compiled kernels (soccer/control/kernels.py), filled at
+# build time below and writable by the service user (a CPU unlike the build machine's
+# compiles again at start, into the container's layer)
+ENV SOCCER_HEALTH_FILE=/dev/shm/soccer-health \
+    NUMBA_CACHE_DIR=/home/soccer/.cache/numba
 ENTRYPOINT ["soccer-host"]
 CMD ["--help"]
 # last, so that a code change rebuilds nothing after it (each step is a full copy of the
 # image on the vfs storage driver)
 COPY --from=build /staging/ /
+# compile the kernels once, here, so a control container is ready in seconds (small layer)
+RUN python -m soccer.control.warm

@@ -37,7 +37,7 @@ TIE_TOL = 1e-9  # soccer.control.fuzzy.TIE_TOL
 IDLE, TRACKING, HOLDING, STALE, ESTOP = 0, 1, 2, 3, 4  # soccer.control.supervisor
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def wrap(a: float) -> float:
     """`soccer.kernel.kinematics.wrap_angle` of one angle (rad) to (-pi, pi]."""
     if -PI < a <= PI:  # fmod and the corrections leave it as it is (-0.0 becomes 0.0)
@@ -49,14 +49,14 @@ def wrap(a: float) -> float:
     return w
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _max(a: float, b: float) -> float:
     if a != a or b != b:
         return a + b
     return a if a >= b else b
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _min(a: float, b: float) -> float:
     if a != a or b != b:
         return a + b
@@ -64,7 +64,7 @@ def _min(a: float, b: float) -> float:
 
 
 # -- the model odometry (soccer/control/predictor.py) ------------------------------------
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _advance_row(wl, wr, cl, cr, x, y, th, dt, n_sub, neg_inv_tau, acc_w, k_v, k_th):  # type: ignore[no-untyped-def]
     """`CommandHistory._advance` for one robot: (wheel speeds, odometry pose) after dt."""
     h = dt / n_sub
@@ -105,7 +105,7 @@ def record_step(wheels, cmd, odom, j, c, dt, fresh, n_sub, neg_inv_tau, acc_w, k
         odom[i, c, 0], odom[i, c, 1], odom[i, c, 2] = x, y, th
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _odom_row(ts, idx, n_rec, t_ring, valid_from, wheels, cmd, odom, i, q,  # type: ignore[no-untyped-def]
               n_sub, neg_inv_tau, acc_w, k_v, k_th):
     q = _max(_max(q, valid_from[i]), ts[0])
@@ -130,7 +130,7 @@ def _odom_row(ts, idx, n_rec, t_ring, valid_from, wheels, cmd, odom, i, q,  # ty
     return x, y, th
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _ring(t_ring, head, count):  # type: ignore[no-untyped-def]
     cap = t_ring.shape[0]
     n_rec = min(count, cap)
@@ -228,7 +228,7 @@ def delay_aware_kernel(t_ring, head, count, valid_from, h_fresh, wheels, cmd, od
 
 
 # -- the fuzzy engine (soccer/control/fuzzy.py) ------------------------------------------
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _centroid_row(s, c, w):  # type: ignore[no-untyped-def]
     tot = 0.0
     first = 0.0
@@ -250,7 +250,7 @@ def _centroid_row(s, c, w):  # type: ignore[no-untyped-def]
     return first / tot if tot > 0 else 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _mom_row(s, c, w, U):  # type: ignore[no-untyped-def]
     m = s[0]
     for j in range(1, 7):
@@ -288,7 +288,7 @@ def _mom_row(s, c, w, U):  # type: ignore[no-untyped-def]
     return pts / max(n_top, 1)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _defuzz(s, c, w, method):  # type: ignore[no-untyped-def]
     if method == 0:
         return _mom_row(s, c, w, 1.0)
@@ -302,7 +302,7 @@ def _defuzz(s, c, w, method):  # type: ignore[no-untyped-def]
     return num / tot if tot > 0 else 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _infer_row(et, ed, w_theta, w_d, a_theta, a_d, cons, c, w, method, v_half, w_half,  # type: ignore[no-untyped-def]
                mu, agg):
     """Crisp (V, omega) of one robot: `FuzzyController.infer` on the unit universe.
