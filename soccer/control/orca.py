@@ -18,6 +18,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.control.orca_kernel import solve_lines_kernel
+
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
@@ -74,7 +76,18 @@ def solve_lines(
 ) -> tuple[FloatArray, BoolArray]:
     """argmin |v - v_pref| over v in every valid half-plane and |v| <= vmax, per robot.
 
-    Returns (v (N, 2), feasible (N,)); infeasible rows get the least-violating candidate."""
+    Returns (v (N, 2), feasible (N,)); infeasible rows get the least-violating candidate.
+    Compiled (soccer/control/orca_kernel.py); `solve_lines_numpy` states the same."""
+    return solve_lines_kernel(np.ascontiguousarray(v_pref, dtype=float),
+                              np.ascontiguousarray(point, dtype=float),
+                              np.ascontiguousarray(n, dtype=float),
+                              np.ascontiguousarray(valid, dtype=bool), float(vmax))
+
+
+def solve_lines_numpy(
+    v_pref: FloatArray, point: FloatArray, n: FloatArray, valid: BoolArray, vmax: float
+) -> tuple[FloatArray, BoolArray]:
+    """`solve_lines` in numpy: the candidates as (N, C, K) arrays (the reference)."""
     N, K = valid.shape
     n = np.where(valid[..., None], n, 0.0)
     point = np.where(valid[..., None], point, 0.0)

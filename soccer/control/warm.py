@@ -15,6 +15,7 @@ import numpy as np
 
 from soccer.control.controllers import CONTROLLER_NAMES
 from soccer.control.fuzzy import METHODS, paper_fuzzy
+from soccer.control.orca import solve_lines
 
 
 def warm_kernels(params: object | None = None, t0: float = 0.0) -> int:
@@ -38,6 +39,8 @@ def warm_kernels(params: object | None = None, t0: float = 0.0) -> int:
             ticks += 1
     for m in METHODS:
         paper_fuzzy(m).infer(np.zeros(1), np.zeros(1))
+    solve_lines(np.zeros((1, 2)), np.zeros((1, 1, 2)), np.ones((1, 1, 2)),
+                np.ones((1, 1), dtype=bool), 1.0)
     loop._sent.odometry_at(np.array([t0]))
     return ticks
 

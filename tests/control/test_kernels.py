@@ -28,8 +28,8 @@ from soccer.control.predictor import (
     rollout,
     rollout_numpy,
 )
-from soccer.control.reference import PlannerLimits
 from soccer.control.refbank import RefBank
+from soccer.control.reference import PlannerLimits
 from soccer.control.supervisor import Supervisor, goal_errors, goal_errors_numpy
 from soccer.kernel.kinematics import wrap_angle
 from soccer.kernel.robot import RobotParams
@@ -202,3 +202,25 @@ def test_loop_tick_tracking_error_is_the_numpy_one(n: int) -> None:
         want = np.hypot(ref_then[:, 0] - res.measured[:, 0], ref_then[:, 1] - res.measured[:, 1])
         want[tc < loop._seg_t0 + T] = np.nan
         np.testing.assert_array_equal(res.tracking_error, want)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 8), k=st.integers(1, 6))
+def test_orca_solver_kernel_is_the_numpy_one(seed: int, n: int, k: int) -> None:
+    from soccer.control.orca import orca_lines, solve_lines, solve_lines_numpy
+
+    rng = np.random.default_rng(seed)
+    rel = rng.uniform(-0.6, 0.6, (n, k, 2))
+    vel_i = rng.uniform(-1.0, 1.0, (n, 2))
+    vj = rng.uniform(-1.0, 1.0, (n, k, 2))
+    radius = np.full((n, k), 0.18)
+    share = np.where(rng.random((n, k)) < 0.5, 0.5, 1.0)
+    point, nrm = orca_lines(rel, vel_i[:, None, :] - vj, vel_i[:, None, :], radius, share,
+                            2.0, 1 / 60)
+    valid = rng.random((n, k)) < 0.8
+    v_pref = rng.uniform(-1.5, 1.5, (n, 2))
+    for vmax in (0.5, 1.2):
+        (a, fa), (b, fb) = (solve_lines(v_pref, point, nrm, valid, vmax),
+                            solve_lines_numpy(v_pref, point, nrm, valid, vmax))
+        np.testing.assert_array_equal(fa, fb)
+        np.testing.assert_allclose(a, b, **TOL)
