@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from soccer.control.orca_kernel import solve_lines_kernel
+from soccer.control.orca_kernel import orca_lines_kernel, solve_lines_kernel
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -36,7 +36,22 @@ def orca_lines(
     """ORCA half-planes {v : n . (v - point) >= 0} for (N, K) pairs: (point, n) each (N, K, 2).
 
     rel_p = p_j - p_i, rel_v = v_i - v_j, vel = v_i (N, 1, 2) broadcast, radius (N, K)
-    combined, share (N, K) of the avoidance i takes; tau the horizon, dt the period (s)."""
+    combined, share (N, K) of the avoidance i takes; tau the horizon, dt the period (s).
+    Compiled (soccer/control/orca_kernel.py); `orca_lines_numpy` states the same."""
+    shape = np.broadcast_shapes(np.shape(rel_p), np.shape(rel_v), np.shape(vel))
+    N, K = shape[0], shape[1]
+    return orca_lines_kernel(
+        *(np.ascontiguousarray(np.broadcast_to(a, shape), dtype=float)
+          for a in (rel_p, rel_v, vel)),
+        *(np.ascontiguousarray(np.broadcast_to(a, (N, K)), dtype=float) for a in (radius, share)),
+        float(tau), float(dt))
+
+
+def orca_lines_numpy(
+    rel_p: FloatArray, rel_v: FloatArray, vel: FloatArray, radius: FloatArray, share: FloatArray,
+    tau: float, dt: float,
+) -> tuple[FloatArray, FloatArray]:
+    """`orca_lines` in numpy (the reference)."""
     dist2 = (rel_p**2).sum(-1)
     r2 = radius**2
     apart = dist2 > r2

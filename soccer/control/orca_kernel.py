@@ -104,3 +104,54 @@ def solve_lines_kernel(v_pref, point, n_in, valid, vmax):  # type: ignore[no-unt
         out[i, 0], out[i, 1] = cand[best, 0], cand[best, 1]
         feas[i] = any_ok
     return out, feas
+
+
+@njit(cache=True)
+def orca_lines_kernel(rel_p, rel_v, vel, radius, share, tau, dt):  # type: ignore[no-untyped-def]
+    """(point, n) (N, K, 2) as `orca.orca_lines`, pair by pair (vel (N, K, 2))."""
+    N, K = radius.shape
+    point = np.empty((N, K, 2))
+    nrm = np.empty((N, K, 2))
+    inv_tau, inv_dt = 1.0 / tau, 1.0 / dt
+    for i in range(N):
+        for k in range(K):
+            x, y = rel_p[i, k, 0], rel_p[i, k, 1]
+            rvx, rvy = rel_v[i, k, 0], rel_v[i, k, 1]
+            r = radius[i, k]
+            dist2 = x * x + y * y
+            r2 = r * r
+            apart = dist2 > r2
+            wx, wy = rvx - x / tau, rvy - y / tau
+            w2 = wx * wx + wy * wy
+            dot1 = wx * x + wy * y
+            cutoff = apart and dot1 < 0 and dot1 * dot1 > r2 * w2
+            if apart:
+                ix, iy = wx, wy
+            else:
+                ix, iy = rvx - x / dt, rvy - y / dt
+            wl = math.sqrt(ix * ix + iy * iy)
+            if wl <= 1e-12:  # at the cut-off centre: straight away from the neighbour
+                m = max(math.sqrt(dist2), 1e-12)
+                ux, uy = -x / m, -y / m
+            else:
+                ux, uy = ix / wl, iy / wl
+            if cutoff or not apart:
+                g = r * (inv_tau if apart else inv_dt) - wl
+                ax, ay = g * ux, g * uy
+                nx, ny = ux, uy
+            else:
+                leg = math.sqrt(max(dist2 - r2, 0.0))
+                left = (x * wy - y * wx) > 1e-9 * (math.sqrt(dist2 * w2) + 1e-12)
+                if left:
+                    dx, dy = x * leg - y * r, x * r + y * leg
+                else:
+                    dx, dy = -(x * leg + y * r), -(-x * r + y * leg)
+                q = max(dist2, 1e-12)
+                dx, dy = dx / q, dy / q
+                s = rvx * dx + rvy * dy
+                ax, ay = s * dx - rvx, s * dy - rvy
+                nx, ny = -dy, dx
+            point[i, k, 0] = vel[i, k, 0] + share[i, k] * ax
+            point[i, k, 1] = vel[i, k, 1] + share[i, k] * ay
+            nrm[i, k, 0], nrm[i, k, 1] = nx, ny
+    return point, nrm

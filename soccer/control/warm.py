@@ -15,7 +15,7 @@ import numpy as np
 
 from soccer.control.controllers import CONTROLLER_NAMES
 from soccer.control.fuzzy import METHODS, paper_fuzzy
-from soccer.control.orca import solve_lines
+from soccer.control.orca import orca_lines, solve_lines
 
 
 def warm_kernels(params: object | None = None, t0: float = 0.0) -> int:
@@ -39,8 +39,9 @@ def warm_kernels(params: object | None = None, t0: float = 0.0) -> int:
             ticks += 1
     for m in METHODS:
         paper_fuzzy(m).infer(np.zeros(1), np.zeros(1))
-    solve_lines(np.zeros((1, 2)), np.zeros((1, 1, 2)), np.ones((1, 1, 2)),
-                np.ones((1, 1), dtype=bool), 1.0)
+    point, nrm = orca_lines(np.ones((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros((1, 1, 2)),
+                            np.full((1, 1), 0.2), np.full((1, 1), 0.5), 1.0, T)
+    solve_lines(np.zeros((1, 2)), point, nrm, np.ones((1, 1), dtype=bool), 1.0)
     loop._sent.odometry_at(np.array([t0]))
     return ticks
 

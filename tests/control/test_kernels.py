@@ -207,7 +207,7 @@ def test_loop_tick_tracking_error_is_the_numpy_one(n: int) -> None:
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**31), n=st.integers(1, 8), k=st.integers(1, 6))
 def test_orca_solver_kernel_is_the_numpy_one(seed: int, n: int, k: int) -> None:
-    from soccer.control.orca import orca_lines, solve_lines, solve_lines_numpy
+    from soccer.control.orca import orca_lines, orca_lines_numpy, solve_lines, solve_lines_numpy
 
     rng = np.random.default_rng(seed)
     rel = rng.uniform(-0.6, 0.6, (n, k, 2))
@@ -215,8 +215,11 @@ def test_orca_solver_kernel_is_the_numpy_one(seed: int, n: int, k: int) -> None:
     vj = rng.uniform(-1.0, 1.0, (n, k, 2))
     radius = np.full((n, k), 0.18)
     share = np.where(rng.random((n, k)) < 0.5, 0.5, 1.0)
-    point, nrm = orca_lines(rel, vel_i[:, None, :] - vj, vel_i[:, None, :], radius, share,
-                            2.0, 1 / 60)
+    rel[rng.random((n, k)) < 0.3] *= 0.2  # some pairs overlap (the period's circle)
+    args = (rel, vel_i[:, None, :] - vj, vel_i[:, None, :], radius, share, 2.0, 1 / 60)
+    point, nrm = orca_lines(*args)
+    for a, b in zip((point, nrm), orca_lines_numpy(*args), strict=True):
+        np.testing.assert_allclose(a, b, **TOL)
     valid = rng.random((n, k)) < 0.8
     v_pref = rng.uniform(-1.5, 1.5, (n, 2))
     for vmax in (0.5, 1.2):
