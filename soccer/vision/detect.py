@@ -7,12 +7,10 @@ Pure: a BGR frame in, detections out (field metres / radians).
 2. Per region: the LUT classifies every pixel, `cv2.connectedComponentsWithStats`
    per colour present gives blobs (area, centroid); centroids go through the camera
    model (undistortion + homography) into field metres.
-3. Pattern match (any `marker.MarkerSpec`): each team-colour blob takes the spot blobs
-   at about the spot distance; exactly n_spots are needed. Sorted by angle, the widest
-   gap marks the front, which fixes the correspondence; a 2-D least-squares rigid fit
-   of the template (centre + spots) gives x, y, theta, and its residual the confidence.
-   Spot colours give the id. Anything ambiguous gets no id, never a guessed one: it is
-   reported as an unidentified robot of its team (theta when the fit was good).
+3. Pattern match (soccer/vision/match.py, any `marker.MarkerSpec`): each team-colour
+   blob takes the spot blobs at about the spot distance; the widest gap marks the front;
+   a rigid template fit gives x, y, theta and the confidence; spot colours the id.
+   Anything ambiguous is reported as an unidentified robot of its team, never guessed.
 4. Ball (soccer/vision/ball.py): orange blobs of the ball's size and shape, on the
    field, not on a robot's top, mapped at the ball centre's height; the best one.
 """
@@ -20,177 +18,21 @@ Pure: a BGR frame in, detections out (field metres / radians).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from soccer.kernel.field import Field
-from soccer.kernel.kinematics import wrap_angle
 from soccer.vision import marker
 from soccer.vision.ball import ball_candidates
+from soccer.vision.detections import Blobs, Detections, DetectorParams
 from soccer.vision.geometry import CameraModel
 from soccer.vision.lut import ColorLut, GainAdaptiveLut
+from soccer.vision.match import Match, dedupe, fit_template, match_markers
 
-
-@dataclass(frozen=True)
-class DetectorParams:
-    stride: int = 0
-    """Coarse-pass pixel step; 0 = from the camera scale (a spot always hits the grid)."""
-    min_area_frac: float = 0.4
-    max_area_frac: float = 3.0
-    """Blob areas accepted, as fractions of the expected area at the camera's scale."""
-    min_blob_px: float = 6.0
-    """Absolute floor on blob area: colours of smaller blobs are not trusted."""
-    spot_dist_tol: float = 0.35
-    """Spot distance accepted: SPOT_DISTANCE_M * (1 +- tol)."""
-    max_residual_m: float = 0.004
-    """RMS residual of the template fit above which a match is rejected."""
-    min_gap_margin_deg: float = 10.0
-    """The front gap must be this much wider than any other (design: 114 vs 90 deg)."""
-    residual_scale_m: float = 0.0015
-    """confidence = exp(-(rms / scale)**2)."""
-    min_spots_unknown: int = 2
-    """A team-colour blob with fewer spots around it is not reported as a robot at all."""
-    ball_field_margin_m: float = 0.10
-    """A ball farther than this outside the field is clutter, not the ball."""
-
-
-@dataclass
-class Detections:
-    ids: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
-    poses: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
-    """(K, 3) x, y (m), theta (rad, (-pi, pi])."""
-    confidence: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    ball: NDArray[np.float64] | None = None
-    """(2,) metres or None."""
-    ball_confidence: float = 0.0
-    balls: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
-    """(B, 3) every plausible ball candidate: x, y (m, at the ball centre's height), score
-    (best first); `ball` is the first, a tracker may pick another (soccer/vision/ball.py)."""
-    rejected: int = 0
-    """Team blobs that did not give a valid marker."""
-    unknown_team: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
-    """(U,) team colour class (marker.BLUE / marker.YELLOW) of robots seen without an id."""
-    unknown_poses: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
-    """(U, 3) x, y (m), theta (rad, NaN when the spots do not fix the heading)."""
-    unknown_confidence: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    ball_uv: NDArray[np.float64] | None = None
-    """(2,) pixel of `ball`."""
-    robot_uv: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
-    """(K, 2) pixel of each identified robot's centre patch."""
-    unknown_uv: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
-
-
-@dataclass
-class Blobs:
-    cls: NDArray[np.uint8]
-    area: NDArray[np.float64]
-    uv: NDArray[np.float64]
-    """(K, 2) pixel centroids."""
-    wh: NDArray[np.float64] | None = None
-    """(K, 2) bounding-box width and height, px."""
-
-
-def fit_template(
-    points: NDArray[np.float64], pattern: marker.MarkerSpec = marker.PROJECT
-) -> NDArray[np.float64]:
-    """Rigid 2-D fits of pattern.template_points() to `points` (K, n+1, 2), same order.
-
-    Returns (K, 4): x, y, theta, rms residual (metres / radians), vectorised over K.
-    """
-    t = pattern.template_points()
-    pts = np.asarray(points, float).reshape(-1, len(t), 2)
-    ta = t - t.mean(0)
-    pm = pts.mean(axis=1)
-    pa = pts - pm[:, None]
-    s = np.sum(ta[:, 0] * pa[..., 1] - ta[:, 1] * pa[..., 0], axis=1)
-    c = np.sum(ta[:, 0] * pa[..., 0] + ta[:, 1] * pa[..., 1], axis=1)
-    th = np.arctan2(s, c)
-    cos, sin = np.cos(th), np.sin(th)
-    rot = np.stack([np.stack([cos, -sin], -1), np.stack([sin, cos], -1)], -2)  # (K, 2, 2)
-    trans = pm - np.einsum("kij,j->ki", rot, t.mean(0))
-    model = np.einsum("kij,nj->kni", rot, t) + trans[:, None]
-    rms = np.sqrt(np.mean(np.sum((pts - model) ** 2, axis=2), axis=1))
-    return np.column_stack([trans, wrap_angle(th), rms])
-
-
-Match = tuple[int, float, float, float, float, int]
-"""(id or -1, x, y, theta (NaN = unknown), confidence, team blob index)."""
-
-
-def match_markers(
-    blobs_xy: NDArray[np.float64],
-    blobs_cls: NDArray[np.uint8],
-    params: DetectorParams,
-    blobs_area: NDArray[np.float64] | None = None,
-    pattern: marker.MarkerSpec = marker.PROJECT,
-) -> tuple[list[Match], int, list[Match]]:
-    """Blobs in field metres -> identified [(id, x, y, theta, confidence, blob)], the
-    rejected count, and the team blobs without an id [(-1, x, y, theta | NaN, conf, blob)]
-    (theta when the spots fixed the heading but their colours are no code)."""
-    team_idx = np.flatnonzero(np.isin(blobs_cls, marker.TEAM_CLASSES))
-    spot_idx = np.flatnonzero(np.isin(blobs_cls, marker.SPOT_CLASSES))
-    area = np.ones(len(blobs_cls)) if blobs_area is None else blobs_area
-    n_spots = pattern.n_spots
-    unknown: list[Match] = []
-    if not len(team_idx):
-        return [], 0, unknown
-    lo = pattern.spot_distance_m * (1 - params.spot_dist_tol)
-    hi = pattern.spot_distance_m * (1 + params.spot_dist_tol)
-    centres = blobs_xy[team_idx]
-    spots_xy = blobs_xy[spot_idx]
-    dist = np.linalg.norm(centres[:, None] - spots_xy[None], axis=2)  # (T, S)
-    near_all = (dist >= lo) & (dist <= hi)
-    keep_t, keep_s = [], []
-    for row, ti in enumerate(team_idx):
-        near = np.flatnonzero(near_all[row])
-        if len(near) < n_spots:
-            if len(near) >= params.min_spots_unknown:  # a robot, but which one is not known
-                unknown.append((-1, *(float(v) for v in blobs_xy[ti]), math.nan, 0.0, int(ti)))
-            continue
-        if len(near) > n_spots:  # a fragment: keep the largest n, the fit judges
-            near = near[np.argsort(-area[spot_idx[near]], kind="stable")[:n_spots]]
-        keep_t.append(ti)
-        keep_s.append(spot_idx[near])
-    if not keep_t:
-        return [], len(team_idx), unknown
-    ti_arr = np.array(keep_t)
-    si = np.array(keep_s)  # (K, n) blob indices
-    c = blobs_xy[ti_arr]
-    rel = blobs_xy[si] - c[:, None]
-    ang = np.arctan2(rel[..., 1], rel[..., 0])
-    order = np.argsort(ang, axis=1)
-    ang_sorted = np.take_along_axis(ang, order, axis=1)
-    gaps = np.diff(np.concatenate([ang_sorted, ang_sorted[:, :1] + 2 * np.pi], axis=1), axis=1)
-    widest = np.argmax(gaps, axis=1)
-    second = np.sort(gaps, axis=1)[:, -2]
-    clear_front = gaps.max(axis=1) - second >= math.radians(params.min_gap_margin_deg)
-    # the spot after the widest gap (counter-clockwise) is the pattern's first spot
-    k = (widest[:, None] + 1 + np.arange(n_spots)[None]) % n_spots
-    seq = np.take_along_axis(order, k, axis=1)
-    si = np.take_along_axis(si, seq, axis=1)
-    pts = np.concatenate([c[:, None], blobs_xy[si]], axis=1)
-    fits = fit_template(pts, pattern)
-    rms = fits[:, 3]
-    conf = np.exp(-((rms / params.residual_scale_m) ** 2))
-    good = (rms <= params.max_residual_m) & clear_front
-    pink = blobs_cls[si] == marker.PINK
-    code = pattern.code_table[(pink << np.arange(n_spots)).sum(axis=1)]
-    team = blobs_cls[ti_arr]
-    out: list[Match] = []
-    for j in np.flatnonzero(~good):
-        tb = int(ti_arr[j])
-        unknown.append((-1, *(float(v) for v in blobs_xy[tb]), math.nan, 0.0, tb))
-    for j in np.flatnonzero(good):
-        x, y, th = (float(v) for v in fits[j, :3])
-        if code[j] < 0:  # geometry fine, colours no code: team and heading, no id
-            unknown.append((-1, x, y, th, float(conf[j]), int(ti_arr[j])))
-            continue
-        rid = marker.TEAM_CLASSES.index(int(team[j])) * pattern.ids_per_team + int(code[j])
-        out.append((rid, x, y, th, float(conf[j]), int(ti_arr[j])))
-    return out, len(team_idx) - len(out), unknown
+__all__ = ["Blobs", "ColorDetector", "Detections", "DetectorParams", "Match", "fit_template",
+           "match_markers", "merge_boxes"]
 
 
 _GROUPS = ((marker.BLUE, marker.YELLOW), (marker.GREEN, marker.PINK), (marker.ORANGE,))
@@ -212,7 +54,7 @@ class ColorDetector:
         self.params = params or DetectorParams()
         self.pattern = pattern
         self.field = fld
-        ppm = model.pixels_per_metre()
+        ppm = self._ppm = model.pixels_per_metre()
         self._area = {
             c: math.pi * (r * ppm) ** 2
             for c, r in (
@@ -225,6 +67,9 @@ class ColorDetector:
         }
         # regions grow by about half a spot beyond the coarse hits
         self._pad = int(math.ceil(max(0.012, 0.75 * pattern.spot_radius_m) * ppm)) + 2
+        # the second pass looks this far (px) around a team blob: the outer spot edges
+        self._reach = int(math.ceil((pattern.spot_distance_m + 2 * pattern.spot_radius_m)
+                                    * ppm)) + 2
         spot_px = 2 * pattern.spot_radius_m * ppm
         self.stride = self.params.stride or int(np.clip(spot_px / math.sqrt(2), 1, 4))
         self._kernel = np.ones((3, 3), np.uint8)
@@ -268,42 +113,39 @@ class ColorDetector:
         return merge_boxes(boxes), (cls if s == 1 else None)
 
     def blobs(self, img: NDArray[np.uint8], lut: ColorLut | None = None) -> Blobs:
-        """Blobs of every class in the regions of interest.
-
-        The regions are packed side by side (one empty column between them) into one
-        small canvas, classified with one lookup and labelled with one
-        connected-components pass per class, whatever the number of regions.
-        """
+        """Blobs of every class in the regions of interest (`regions`, then `label`)."""
         lut = lut or self.table_for(img)
         boxes, full_cls = self.regions(img, lut)
+        return self.label(img, lut, boxes, full_cls)
+
+    def label(
+        self, img: NDArray[np.uint8], lut: ColorLut, boxes: list[tuple[int, int, int, int]],
+        full_cls: NDArray[np.uint8] | None = None, open_spots: bool = False,
+    ) -> Blobs:
+        """Blobs of every class in `boxes` (non-overlapping, full-resolution pixels).
+
+        The boxes are packed side by side (one empty column between them) into one
+        small canvas, classified with one lookup and labelled with one
+        connected-components pass per class group, whatever the number of boxes.
+        `open_spots`: a 3x3 morphological opening of the spot colours first, which cuts
+        the one- or two-pixel bridges a blurred, dim halo makes between neighbouring
+        spots (the second pass, `detect`).
+        """
         if not boxes:
-            return Blobs(np.zeros(0, np.uint8), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)))
-        ch = max(y1 - y0 for _x0, y0, _x1, y1 in boxes)
-        widths = np.array([x1 - x0 + 1 for x0, _y0, x1, _y1 in boxes])
-        starts = np.concatenate([[0], np.cumsum(widths)[:-1]])
-        cw = int(widths.sum())
-        if full_cls is None:
-            canvas = np.zeros((ch, cw, 3), np.uint8)
-            for (x0, y0, x1, y1), sx in zip(boxes, starts, strict=True):
-                canvas[: y1 - y0, sx : sx + x1 - x0] = img[y0:y1, x0:x1]
-            cls = lut.classify(canvas)
-        else:
-            cls = np.zeros((ch, cw), np.uint8)
-            for (x0, y0, x1, y1), sx in zip(boxes, starts, strict=True):
-                cls[: y1 - y0, sx : sx + x1 - x0] = full_cls[y0:y1, x0:x1]
-        offs = np.array([(x0 - sx, y0) for (x0, y0, _x1, _y1), sx in zip(boxes, starts,
-                                                                          strict=True)], float)
+            return _no_blobs()
+        cls, starts, offs = _packed_classes(img, lut, boxes, full_cls)
         cls_l, area_l, uv_l, wh_l = [], [], [], []
         lo, hi = self.params.min_area_frac, self.params.max_area_frac
         # colours that never touch on a valid field share one labelling pass: the two team
         # colours (centres >= 7.5 cm apart), the two spot colours (>= 14 mm gaps), orange
         for group in _GROUPS:
-            mask = cls == group[0]
-            if len(group) > 1:
-                mask |= cls == group[1]
-            n, labels, stats, cent = cv2.connectedComponentsWithStats(
-                mask.view(np.uint8), connectivity=8
-            )
+            first = cls == group[0]
+            mask = first | (cls == group[1]) if len(group) > 1 else first
+            m8 = mask.view(np.uint8)
+            if open_spots and group[0] == marker.GREEN:
+                m8 = cv2.morphologyEx(m8, cv2.MORPH_OPEN, self._kernel)
+                first = first & m8.view(bool)
+            n, labels, stats, cent = cv2.connectedComponentsWithStats(m8, connectivity=8)
             if n <= 1:
                 continue
             a = stats[1:, cv2.CC_STAT_AREA].astype(float)
@@ -311,7 +153,7 @@ class ColorDetector:
             ok = (a >= max(lo * exp, self.params.min_blob_px)) & (a <= hi * exp)
             k = np.full(n - 1, group[0], np.uint8)
             if len(group) > 1:
-                frac = np.bincount(labels[cls == group[0]], minlength=n)[1:] / a
+                frac = np.bincount(labels[first], minlength=n)[1:] / a
                 k[frac <= 0.2] = group[1]
                 ok &= (frac >= 0.8) | (frac <= 0.2)  # a mixed blob is not trusted
             if not ok.any():
@@ -323,7 +165,7 @@ class ColorDetector:
             uv_l.append(c + offs[which])
             wh_l.append(stats[1:][ok][:, [cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT]].astype(float))
         if not cls_l:
-            return Blobs(np.zeros(0, np.uint8), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)))
+            return _no_blobs()
         return Blobs(np.concatenate(cls_l), np.concatenate(area_l), np.vstack(uv_l),
                      np.vstack(wh_l))
 
@@ -336,12 +178,30 @@ class ColorDetector:
                 f"frame is {img.shape[1]}x{img.shape[0]}, calibration is "
                 f"{self.model.width}x{self.model.height}"
             )
-        return self.detect_blobs(self.blobs(img))
+        lut = self.table_for(img)
+        return self.detect_blobs(self.blobs(img, lut), img, lut)
 
-    def detect_blobs(self, b: Blobs) -> Detections:
+    def detect_blobs(
+        self, b: Blobs, img: NDArray[np.uint8] | None = None, lut: ColorLut | None = None,
+    ) -> Detections:
+        """Blobs -> detections. With the frame (`img`, `lut`), team blobs whose spots did
+        not decode get a second pass (`second_pass`)."""
         xy = self.model.pixel_to_field(b.uv) if len(b.uv) else np.zeros((0, 2))
         found, rejected, unknown = match_markers(xy, b.cls, self.params, b.area, self.pattern)
-        found, dropped = _dedupe(found)
+        if img is not None and lut is not None and self.params.second_pass:
+            # robots without an id, and team blobs with too few spots to be reported at
+            # all (an all-pink marker whose halos merged into one oversized blob)
+            used = {f[5] for f in found} | {f[5] for f in unknown}
+            lonely: list[Match] = [
+                (-1, float(xy[i, 0]), float(xy[i, 1]), math.nan, 0.0, int(i))
+                for i in np.flatnonzero(np.isin(b.cls, marker.TEAM_CLASSES)) if int(i) not in used
+            ]
+            if unknown or lonely:
+                b, found, rest, rescued = self.second_pass(img, lut, b, found, unknown + lonely)
+                alone = {f[5] for f in lonely}
+                unknown = [u for u in rest if u[5] not in alone]
+                rejected -= rescued
+        found, dropped = dedupe(found)
         unknown += [(-1, *f[1:]) for f in dropped]
         det = Detections(rejected=rejected + len(dropped))
         if found:
@@ -367,6 +227,102 @@ class ColorDetector:
         return det
 
 
+    def second_pass(
+        self, img: NDArray[np.uint8], lut: ColorLut, b: Blobs, found: list[Match],
+        unknown: list[Match],
+    ) -> tuple[Blobs, list[Match], list[Match], int]:
+        """Robots seen without an id, once more: around each, label again with the spot
+        colours opened (`label(open_spots=True)`, cuts thin bridges) and match again; with
+        a light-following table, then also with the tables for 1 and 2 steps more light
+        (a dim, blurred spot's halo blends into the plate along the brightness axis, so a
+        stricter dark end shrinks it back to the disc). Only robots that were unknown can
+        change; new blobs are appended to `b` (the matches index into it). Returns (blobs,
+        found, still unknown, how many were rescued)."""
+        tables = [lut]
+        if isinstance(self.lut, GainAdaptiveLut):
+            level = self.lut.light_level(img)
+            tables += [self.lut.for_gain(level * (1 + self.lut.step) ** k) for k in (1, 2)]
+        # a marker cut by the image border cannot decode, whatever the table
+        reach = self._reach
+        h, w = img.shape[:2]
+        uv = b.uv[[f[5] for f in unknown]]
+        inside = ((uv[:, 0] >= reach) & (uv[:, 0] < w - reach) & (uv[:, 1] >= reach)
+                  & (uv[:, 1] < h - reach))
+        todo = [f for f, ok in zip(unknown, inside, strict=True) if ok]
+        cut = [f for f, ok in zip(unknown, inside, strict=True) if not ok]
+        rescued = 0
+        for table in tables:
+            if not todo:
+                break
+            b, found, todo, n = self._rescue(img, table, b, found, todo)
+            rescued += n
+        return b, found, todo + cut, rescued
+
+    def _rescue(
+        self, img: NDArray[np.uint8], lut: ColorLut, b: Blobs, found: list[Match],
+        unknown: list[Match],
+    ) -> tuple[Blobs, list[Match], list[Match], int]:
+        """One table of `second_pass`."""
+        reach = self._reach
+        h, w = img.shape[:2]
+        boxes = merge_boxes([
+            (max(int(u) - reach, 0), max(int(v) - reach, 0), min(int(u) + reach + 1, w),
+             min(int(v) + reach + 1, h)) for u, v in b.uv[[f[5] for f in unknown]]
+        ])
+        b2 = self.label(img, lut, boxes, open_spots=True)
+        keep = b2.cls != marker.ORANGE  # the ball's blobs are in `b` already
+        if not keep.any():
+            return b, found, unknown, 0
+        n0 = len(b.cls)
+        wh = b.wh if b.wh is not None else np.zeros((n0, 2))
+        b2wh = b2.wh if b2.wh is not None else np.zeros((len(b2.cls), 2))
+        b = Blobs(np.concatenate([b.cls, b2.cls[keep]]), np.concatenate([b.area, b2.area[keep]]),
+                  np.vstack([b.uv, b2.uv[keep]]), np.vstack([wh, b2wh[keep]]))
+        xy2 = self.model.pixel_to_field(b.uv[n0:])
+        again, _rej, _unk = match_markers(xy2, b.cls[n0:], self.params, b.area[n0:],
+                                          self.pattern)
+        if not again:
+            return b, found, unknown, 0
+        at = np.array([f[1:3] for f in unknown])
+        still = np.ones(len(unknown), bool)
+        for f in again:
+            d = np.hypot(*(at - np.array(f[1:3])).T)
+            j = int(np.argmin(d))
+            if d[j] < 0.01 and still[j] and int(b.cls[n0 + f[5]]) == int(b.cls[unknown[j][5]]):
+                still[j] = False
+                found.append((f[0], f[1], f[2], f[3], f[4], n0 + f[5]))
+        rest = [u for u, s in zip(unknown, still, strict=True) if s]
+        return b, found, rest, int((~still).sum())
+
+
+def _packed_classes(
+    img: NDArray[np.uint8], lut: ColorLut, boxes: list[tuple[int, int, int, int]],
+    full_cls: NDArray[np.uint8] | None,
+) -> tuple[NDArray[np.uint8], NDArray[np.int64], NDArray[np.float64]]:
+    """The boxes side by side (one empty column between them) in one class image: (class
+    canvas, x start of each box in it, (K, 2) offset from canvas to frame pixels)."""
+    ch = max(y1 - y0 for _x0, y0, _x1, y1 in boxes)
+    widths = np.array([x1 - x0 + 1 for x0, _y0, x1, _y1 in boxes])
+    starts = np.concatenate([[0], np.cumsum(widths)[:-1]])
+    cw = int(widths.sum())
+    if full_cls is None:
+        canvas = np.zeros((ch, cw, 3), np.uint8)
+        for (x0, y0, x1, y1), sx in zip(boxes, starts, strict=True):
+            canvas[: y1 - y0, sx : sx + x1 - x0] = img[y0:y1, x0:x1]
+        cls = lut.classify(canvas)
+    else:
+        cls = np.zeros((ch, cw), np.uint8)
+        for (x0, y0, x1, y1), sx in zip(boxes, starts, strict=True):
+            cls[: y1 - y0, sx : sx + x1 - x0] = full_cls[y0:y1, x0:x1]
+    offs = np.array([(x0 - sx, y0) for (x0, y0, _x1, _y1), sx in zip(boxes, starts,
+                                                                      strict=True)], float)
+    return cls, starts, offs
+
+
+def _no_blobs() -> Blobs:
+    return Blobs(np.zeros(0, np.uint8), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)))
+
+
 def merge_boxes(boxes: list[tuple[int, int, int, int]]) -> list[tuple[int, int, int, int]]:
     """Union overlapping (x0, y0, x1, y1) boxes until none overlap (a pixel in one box only,
     so no blob is counted twice)."""
@@ -385,22 +341,3 @@ def merge_boxes(boxes: list[tuple[int, int, int, int]]) -> list[tuple[int, int, 
             if merged:
                 break
     return out
-
-
-def _dedupe(found: list[Match]) -> tuple[list[Match], list[Match]]:
-    """Same marker seen from two overlapping regions -> once; same id far apart -> no id
-    for either (returned second: a robot is there, which one is not known)."""
-    if len({f[0] for f in found}) == len(found):
-        return found, []
-    by_id: dict[int, list[Match]] = {}
-    for f in found:
-        by_id.setdefault(f[0], []).append(f)
-    out: list[Match] = []
-    dropped: list[Match] = []
-    for fs in by_id.values():
-        xy = np.array([f[1:3] for f in fs])
-        if np.all(np.linalg.norm(xy - xy[0], axis=1) < 0.01):
-            out.append(max(fs, key=lambda f: f[4]))
-        else:
-            dropped += fs
-    return out, dropped
