@@ -40,11 +40,11 @@ def orca_lines(
     Compiled (soccer/control/orca_kernel.py); `orca_lines_numpy` states the same."""
     shape = np.broadcast_shapes(np.shape(rel_p), np.shape(rel_v), np.shape(vel))
     N, K = shape[0], shape[1]
-    return orca_lines_kernel(
-        *(np.ascontiguousarray(np.broadcast_to(a, shape), dtype=float)
-          for a in (rel_p, rel_v, vel)),
-        *(np.ascontiguousarray(np.broadcast_to(a, (N, K)), dtype=float) for a in (radius, share)),
-        float(tau), float(dt))
+    a, b, c = (np.ascontiguousarray(np.broadcast_to(x, shape), dtype=float)
+               for x in (rel_p, rel_v, vel))
+    r, sh = (np.ascontiguousarray(np.broadcast_to(x, (N, K)), dtype=float)
+             for x in (radius, share))
+    return orca_lines_kernel(a, b, c, r, sh, float(tau), float(dt))  # type: ignore[no-any-return]
 
 
 def orca_lines_numpy(
