@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.control.avoid_kernel import history_kernel, occupied_kernel, unicycle_kernel
 from soccer.control.orca import orca_lines, pair_gaps, rot, sample_velocity, solve_lines
 from soccer.kernel.field import FIELD, ROBOT_RADIUS_M
 from soccer.kernel.kinematics import wrap_angle
@@ -134,7 +135,13 @@ class Avoider:
         self.on_nominal[m] = True
 
     def history_at(self, t: FloatArray) -> FloatArray:
-        """Carrot positions (N, 2) at times t (N,) by linear interpolation (NaN: unknown)."""
+        """Carrot positions (N, 2) at times t (N,) by linear interpolation (NaN: unknown);
+        compiled (soccer/control/avoid_kernel.py), the same as `history_at_numpy`."""
+        return history_kernel(self._ht, self._hxy,  # type: ignore[no-any-return]
+                              np.ascontiguousarray(t, dtype=float).reshape(self.n))
+
+    def history_at_numpy(self, t: FloatArray) -> FloatArray:
+        """`history_at` in numpy (the reference)."""
         order = np.argsort(self._ht)
         ht, hxy = self._ht[order], self._hxy[order]
         t = np.asarray(t, dtype=float)
@@ -205,7 +212,18 @@ class Avoider:
         self, goal: FloatArray, done: BoolArray, others_xy: FloatArray
     ) -> tuple[BoolArray, FloatArray]:
         """Robots whose nominal has ended on a goal another robot stands on (inside its
-        margin), and where they stop instead: at the margin, on the side they come from."""
+        margin), and where they stop instead: at the margin, on the side they come from
+        (compiled; `_occupied_numpy` states the same)."""
+        p, n = self.p, self.n
+        reach = 2 * p.radius_m + np.concatenate(
+            [np.full(n, p.margin_m), p.other_margin_m + self._opad])
+        return occupied_kernel(  # type: ignore[no-any-return]
+            np.ascontiguousarray(goal, dtype=float), np.ascontiguousarray(done, dtype=bool),
+            self.xy, np.ascontiguousarray(others_xy, dtype=float), reach, self.world)
+
+    def _occupied_numpy(
+        self, goal: FloatArray, done: BoolArray, others_xy: FloatArray
+    ) -> tuple[BoolArray, FloatArray]:
         p, n = self.p, self.n
         pos = np.concatenate([self.xy, others_xy])
         reach = 2 * p.radius_m + np.concatenate(
@@ -261,7 +279,18 @@ class Avoider:
         self, v: FloatArray, nom_next: FloatArray, constrained: BoolArray, hold: BoolArray
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """The carrots one period on as unicycles towards velocity v: (xy, heading, speed,
-        heading change). Slow and free, a carrot turns to the nominal heading (the goal's)."""
+        heading change). Slow and free, a carrot turns to the nominal heading (the goal's).
+        Compiled; `_unicycle_numpy` states the same."""
+        p, T, m = self.p, self.T, self.p.radius_m
+        return unicycle_kernel(  # type: ignore[no-any-return]
+            np.ascontiguousarray(v, dtype=float), np.ascontiguousarray(nom_next, dtype=float),
+            np.ascontiguousarray(constrained, dtype=bool), np.ascontiguousarray(hold, dtype=bool),
+            self.xy, self.heading, self.speed, T, p.max_turn * T, p.max_accel * T,
+            p.catchup_speed, FIELD.x_min + m, FIELD.x_max - m, FIELD.y_min + m, FIELD.y_max - m)
+
+    def _unicycle_numpy(
+        self, v: FloatArray, nom_next: FloatArray, constrained: BoolArray, hold: BoolArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         p, T = self.p, self.T
         spd = np.hypot(v[:, 0], v[:, 1])
         h_want = np.where(spd > 0.02, np.arctan2(v[:, 1], v[:, 0]),

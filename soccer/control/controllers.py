@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from soccer.control import kernels
+from soccer.control import law_kernels as kernels
 from soccer.control.fuzzy import METHODS, TABLE_I, FuzzyController, paper_fuzzy
 from soccer.control.predictor import CommandHistory, DelayAwarePredictor, compensate, predict
 from soccer.control.step import Controller, ControllerBase, ControlOutput, Prepared, _c

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from soccer.control import kernels
+from soccer.control import law_kernels as kernels
 
 FloatArray = NDArray[np.float64]
 SET_NAMES = ("NB", "NM", "NS", "ZE", "PS", "PM", "PB")

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from soccer.control import kernels
+from soccer.control import law_kernels as kernels
 from soccer.control.predictor import CommandHistory
 from soccer.kernel.kinematics import body_to_wheels, pose_error, wheels_to_body
 

@@ -11,6 +11,8 @@ the loop step", has both times). Pure: time is passed in (s).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from soccer.control.controllers import CONTROLLER_NAMES
@@ -21,22 +23,28 @@ from soccer.control.orca import orca_lines, solve_lines
 def warm_kernels(params: object | None = None, t0: float = 0.0) -> int:
     """Run the loop step through every path once; returns the ticks run. params: the
     caller's `LoopParams` (None: the defaults)."""
+    from soccer.control.avoid import AvoidParams
     from soccer.control.loop import ControlLoop, LoopParams
 
     lp = params if isinstance(params, LoopParams) else LoopParams()
-    loop = ControlLoop([0], lp)
     T = lp.period_s
-    pose = np.array([[0.0, 0.0, 0.0]])
     ticks = 0
     t = t0
-    for name in (lp.default_controller, *CONTROLLER_NAMES):
-        loop.set_goal(0, (0.3, 0.1, 0.5), controller=name)
-        for k in range(12):
-            t += T
-            stale = k == 6  # no pose: the supervisor's stale branch, then a replan
-            tc = np.array([np.nan if stale else t - 0.05])
-            loop.tick(t, pose, tc, estop=k == 9)
-            ticks += 1
+    # the caller's loop, and one with avoidance (its kernels too, whatever the caller runs:
+    # `python -m soccer.control.warm` fills the cache for every configuration)
+    for p in (lp, replace(lp, avoid=lp.avoid or AvoidParams())):
+        loop = ControlLoop([0, 1], p)
+        pose = np.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0]])
+        for name in (lp.default_controller, *CONTROLLER_NAMES):
+            loop.set_goal(0, (0.3, 0.1, 0.5), controller=name)
+            loop.set_goal(1, (0.0, 0.1, 0.5), controller=name)
+            for k in range(12):
+                t += T
+                stale = k == 6  # no pose: the supervisor's stale branch, then a replan
+                tc = np.full(2, np.nan if stale else t - 0.05)
+                loop.tick(t, pose, tc, estop=k == 9, others_xy=np.array([[0.2, 0.2]]),
+                          others_vel=np.zeros((1, 2)), others_span=np.zeros(1))
+                ticks += 1
     for m in METHODS:
         paper_fuzzy(m).infer(np.zeros(1), np.zeros(1))
     point, nrm = orca_lines(np.ones((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros((1, 1, 2)),

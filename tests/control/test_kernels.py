@@ -227,3 +227,42 @@ def test_orca_solver_kernel_is_the_numpy_one(seed: int, n: int, k: int) -> None:
                             solve_lines_numpy(v_pref, point, nrm, valid, vmax))
         np.testing.assert_array_equal(fa, fb)
         np.testing.assert_allclose(a, b, **TOL)
+
+
+def test_avoider_kernels_are_the_numpy_ones_through_a_swap() -> None:
+    """Eight robots swapping sides through the middle with avoidance: every tick, the
+    compiled carrot history, goal occupancy and carrot step equal their numpy statements."""
+    from soccer.control.avoid import AvoidParams
+
+    n = 8
+    rng = np.random.default_rng(3)
+    loop = ControlLoop(range(n), LoopParams(avoid=AvoidParams()))
+    av = loop.avoider
+    assert av is not None
+    y = np.linspace(-0.6, 0.6, n)
+    pose = np.column_stack([np.where(np.arange(n) % 2, 0.5, -0.5), y, np.zeros(n)])
+    loop.tick(0.0, pose, np.zeros(n), False)
+    loop.set_goals(np.column_stack([-pose[:, 0], y[::-1], np.full(n, np.pi / 2)]))
+    T = loop.params.period_s
+    for k in range(1, 120):
+        t = k * T
+        tc = np.full(n, t - 0.05)
+        res = loop.tick(t, pose, tc, False)
+        # the robots follow their (shaped) references, with noise
+        pose = np.where(np.isfinite(res.reference), res.reference, pose)
+        pose = pose + rng.normal(0.0, 0.002, pose.shape)
+        tq = tc - rng.uniform(0.0, 0.3, n)
+        np.testing.assert_array_equal(av.history_at(tq), av.history_at_numpy(tq))
+        goal = loop.goal
+        done = rng.random(n) < 0.5
+        oxy = rng.uniform(-0.7, 0.7, (2, 2))
+        av._opad = rng.uniform(0.0, 0.02, 2)  # (as step sets it for its others)
+        for a, b in zip(av._occupied(goal, done, oxy), av._occupied_numpy(goal, done, oxy),
+                        strict=True):
+            np.testing.assert_array_equal(a, b)
+        v = rng.uniform(-1.0, 1.0, (n, 2))
+        v[rng.random(n) < 0.2] = 0.0
+        con, hold = rng.random(n) < 0.5, rng.random(n) < 0.2
+        for a, b in zip(av._unicycle(v, res.reference, con, hold),
+                        av._unicycle_numpy(v, res.reference, con, hold), strict=True):
+            np.testing.assert_allclose(a, b, **TOL)
