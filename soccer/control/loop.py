@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 
 from soccer.control.avoid import Avoider, AvoidParams, AvoidResult
 from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
+from soccer.control.kernels import zero_nonfinite
 from soccer.control.peers import PeerView, merge
 from soccer.control.predictor import CommandHistory, rollout
 from soccer.control.refbank import RefBank
@@ -44,7 +45,6 @@ from soccer.control.reference import PlannerLimits, Trajectory
 from soccer.control.step import Controller, Prepared
 from soccer.control.supervisor import (
     BLOCKED,
-    TRACKING,
     Decision,
     Supervisor,
     SupervisorParams,
@@ -198,7 +198,11 @@ class ControlLoop:
 
     def warm_up(self, t: float = 0.0) -> None:
         """Build the default controller and run the planner and a tick once, so the first
-        real goal does not pay for first-call costs (imports, allocations) in its tick."""
+        real goal does not pay for first-call costs (imports, allocations, the kernels'
+        compilation: soccer/control/warm.py) in its tick."""
+        from soccer.control.warm import warm_kernels
+
+        warm_kernels(self.params, t)
         c = self._controller(self.params.default_controller)
         self.params.planner.plan(np.zeros(3), np.array([1.0, 1.0, 1.0]), t)
         n = self.n
@@ -296,7 +300,7 @@ class ControlLoop:
             self.refs.done(t_capture),
         )
         self._new_goal[:] = False
-        rest = ~(d.run & (d.state == TRACKING))
+        rest = ~d.run  # run: state == TRACKING
         # where every robot is now: its delayed pose rolled forward through the commands sent
         # (for a replan's start, and for avoidance: a robot that is not driven this tick,
         # e.g. stopped by a stale camera, is an obstacle where it stopped, not where the
@@ -320,7 +324,7 @@ class ControlLoop:
                 c.reset(d.reset)
 
         ref_next, ref_vel = self.refs.sample(t + T)
-        run = d.run & (d.state == TRACKING)
+        run = d.run  # (state == TRACKING)
         groups = self._prepare(t, run, pose, t_capture, ref_next, ref_vel)
         est = np.full((n, 3), np.nan)  # Y_c(k+1) of every running row
         for rows, _, prep in groups:
@@ -357,17 +361,18 @@ class ControlLoop:
             ref_next, ref_vel = av.ref_next, av.ref_vel
         out = self._command(groups, ref_next, ref_vel)
         self._estimate = out[5]
-        self._sent.record(t + self.control_params.actuation_delay_s,
-                          np.stack([out[2], out[3]], axis=1))
+        cmd = np.empty((n, 2))
+        cmd[:, 0], cmd[:, 1] = out[2], out[3]
+        self._sent.record(t + self.control_params.actuation_delay_s, cmd)
         if av is not None:
             d.state[run & av.blocked] = BLOCKED
             ref_then = self.avoider.history_at(t_capture)  # type: ignore[union-attr]
-        else:
-            ref_then, _ = self.refs.sample(t_capture)
-        tracking_error = np.hypot(ref_then[:, 0] - pose[:, 0], ref_then[:, 1] - pose[:, 1])
-        # a frame taken before the current reference's first sample (at its start + T) was
-        # not tracking it (the robot was at rest, stopped, or on a previous reference): no error
-        tracking_error[t_capture < self._seg_t0 + T] = np.nan
+            tracking_error = np.hypot(ref_then[:, 0] - pose[:, 0], ref_then[:, 1] - pose[:, 1])
+            # a frame taken before the current reference's first sample (at its start + T)
+            # was not tracking it (at rest, stopped, or on a previous reference): no error
+            tracking_error[t_capture < self._seg_t0 + T] = np.nan
+        else:  # the same against the reference at t_capture, compiled
+            tracking_error = self.refs.tracking_error(t_capture, pose, self._seg_t0, T)
         return TickResult(
             t=t,
             decision=d,
@@ -394,8 +399,11 @@ class ControlLoop:
     ) -> list[tuple[NDArray[np.bool_], Controller, Prepared]]:
         """`prepare` of every controller in use, on its rows (others NaN)."""
         groups = []
-        for k in np.unique(self.controller_k[run]).tolist():
-            rows = run & (self.controller_k == k)
+        ck = self.controller_k
+        uniform = bool((ck == ck[0]).all())  # (np.unique is slow for the common case)
+        ks = ([int(ck[0])] if run.any() else []) if uniform else np.unique(ck[run]).tolist()
+        for k in ks:
+            rows = run if uniform else run & (ck == k)
             ctl = self._controller(CONTROLLER_NAMES[k])
             if rows.all():
                 p, rn, rv = pose, ref_next, ref_vel
@@ -415,10 +423,8 @@ class ControlLoop:
         n = self.n
         if len(groups) == 1 and bool(groups[0][0].all()):
             o = groups[0][1].command(groups[0][2], ref_next, ref_vel)
-            outs = [o.v, o.omega, o.omega_left, o.omega_right]
-            for a in outs:
-                a[~np.isfinite(a)] = 0.0  # never send NaN to a robot
-            return (*outs, o.predicted, o.compensated, o.error)
+            zero_nonfinite(o.v, o.omega, o.omega_left, o.omega_right)  # never send NaN
+            return o.v, o.omega, o.omega_left, o.omega_right, o.predicted, o.compensated, o.error
         v, w, wl, wr = (np.zeros(n) for _ in range(4))
         ym, yc = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
         err = np.full((n, 4), np.nan)
@@ -428,8 +434,7 @@ class ControlLoop:
             for dst, src in ((v, o.v), (w, o.omega), (wl, o.omega_left), (wr, o.omega_right),
                              (ym, o.predicted), (yc, o.compensated), (err, o.error)):
                 dst[rows] = src[rows]
-        for a in (v, w, wl, wr):
-            a[~np.isfinite(a)] = 0.0  # never send NaN to a robot
+        zero_nonfinite(v, w, wl, wr)  # never send NaN to a robot
         return v, w, wl, wr, ym, yc, err
 
     def _plan(self, i: int, start: FloatArray, t: float, turn_first: bool = False) -> Trajectory:

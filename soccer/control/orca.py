@@ -18,6 +18,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.control.orca_kernel import orca_lines_kernel, solve_lines_kernel
+
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
@@ -34,7 +36,22 @@ def orca_lines(
     """ORCA half-planes {v : n . (v - point) >= 0} for (N, K) pairs: (point, n) each (N, K, 2).
 
     rel_p = p_j - p_i, rel_v = v_i - v_j, vel = v_i (N, 1, 2) broadcast, radius (N, K)
-    combined, share (N, K) of the avoidance i takes; tau the horizon, dt the period (s)."""
+    combined, share (N, K) of the avoidance i takes; tau the horizon, dt the period (s).
+    Compiled (soccer/control/orca_kernel.py); `orca_lines_numpy` states the same."""
+    shape = np.broadcast_shapes(np.shape(rel_p), np.shape(rel_v), np.shape(vel))
+    N, K = shape[0], shape[1]
+    a, b, c = (np.ascontiguousarray(np.broadcast_to(x, shape), dtype=float)
+               for x in (rel_p, rel_v, vel))
+    r, sh = (np.ascontiguousarray(np.broadcast_to(x, (N, K)), dtype=float)
+             for x in (radius, share))
+    return orca_lines_kernel(a, b, c, r, sh, float(tau), float(dt))  # type: ignore[no-any-return]
+
+
+def orca_lines_numpy(
+    rel_p: FloatArray, rel_v: FloatArray, vel: FloatArray, radius: FloatArray, share: FloatArray,
+    tau: float, dt: float,
+) -> tuple[FloatArray, FloatArray]:
+    """`orca_lines` in numpy (the reference)."""
     dist2 = (rel_p**2).sum(-1)
     r2 = radius**2
     apart = dist2 > r2
@@ -74,7 +91,18 @@ def solve_lines(
 ) -> tuple[FloatArray, BoolArray]:
     """argmin |v - v_pref| over v in every valid half-plane and |v| <= vmax, per robot.
 
-    Returns (v (N, 2), feasible (N,)); infeasible rows get the least-violating candidate."""
+    Returns (v (N, 2), feasible (N,)); infeasible rows get the least-violating candidate.
+    Compiled (soccer/control/orca_kernel.py); `solve_lines_numpy` states the same."""
+    return solve_lines_kernel(np.ascontiguousarray(v_pref, dtype=float),
+                              np.ascontiguousarray(point, dtype=float),
+                              np.ascontiguousarray(n, dtype=float),
+                              np.ascontiguousarray(valid, dtype=bool), float(vmax))
+
+
+def solve_lines_numpy(
+    v_pref: FloatArray, point: FloatArray, n: FloatArray, valid: BoolArray, vmax: float
+) -> tuple[FloatArray, BoolArray]:
+    """`solve_lines` in numpy: the candidates as (N, C, K) arrays (the reference)."""
     N, K = valid.shape
     n = np.where(valid[..., None], n, 0.0)
     point = np.where(valid[..., None], point, 0.0)
