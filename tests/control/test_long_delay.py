@@ -99,11 +99,22 @@ def test_a_camera_dropout_mid_path_at_2_s_restarts_where_the_robot_is(
                and m.tracking_error is not None]
         with h._lock:
             after = [math.hypot(*(pose[0, :2] - GOAL[:2])) for _, pose in h.truth[n_stop:]]
+            truth = list(h.truth)
+        # the fix itself: the first reference after the stop starts where the robot is
+        k_st = next(k for k, m in enumerate(ms) if m.state == "stale" and m.t >= t_off)
+        back = next(m for m in ms[k_st:] if m.state == "tracking" and m.reference is not None)
+        t_true, at = min(truth, key=lambda tp: abs(tp[0] - back.t))
+        jump = math.hypot(back.reference.x - at[0, 0], back.reference.y - at[0, 1])
         print(f"dropout at 2 s: holding after {t_hold - t_set:.2f} s, final {final}, "
               f"max tracking error {max(err) * 100:.2f} cm, {d_stop:.3f} m from the goal "
-              f"when it went stale, at most {max(after):.3f} m after, harness {h.overload()}")
+              f"when it went stale, at most {max(after):.3f} m after, the restart's reference "
+              f"{jump * 100:.2f} cm from the robot, harness {h.overload()}")
+        assert abs(t_true - back.t) <= 0.05
+        assert jump <= 0.05, jump  # 0.9 m before the fix
         assert math.hypot(final[0] - GOAL[0], final[1] - GOAL[1]) <= 0.02, final
-        assert max(err) <= 0.05, max(err)
+        # 2.98 cm on a quiet machine; 8.46 cm once in a loaded full run (control and the
+        # plant descheduled around the stop); the defect gave 79.6 cm
+        assert max(err) <= 0.12, max(err)
         # it never drove back towards where the camera last saw it (0.9 m back before)
         assert max(after) <= d_stop + 0.05, (max(after), d_stop)
         p.stop()

@@ -65,7 +65,7 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
         controllers: str = typer.Option("pid,fuzzy,pfc,pfc-delay,kanayama", help="comma list"),
         delays_ms: str | None = typer.Option(
             None, "--delays-ms", show_default=False,
-            help=f"sensor delays, comma list [default: {PAPER_DELAYS_MS}; with --scenario "
+            help=f"sensor delays, comma list \\[default: {PAPER_DELAYS_MS}; with --scenario "
             f"{SCENARIO_DELAYS_MS}]"),
         start: str = typer.Option("0,0,0", help="x,y,deg"),
         goal: str = typer.Option("2,2,90", help="x,y,deg"),
