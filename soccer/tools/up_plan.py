@@ -80,7 +80,7 @@ def plan(opts: UpOptions) -> list[Child]:
     the command lines are exactly the ones docker-compose.yml runs and a bad value fails
     before anything starts; only the router differs (compose uses the official image).
     """
-    from soccer.control.service import ControlSettings
+    from soccer.control.settings import ControlSettings
     from soccer.radio.service import RadioSettings
     from soccer.simbot.service import SimbotSettings
     from soccer.vision.service import VisionSettings

@@ -10,7 +10,7 @@ import pytest
 
 from soccer.control.controllers import ControlParams
 from soccer.control.params import history_for, loop_params
-from soccer.control.service import ControlSettings
+from soccer.control.settings import ControlSettings
 from soccer.kernel.robot import RobotParams
 from soccer.tools.experiment import Scenario, experiment_params
 

@@ -224,7 +224,7 @@ def test_two_instances_estop_and_overlap_refused(router_endpoint, session, procs
 
 
 def test_settings_from_toml_env_and_cli(tmp_path, monkeypatch):
-    from soccer.control.service import ControlSettings
+    from soccer.control.settings import ControlSettings
     from soccer.fabric.config import load_settings
 
     f = tmp_path / "c.toml"

@@ -32,7 +32,7 @@ def test_bad_value_and_bad_file_fail_fast_with_the_field(tmp_path):
 
 
 def test_control_actuation_delay_setting() -> None:
-    from soccer.control.service import ControlSettings
+    from soccer.control.settings import ControlSettings
 
     lp = ControlSettings(actuation_delay_ms=5.0).loop_params()
     assert lp.control is not None and abs(lp.control.actuation_delay_s - 0.005) < 1e-12

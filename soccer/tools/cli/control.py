@@ -10,7 +10,7 @@ from soccer.tools.cli.options import duration_option, service_command
 
 
 def register(app: typer.Typer, bench: typer.Typer) -> None:
-    from soccer.control.service import ControlSettings
+    from soccer.control.settings import ControlSettings
 
     @service_command(app.command("control"), ControlSettings, "control",
                      extra=[duration_option("stop after N seconds")])
