@@ -340,6 +340,8 @@ class ControlLoop:
         if self.avoider is not None:
             then = self.avoider.history_at(t_capture)  # the carrots when the camera looked
             behind = np.hypot(then[:, 0] - pose[:, 0], then[:, 1] - pose[:, 1])
+            # a frame taken before the current reference's first sample (at its start + T)
+            # was not tracking it (at rest, stopped, or on a previous reference): no error
             behind[t_capture < self._seg_t0 + T] = np.nan
             nb = None
             if peers is not None and others_xy is not None:
@@ -366,11 +368,9 @@ class ControlLoop:
         self._sent.record(t + self.control_params.actuation_delay_s, cmd)
         if av is not None:
             d.state[run & av.blocked] = BLOCKED
-            ref_then = self.avoider.history_at(t_capture)  # type: ignore[union-attr]
-            tracking_error = np.hypot(ref_then[:, 0] - pose[:, 0], ref_then[:, 1] - pose[:, 1])
-            # a frame taken before the current reference's first sample (at its start + T)
-            # was not tracking it (at rest, stopped, or on a previous reference): no error
-            tracking_error[t_capture < self._seg_t0 + T] = np.nan
+            # the carrots at the frames' capture times, taken before the step (its new
+            # entry is at t + T, after every capture): `behind` is the tracking error
+            tracking_error = behind
         else:  # the same against the reference at t_capture, compiled
             tracking_error = self.refs.tracking_error(t_capture, pose, self._seg_t0, T)
         return TickResult(
