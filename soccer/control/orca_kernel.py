@@ -1,12 +1,16 @@
-"""`soccer.control.orca.solve_lines` compiled (numba `@njit(cache=True)`; pure).
+"""`soccer.control.orca` compiled (numba `@njit(cache=True)`; pure).
 
-The same enumeration of the candidate optima of the 2-D programme, in the same order
-(clipped preferred velocity; its projection onto each violated line; every pairwise
-line intersection; each line's two crossings of the speed circle; zero), the same
-feasibility test and the same first-minimum choice, one robot at a time instead of
-(N, C, K) arrays: for 22 robots with 8 neighbours the arrays were about 0.8 ms of the
-tick (docs/control.md, "Speed of the loop step"). tests/control/test_kernels.py checks
-it against `orca.solve_lines_numpy`. Velocities in m/s.
+`solve_lines_kernel`: the same enumeration of the candidate optima of the 2-D programme,
+in the same order (clipped preferred velocity; its projection onto each violated line;
+every pairwise line intersection; each line's two crossings of the speed circle; zero),
+the same feasibility test and the same first-minimum choice, one robot at a time instead
+of (N, C, K) arrays. Once a feasible candidate is known, a candidate that does not cost
+less is not tested (it could not be chosen): the common case, a free preferred velocity,
+tests one candidate instead of 2 + K^2 + 3K. `orca_lines_kernel`: the half-planes pair by
+pair. `choose_kernel`: both, and the keep-right retry of `soccer.control.avoid.Avoider`,
+in one call per tick. tests/control/test_kernels.py checks them against
+`orca.solve_lines_numpy`, `orca.orca_lines_numpy` and `avoid_numpy.choose_numpy`.
+Velocities in m/s.
 """
 
 from __future__ import annotations
@@ -18,20 +22,98 @@ from numba import njit
 
 
 @njit(cache=True)
-def _worst(cx, cy, nrm, c, valid, vmax):  # type: ignore[no-untyped-def]
-    """Largest violation of candidate (cx, cy): a line's, or the speed circle's (NaN: inf)."""
-    w = -math.inf
+def _worst(cx, cy, nrm, c, valid, vmax, above):  # type: ignore[no-untyped-def]
+    """Largest violation of candidate (cx, cy): a line's, or the speed circle's (NaN: inf);
+    inf as soon as it is known to exceed `above` (the caller has no use for it then)."""
+    r = math.hypot(cx, cy) - vmax
+    if r != r:
+        return math.inf
+    w = r
     for k in range(c.shape[0]):
         if valid[k]:
             s = -((nrm[k, 0] * cx + nrm[k, 1] * cy) - c[k])
-            if s != s or w != w:
-                w = math.nan
-            elif s > w:
+            if s != s:
+                return math.inf
+            if s > w:
+                if s > above:
+                    return math.inf
                 w = s
-    r = math.hypot(cx, cy) - vmax
-    if w != w or r != r:
+    if w > above:
         return math.inf
-    return w if w >= r else r
+    return w
+
+
+@njit(cache=True)
+def _solve_one(vx, vy, nrm, c, valid, vmax):  # type: ignore[no-untyped-def]
+    """(v_x, v_y, feasible) for one robot: nrm (K, 2) and c (K,) its lines (zero where not
+    valid), `orca.solve_lines_numpy`'s candidates in its order."""
+    K = c.shape[0]
+    best_x, best_y, best_cost = 0.0, 0.0, math.inf
+    least_x, least_y, least_worst = 0.0, 0.0, math.inf
+    any_ok = False
+    sp = math.hypot(vx, vy)
+    if sp > vmax:
+        f = vmax / max(sp, 1e-12)
+        cx, cy = vx * f, vy * f
+    else:
+        cx, cy = vx, vy
+    n_c = 2 + K * K + 3 * K
+    for q in range(n_c):
+        if q == 0:
+            pass
+        elif q <= K:  # the projection onto line k
+            k = q - 1
+            viol = c[k] - (nrm[k, 0] * vx + nrm[k, 1] * vy)
+            m = viol if (viol > 0.0 or viol != viol) else 0.0
+            cx, cy = vx + m * nrm[k, 0], vy + m * nrm[k, 1]
+        elif q <= K + K * K:  # lines k and m2 intersecting
+            k, m2 = (q - 1 - K) // K, (q - 1 - K) % K
+            a0, a1 = nrm[k, 0], nrm[k, 1]
+            b0, b1 = nrm[m2, 0], nrm[m2, 1]
+            det = a0 * b1 - a1 * b0
+            if abs(det) > 1e-9:
+                cx = (c[k] * b1 - c[m2] * a1) / det
+                cy = (a0 * c[m2] - b0 * c[k]) / det
+            else:
+                cx, cy = math.nan, math.nan
+        elif q <= K + K * K + 2 * K:  # line k and the speed circle, s = +1 then -1
+            r = q - 1 - K - K * K
+            s, k = (1.0 if r < K else -1.0), r % K
+            if c[k] * c[k] <= vmax * vmax and valid[k]:
+                h = math.sqrt(max(vmax * vmax - c[k] * c[k], 0.0))
+                cx = c[k] * nrm[k, 0] + s * h * -nrm[k, 1]
+                cy = c[k] * nrm[k, 1] + s * h * nrm[k, 0]
+            else:
+                cx, cy = math.nan, math.nan
+        else:
+            cx, cy = 0.0, 0.0
+        dx, dy = cx - vx, cy - vy
+        cost = dx * dx + dy * dy
+        if any_ok and not cost < best_cost:
+            continue  # cannot be chosen (the first of equal costs is kept)
+        # only whether it is feasible, or (none is yet) the least violating, matters
+        w = _worst(cx, cy, nrm, c, valid, vmax, 1e-7 if any_ok else max(least_worst, 1e-7))
+        if w < least_worst:
+            least_x, least_y, least_worst = cx, cy, w
+        if w <= 1e-7:
+            any_ok = True
+            if cost < best_cost:
+                best_x, best_y, best_cost = cx, cy, cost
+    if not any_ok:
+        return least_x, least_y, False
+    return best_x, best_y, True
+
+
+@njit(cache=True)
+def _lines_of(i, point, n_in, valid, nrm, c):  # type: ignore[no-untyped-def]
+    """Robot i's lines into nrm (K, 2), c (K,): n . v >= c, zero where not valid."""
+    for k in range(c.shape[0]):
+        if valid[i, k]:
+            nrm[k, 0], nrm[k, 1] = n_in[i, k, 0], n_in[i, k, 1]
+            px, py = point[i, k, 0], point[i, k, 1]
+        else:
+            nrm[k, 0], nrm[k, 1], px, py = 0.0, 0.0, 0.0, 0.0
+        c[k] = nrm[k, 0] * px + nrm[k, 1] * py
 
 
 @njit(cache=True)
@@ -42,68 +124,47 @@ def solve_lines_kernel(v_pref, point, n_in, valid, vmax):  # type: ignore[no-unt
     feas = np.empty(N, dtype=np.bool_)
     nrm = np.empty((K, 2))
     c = np.empty(K)
-    n_c = 2 + K * K + 3 * K
-    cand = np.empty((n_c, 2))
     for i in range(N):
-        for k in range(K):
-            if valid[i, k]:
-                nrm[k, 0], nrm[k, 1] = n_in[i, k, 0], n_in[i, k, 1]
-                px, py = point[i, k, 0], point[i, k, 1]
-            else:
-                nrm[k, 0], nrm[k, 1], px, py = 0.0, 0.0, 0.0, 0.0
-            c[k] = nrm[k, 0] * px + nrm[k, 1] * py
-        vx, vy = v_pref[i, 0], v_pref[i, 1]
-        sp = math.hypot(vx, vy)
-        if sp > vmax:
-            f = vmax / max(sp, 1e-12)
-            cand[0, 0], cand[0, 1] = vx * f, vy * f
-        else:
-            cand[0, 0], cand[0, 1] = vx, vy
-        j = 1
-        for k in range(K):
-            viol = c[k] - (nrm[k, 0] * vx + nrm[k, 1] * vy)
-            m = viol if (viol > 0.0 or viol != viol) else 0.0
-            cand[j, 0], cand[j, 1] = vx + m * nrm[k, 0], vy + m * nrm[k, 1]
-            j += 1
-        for k in range(K):
-            a0, a1 = nrm[k, 0], nrm[k, 1]
-            for m2 in range(K):
-                b0, b1 = nrm[m2, 0], nrm[m2, 1]
-                det = a0 * b1 - a1 * b0
-                if abs(det) > 1e-9:
-                    cand[j, 0] = (c[k] * b1 - c[m2] * a1) / det
-                    cand[j, 1] = (a0 * c[m2] - b0 * c[k]) / det
-                else:
-                    cand[j, 0], cand[j, 1] = math.nan, math.nan
-                j += 1
-        for s in (1.0, -1.0):
-            for k in range(K):
-                if c[k] * c[k] <= vmax * vmax and valid[i, k]:
-                    h = math.sqrt(max(vmax * vmax - c[k] * c[k], 0.0))
-                    cand[j, 0] = c[k] * nrm[k, 0] + s * h * -nrm[k, 1]
-                    cand[j, 1] = c[k] * nrm[k, 1] + s * h * nrm[k, 0]
-                else:
-                    cand[j, 0], cand[j, 1] = math.nan, math.nan
-                j += 1
-        cand[j, 0], cand[j, 1] = 0.0, 0.0
-        best, best_cost = 0, math.inf
-        least, least_worst = 0, math.inf
-        any_ok = False
-        for q in range(n_c):
-            w = _worst(cand[q, 0], cand[q, 1], nrm, c, valid[i], vmax)
-            if w < least_worst:
-                least, least_worst = q, w
-            if w <= 1e-7:
-                any_ok = True
-                dx, dy = cand[q, 0] - vx, cand[q, 1] - vy
-                cost = dx * dx + dy * dy
-                if cost < best_cost:
-                    best, best_cost = q, cost
-        if not any_ok:
-            best = least
-        out[i, 0], out[i, 1] = cand[best, 0], cand[best, 1]
-        feas[i] = any_ok
+        _lines_of(i, point, n_in, valid, nrm, c)
+        out[i, 0], out[i, 1], feas[i] = _solve_one(v_pref[i, 0], v_pref[i, 1], nrm, c,
+                                                   valid[i], vmax)
     return out, feas
+
+
+@njit(cache=True)
+def _orca_line(x, y, rvx, rvy, r, tau, dt, inv_tau, inv_dt):  # type: ignore[no-untyped-def]
+    """One pair's ORCA half-plane: (u_x, u_y, n_x, n_y), u the change of relative
+    velocity to its boundary (`orca.orca_lines_numpy`)."""
+    dist2 = x * x + y * y
+    r2 = r * r
+    apart = dist2 > r2
+    wx, wy = rvx - x / tau, rvy - y / tau
+    w2 = wx * wx + wy * wy
+    dot1 = wx * x + wy * y
+    cutoff = apart and dot1 < 0 and dot1 * dot1 > r2 * w2
+    if apart:
+        ix, iy = wx, wy
+    else:
+        ix, iy = rvx - x / dt, rvy - y / dt
+    wl = math.sqrt(ix * ix + iy * iy)
+    if wl <= 1e-12:  # at the cut-off centre: straight away from the neighbour
+        m = max(math.sqrt(dist2), 1e-12)
+        ux, uy = -x / m, -y / m
+    else:
+        ux, uy = ix / wl, iy / wl
+    if cutoff or not apart:
+        g = r * (inv_tau if apart else inv_dt) - wl
+        return g * ux, g * uy, ux, uy
+    leg = math.sqrt(max(dist2 - r2, 0.0))
+    left = (x * wy - y * wx) > 1e-9 * (math.sqrt(dist2 * w2) + 1e-12)
+    if left:
+        dx, dy = x * leg - y * r, x * r + y * leg
+    else:
+        dx, dy = -(x * leg + y * r), -(-x * r + y * leg)
+    q = max(dist2, 1e-12)
+    dx, dy = dx / q, dy / q
+    s = rvx * dx + rvy * dy
+    return s * dx - rvx, s * dy - rvy, -dy, dx
 
 
 @njit(cache=True)
@@ -115,43 +176,41 @@ def orca_lines_kernel(rel_p, rel_v, vel, radius, share, tau, dt):  # type: ignor
     inv_tau, inv_dt = 1.0 / tau, 1.0 / dt
     for i in range(N):
         for k in range(K):
-            x, y = rel_p[i, k, 0], rel_p[i, k, 1]
-            rvx, rvy = rel_v[i, k, 0], rel_v[i, k, 1]
-            r = radius[i, k]
-            dist2 = x * x + y * y
-            r2 = r * r
-            apart = dist2 > r2
-            wx, wy = rvx - x / tau, rvy - y / tau
-            w2 = wx * wx + wy * wy
-            dot1 = wx * x + wy * y
-            cutoff = apart and dot1 < 0 and dot1 * dot1 > r2 * w2
-            if apart:
-                ix, iy = wx, wy
-            else:
-                ix, iy = rvx - x / dt, rvy - y / dt
-            wl = math.sqrt(ix * ix + iy * iy)
-            if wl <= 1e-12:  # at the cut-off centre: straight away from the neighbour
-                m = max(math.sqrt(dist2), 1e-12)
-                ux, uy = -x / m, -y / m
-            else:
-                ux, uy = ix / wl, iy / wl
-            if cutoff or not apart:
-                g = r * (inv_tau if apart else inv_dt) - wl
-                ax, ay = g * ux, g * uy
-                nx, ny = ux, uy
-            else:
-                leg = math.sqrt(max(dist2 - r2, 0.0))
-                left = (x * wy - y * wx) > 1e-9 * (math.sqrt(dist2 * w2) + 1e-12)
-                if left:
-                    dx, dy = x * leg - y * r, x * r + y * leg
-                else:
-                    dx, dy = -(x * leg + y * r), -(-x * r + y * leg)
-                q = max(dist2, 1e-12)
-                dx, dy = dx / q, dy / q
-                s = rvx * dx + rvy * dy
-                ax, ay = s * dx - rvx, s * dy - rvy
-                nx, ny = -dy, dx
+            ax, ay, nx, ny = _orca_line(rel_p[i, k, 0], rel_p[i, k, 1], rel_v[i, k, 0],
+                                        rel_v[i, k, 1], radius[i, k], tau, dt, inv_tau, inv_dt)
             point[i, k, 0] = vel[i, k, 0] + share[i, k] * ax
             point[i, k, 1] = vel[i, k, 1] + share[i, k] * ay
             nrm[i, k, 0], nrm[i, k, 1] = nx, ny
     return point, nrm
+
+
+@njit(cache=True)
+def choose_kernel(v_pref, vel_i, rel, vj, radius, share, valid, tau, dt, vmax, cos_b, sin_b):  # type: ignore[no-untyped-def]
+    """The ORCA velocity (N, 2) of `Avoider._choose`: each robot's half-planes against its
+    valid neighbours (rel = p_j - p_i, vj (N, K, 2), radius / share (N, K)), the velocity
+    closest to v_pref in them and |v| <= vmax, and, when that is not v_pref, the same for
+    v_pref rotated by the keep-right bias (cos_b, sin_b of -bias_rad)."""
+    N, K = valid.shape
+    out = np.empty((N, 2))
+    nrm = np.empty((K, 2))
+    c = np.empty(K)
+    inv_tau, inv_dt = 1.0 / tau, 1.0 / dt
+    for i in range(N):
+        vx, vy = vel_i[i, 0], vel_i[i, 1]
+        for k in range(K):
+            if valid[i, k]:
+                ax, ay, nx, ny = _orca_line(rel[i, k, 0], rel[i, k, 1], vx - vj[i, k, 0],
+                                            vy - vj[i, k, 1], radius[i, k], tau, dt,
+                                            inv_tau, inv_dt)
+                px, py = vx + share[i, k] * ax, vy + share[i, k] * ay
+                nrm[k, 0], nrm[k, 1] = nx, ny
+                c[k] = nx * px + ny * py
+            else:
+                nrm[k, 0], nrm[k, 1], c[k] = 0.0, 0.0, 0.0
+        px, py = v_pref[i, 0], v_pref[i, 1]
+        ox, oy, _ = _solve_one(px, py, nrm, c, valid[i], vmax)
+        if math.hypot(ox - px, oy - py) > 1e-9:  # everybody keeps right
+            ox, oy, _ = _solve_one(cos_b * px - sin_b * py, sin_b * px + cos_b * py, nrm, c,
+                                   valid[i], vmax)
+        out[i, 0], out[i, 1] = ox, oy
+    return out

@@ -18,7 +18,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from soccer.control import kernels
+from soccer.control import avoid_numpy, kernels
 from soccer.control.controllers import ControlParams, make_controller
 from soccer.control.fuzzy import METHODS, paper_fuzzy
 from soccer.control.loop import ControlLoop, LoopParams
@@ -252,18 +252,76 @@ def test_avoider_kernels_are_the_numpy_ones_through_a_swap() -> None:
         pose = np.where(np.isfinite(res.reference), res.reference, pose)
         pose = pose + rng.normal(0.0, 0.002, pose.shape)
         tq = tc - rng.uniform(0.0, 0.3, n)
-        np.testing.assert_array_equal(av.history_at(tq), av.history_at_numpy(tq))
+        np.testing.assert_array_equal(av.history_at(tq), avoid_numpy.history_at_numpy(av, tq))
         goal = loop.goal
         done = rng.random(n) < 0.5
         oxy = rng.uniform(-0.7, 0.7, (2, 2))
         # (as step sets them for its others: margin, excess)
         av._omargin = 0.05 + rng.uniform(0.0, 0.02, 2)
-        for a, b in zip(av._occupied(goal, done, oxy), av._occupied_numpy(goal, done, oxy),
-                        strict=True):
+        for a, b in zip(av._occupied(goal, done, oxy),
+                        avoid_numpy.occupied_numpy(av, goal, done, oxy), strict=True):
             np.testing.assert_array_equal(a, b)
         v = rng.uniform(-1.0, 1.0, (n, 2))
         v[rng.random(n) < 0.2] = 0.0
         con, hold = rng.random(n) < 0.5, rng.random(n) < 0.2
         for a, b in zip(av._unicycle(v, res.reference, con, hold),
-                        av._unicycle_numpy(v, res.reference, con, hold), strict=True):
+                        avoid_numpy.unicycle_numpy(av, v, res.reference, con, hold), strict=True):
             np.testing.assert_allclose(a, b, **TOL)
+
+
+@pytest.mark.parametrize("method", ["orca", "sample", "none"])
+def test_avoider_step_is_the_numpy_step_tick_by_tick(method: str) -> None:
+    """Eight robots swapping sides through two other robots (one of them another
+    instance's moving carrot), with estimates, measured errors and a robot at rest now and
+    then: every tick the compiled `Avoider.step` returns and leaves what
+    `avoid_numpy.step_numpy` does from the same state (its outputs, the carrots, the error
+    peaks and the history), within a few ulp (the carrot step's atan2)."""
+    from soccer.control.avoid import AvoidParams
+
+    n = 8
+    rng = np.random.default_rng(5)
+    loop = ControlLoop(range(n), LoopParams(avoid=AvoidParams(method=method)))
+    av = loop.avoider
+    assert av is not None
+    real = av.step
+    checked = []
+
+    def step(*args: object, **kw: object) -> object:
+        kw, args = dict(kw), args[:8]  # the loop's others (none here) replaced:
+        m = 2
+        kw.update(others_xy=np.array([[0.0, 0.05], [0.1, -0.3]]) + rng.normal(0, 0.05, (m, 2)),
+                  others_vel=rng.uniform(-0.5, 0.5, (m, 2)), others_span=rng.uniform(0, 0.2, m),
+                  others_peer=np.array([False, True]), others_moving=np.array([False, True]),
+                  others_excess=np.array([np.nan, 0.02]))
+        if rng.random() < 0.2:
+            kw["behind"] = None
+        twin = copy.deepcopy(av)
+        want = avoid_numpy.step_numpy(twin, *args, **kw)  # type: ignore[arg-type]
+        got = real(*args, **kw)  # type: ignore[arg-type]
+        for f in ("ref_next", "ref_vel", "min_gap_m", "v_cmd"):
+            np.testing.assert_allclose(getattr(got, f), getattr(want, f), **TOL)
+        for f in ("active", "constrained", "blocked", "waiting"):
+            np.testing.assert_array_equal(getattr(got, f), getattr(want, f))
+        for f in ("xy", "heading", "speed", "error", "excess", "_omargin", "_oshare", "_ox",
+                  "_ht", "_hxy"):
+            np.testing.assert_allclose(getattr(av, f), getattr(twin, f), **TOL)
+        np.testing.assert_array_equal(av.on_nominal, twin.on_nominal)
+        assert av._head == twin._head
+        checked.append(bool(got.constrained.any()))
+        return got
+
+    av.step = step  # type: ignore[method-assign]
+    y = np.linspace(-0.6, 0.6, n)
+    pose = np.column_stack([np.where(np.arange(n) % 2, 0.5, -0.5), y, np.zeros(n)])
+    loop.tick(0.0, pose, np.zeros(n), False)
+    loop.set_goals(np.column_stack([-pose[:, 0], y[::-1], np.full(n, np.pi / 2)]))
+    T = loop.params.period_s
+    for k in range(1, 150):
+        t = k * T
+        tc = np.full(n, t - 0.05)
+        tc[rng.random(n) < 0.05] = np.nan  # now and then a robot without a pose: at rest
+        res = loop.tick(t, pose, tc, False)
+        pose = np.where(np.isfinite(res.reference), res.reference, pose)
+        pose = pose + rng.normal(0.0, 0.002, pose.shape)
+    assert len(checked) == 150
+    assert method == "none" or sum(checked) > 20  # the neighbours changed velocities
