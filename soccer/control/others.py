@@ -39,6 +39,7 @@ class OtherRobots:
         self._t = np.full((MAX_ROBOTS, w), np.nan)
         self._xy = np.full((MAX_ROBOTS, w, 2), np.nan)
         self._k = np.zeros(MAX_ROBOTS, dtype=np.int64)
+        self._latest = np.full(MAX_ROBOTS, -np.inf)  # newest capture time per id (kept)
         self.span = np.zeros(0)
 
     def add(self, robot_id: int, x: float, y: float, t_capture: float) -> None:
@@ -54,6 +55,8 @@ class OtherRobots:
         self._t[rid, j] = t_capture
         self._xy[rid, j] = (x, y)
         self._k[rid] = k + 1
+        if np.isfinite(t_capture):  # the newest finite one: only later captures are taken
+            self._latest[rid] = t_capture
 
     def forget(self, robot_id: int) -> None:
         """Drop every pose held for `robot_id` (its slot starts afresh)."""
@@ -61,16 +64,18 @@ class OtherRobots:
         self._t[rid] = np.nan
         self._xy[rid] = np.nan
         self._k[rid] = 0
+        self._latest[rid] = -np.inf
 
     def now(self, t: float) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
         """(ids (M,), positions (M, 2) at t, velocities (M, 2)) of the robots seen recently;
         `self.span` (M,) is then t - each one's newest capture time, s."""
         p = self.p
-        latest = np.nanmax(np.where(np.isfinite(self._t), self._t, -np.inf), axis=1)
-        ids = np.flatnonzero(np.isfinite(latest) & (t - latest <= p.max_age_s))
-        self.span = np.clip(t - latest[ids], 0.0, p.max_extrapolate_s)
+        latest = self._latest  # the row maxima of the finite capture times, kept by `add`
+        ids = np.flatnonzero(t - latest <= p.max_age_s)  # (-inf: never seen)
         if ids.size == 0:
+            self.span = np.zeros(0)
             return ids, np.zeros((0, 2)), np.zeros((0, 2))
+        self.span = np.clip(t - latest[ids], 0.0, p.max_extrapolate_s)
         ts, xy, tl = self._t[ids], self._xy[ids], latest[ids]
         use = np.isfinite(ts) & (ts >= tl[:, None] - p.fit_s)
         cnt = use.sum(axis=1)

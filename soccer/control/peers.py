@@ -111,6 +111,9 @@ class PeerIntents:
 
     def now(self, t: float) -> PeerView:
         """The robots with an intent no older than `max_age_s` at t (s), rolled to t."""
+        if not self.received:  # (no other instance: the common case, kept cheap)
+            return PeerView(np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros((0, 2)),
+                            np.zeros(0, dtype=bool), np.zeros(0))
         age = t - self._t
         ids = np.flatnonzero(np.isfinite(self._t) & (age <= self.p.max_age_s))
         span = age[ids][:, None]

@@ -91,3 +91,31 @@ def test_an_unidentified_robot_on_the_path_is_avoided() -> None:
         closest = min(closest, float(np.hypot(*(pose[0, :2] - [1.0, 1.0]))))
     assert closest >= 2 * ROBOT_RADIUS_M + 0.5 * AvoidParams().other_margin_m, closest
     assert pose[0, 0] > 1.5  # and it got past
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31))
+def test_now_is_the_statement_over_the_whole_window(seed: int) -> None:
+    """`OtherRobots.now` keeps each id's newest capture time as poses arrive; the same as
+    the maximum over its window of finite capture times (the statement it replaced),
+    through out-of-order, repeated, non-finite poses and forgotten ids."""
+    rng = np.random.default_rng(seed)
+    board = OtherRobots()
+    t = 100.0
+    for _ in range(200):
+        rid = int(rng.integers(0, 6))
+        if rng.random() < 0.05:
+            board.forget(rid)
+            continue
+        tc = t + rng.uniform(-0.05, 0.02)
+        tc = [tc, np.nan, np.inf][int(rng.choice(3, p=[0.96, 0.02, 0.02]))]
+        board.add(rid, *rng.uniform(-2, 2, 2), tc)
+        t += rng.uniform(0.0, 0.05)
+        q = t + rng.uniform(0.0, 4.0)
+        ids, xy, vel = board.now(q)
+        latest = np.nanmax(np.where(np.isfinite(board._t), board._t, -np.inf), axis=1)
+        want = np.flatnonzero(np.isfinite(latest) & (q - latest <= board.p.max_age_s))
+        np.testing.assert_array_equal(ids, want)
+        np.testing.assert_array_equal(board.span,
+                                      np.clip(q - latest[want], 0.0, board.p.max_extrapolate_s))
+        assert xy.shape == vel.shape == (want.size, 2)
