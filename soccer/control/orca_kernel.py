@@ -44,12 +44,17 @@ def _worst(cx, cy, nrm, c, valid, vmax, above):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _solve_one(vx, vy, nrm, c, valid, vmax):  # type: ignore[no-untyped-def]
+def _solve_one(vx, vy, nrm, c, valid, vmax, blk):  # type: ignore[no-untyped-def]
     """(v_x, v_y, feasible) for one robot: nrm (K, 2) and c (K,) its lines (zero where not
-    valid), `orca.solve_lines_numpy`'s candidates in its order."""
+    valid), `orca.solve_lines_numpy`'s candidates in its order.
+
+    The candidates after the projections (intersections, circle crossings, zero: the
+    *block*) do not depend on v_pref. blk (4,): [known, x, y, worst]; when a call finds
+    no feasible candidate at all it stores the block's least violating one there
+    (known = 1), and a later call for the same lines with blk known evaluates only its
+    own first 1 + K candidates against it (the keep-right retry)."""
     K = c.shape[0]
     best_x, best_y, best_cost = 0.0, 0.0, math.inf
-    least_x, least_y, least_worst = 0.0, 0.0, math.inf
     any_ok = False
     sp = math.hypot(vx, vy)
     if sp > vmax:
@@ -57,7 +62,10 @@ def _solve_one(vx, vy, nrm, c, valid, vmax):  # type: ignore[no-untyped-def]
         cx, cy = vx * f, vy * f
     else:
         cx, cy = vx, vy
-    n_c = 2 + K * K + 3 * K
+    least_x, least_y, least_worst = cx, cy, math.inf
+    bx, by, bw = 0.0, 0.0, math.inf  # the block's own least violating candidate
+    known = blk[0] == 1.0
+    n_c = K + 1 if known else 2 + K * K + 3 * K
     for q in range(n_c):
         if q == 0:
             pass
@@ -91,17 +99,26 @@ def _solve_one(vx, vy, nrm, c, valid, vmax):  # type: ignore[no-untyped-def]
         cost = dx * dx + dy * dy
         if any_ok and not cost < best_cost:
             continue  # cannot be chosen (the first of equal costs is kept)
-        # only whether it is feasible, or (none is yet) the least violating, matters
-        w = _worst(cx, cy, nrm, c, valid, vmax, 1e-7 if any_ok else max(least_worst, 1e-7))
+        # only whether it is feasible, or (none is yet) the least violating, matters; in
+        # the block, also the block's own least violating one
+        above = 1e-7 if any_ok else max(bw if q > K else least_worst, 1e-7)
+        w = _worst(cx, cy, nrm, c, valid, vmax, above)
         if w < least_worst:
             least_x, least_y, least_worst = cx, cy, w
+        if q > K and w < bw:
+            bx, by, bw = cx, cy, w
         if w <= 1e-7:
             any_ok = True
             if cost < best_cost:
                 best_x, best_y, best_cost = cx, cy, cost
-    if not any_ok:
-        return least_x, least_y, False
-    return best_x, best_y, True
+    if any_ok:
+        return best_x, best_y, True
+    if known:  # no candidate of the block is feasible: its least against this call's
+        if blk[3] < least_worst:
+            return blk[1], blk[2], False
+    else:
+        blk[0], blk[1], blk[2], blk[3] = 1.0, bx, by, bw
+    return least_x, least_y, False
 
 
 @njit(cache=True)
@@ -124,10 +141,12 @@ def solve_lines_kernel(v_pref, point, n_in, valid, vmax):  # type: ignore[no-unt
     feas = np.empty(N, dtype=np.bool_)
     nrm = np.empty((K, 2))
     c = np.empty(K)
+    blk = np.zeros(4)
     for i in range(N):
         _lines_of(i, point, n_in, valid, nrm, c)
+        blk[0] = 0.0
         out[i, 0], out[i, 1], feas[i] = _solve_one(v_pref[i, 0], v_pref[i, 1], nrm, c,
-                                                   valid[i], vmax)
+                                                   valid[i], vmax, blk)
     return out, feas
 
 
@@ -194,6 +213,7 @@ def choose_kernel(v_pref, vel_i, rel, vj, radius, share, valid, tau, dt, vmax, c
     out = np.empty((N, 2))
     nrm = np.empty((K, 2))
     c = np.empty(K)
+    blk = np.zeros(4)
     inv_tau, inv_dt = 1.0 / tau, 1.0 / dt
     for i in range(N):
         vx, vy = vel_i[i, 0], vel_i[i, 1]
@@ -208,9 +228,10 @@ def choose_kernel(v_pref, vel_i, rel, vj, radius, share, valid, tau, dt, vmax, c
             else:
                 nrm[k, 0], nrm[k, 1], c[k] = 0.0, 0.0, 0.0
         px, py = v_pref[i, 0], v_pref[i, 1]
-        ox, oy, _ = _solve_one(px, py, nrm, c, valid[i], vmax)
+        blk[0] = 0.0
+        ox, oy, _ = _solve_one(px, py, nrm, c, valid[i], vmax, blk)
         if math.hypot(ox - px, oy - py) > 1e-9:  # everybody keeps right
             ox, oy, _ = _solve_one(cos_b * px - sin_b * py, sin_b * px + cos_b * py, nrm, c,
-                                   valid[i], vmax)
+                                   valid[i], vmax, blk)
         out[i, 0], out[i, 1] = ox, oy
     return out

@@ -325,3 +325,37 @@ def test_avoider_step_is_the_numpy_step_tick_by_tick(method: str) -> None:
         pose = pose + rng.normal(0.0, 0.002, pose.shape)
     assert len(checked) == 150
     assert method == "none" or sum(checked) > 20  # the neighbours changed velocities
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 8), k=st.integers(1, 8),
+       overlap=st.sampled_from([0.0, 0.5, 1.0]))
+def test_orca_choice_kernel_is_the_numpy_one(seed: int, n: int, k: int, overlap: float) -> None:
+    """`orca_kernel.choose_kernel` (half-planes, programme, keep-right retry; the retry
+    reuses what the first solve learnt of the candidates that do not depend on v_pref)
+    against the numpy statements, with up to every pair overlapping (infeasible
+    programmes: the least-violating candidate)."""
+    from soccer.control.orca import orca_lines_numpy, rot, solve_lines_numpy
+    from soccer.control.orca_kernel import choose_kernel
+
+    rng = np.random.default_rng(seed)
+    rel = rng.uniform(-0.6, 0.6, (n, k, 2))
+    rel[rng.random((n, k)) < overlap] *= 0.2
+    vel_i = rng.uniform(-1.0, 1.0, (n, 2))
+    vj = rng.uniform(-1.0, 1.0, (n, k, 2))
+    radius = rng.uniform(0.15, 0.3, (n, k))
+    share = np.where(rng.random((n, k)) < 0.5, 0.5, 1.0)
+    valid = rng.random((n, k)) < 0.85
+    vj = np.where(valid[..., None], vj, 0.0)
+    rel = np.where(valid[..., None], rel, 0.0)
+    v_pref = rng.uniform(-1.5, 1.5, (n, 2))
+    vmax, bias, tau, dt = 1.0, 0.35, 1.0, 1 / 60
+    point, nrm = orca_lines_numpy(rel, vel_i[:, None, :] - vj, vel_i[:, None, :], radius,
+                                  share, tau, dt)
+    want, _ = solve_lines_numpy(v_pref, point, nrm, valid, vmax)
+    hit = np.hypot(*(want - v_pref).T) > 1e-9
+    want2, _ = solve_lines_numpy(rot(v_pref, -bias), point, nrm, valid, vmax)
+    want = np.where(hit[:, None], want2, want)
+    got = choose_kernel(v_pref, vel_i, rel, vj, radius, share, valid, tau, dt, vmax,
+                        math.cos(-bias), math.sin(-bias))
+    np.testing.assert_allclose(got, want, **TOL)
