@@ -48,6 +48,19 @@ def _gap(ax, ay, bx, by):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
+def _own_gaps(a, world, out):  # type: ignore[no-untyped-def]
+    """out (N, N): `_gap` between rows of a, inf on the diagonal and across worlds (the
+    matrix is symmetric: hypot(-x, -y) is hypot(x, y), a - b is -(b - a))."""
+    n = a.shape[0]
+    for i in range(n):
+        out[i, i] = math.inf
+        for j in range(i + 1, n):
+            g = math.inf if world[i] != world[j] else _gap(a[i, 0], a[i, 1], a[j, 0], a[j, 1])
+            out[i, j] = g
+            out[j, i] = g
+
+
+@njit(cache=True)
 def prologue_kernel(run, pose, nom_now, nom_next, goal, nominal_done, oxy, ovel, span, peer,  # type: ignore[no-untyped-def]
                     moving, oexcess, behind, has_behind, xy, heading, speed, on_nominal,
                     error, world, T, radius_m, margin_m, other_margin_m, other_uncertainty,
@@ -102,18 +115,14 @@ def prologue_kernel(run, pose, nom_now, nom_next, goal, nominal_done, oxy, ovel,
             v_pref[i, c] = _nan_to_num(v_pref[i, c] * f)
     m = n + mo
     dist = np.empty((n, m))
+    _own_gaps(xy, world, dist[:, :n])
     gap = np.empty(n)
     for i in range(n):
         g = math.inf
         for j in range(m):
-            if j == i or (j < n and world[i] != world[j]):
-                d = math.inf
-            elif j < n:
-                d = _gap(xy[j, 0], xy[j, 1], xy[i, 0], xy[i, 1])
-            else:
-                d = _gap(oxy[j - n, 0], oxy[j - n, 1], xy[i, 0], xy[i, 1])
-            dist[i, j] = d
-            g = _min(g, d)
+            if j >= n:
+                dist[i, j] = _gap(oxy[j - n, 0], oxy[j - n, 1], xy[i, 0], xy[i, 1])
+            g = _min(g, dist[i, j])
         gap[i] = g
     return excess, omargin, oshare, ox, vel_i, blocked, p1, off, v_pref, dist, gap
 
@@ -166,30 +175,32 @@ def brake_kernel(xy, xy_next, speed_next, run, others_next, world, excess, omarg
     slow = np.zeros(n, dtype=np.bool_)
     more = np.zeros(n, dtype=np.bool_)
     nxt = np.empty((n, 2))
+    old, new = np.empty((n, n)), np.empty((n, n))
+    _own_gaps(xy, world, old)
+    old_o = np.empty((n, mo))
+    for i in range(n):
+        for j in range(mo):
+            old_o[i, j] = _gap(xy[i, 0], xy[i, 1], others_next[j, 0], others_next[j, 1])
     for _ in range(3):
         for i in range(n):
             src = xy if (stop[i] or not run[i]) else xy_next
             nxt[i, 0], nxt[i, 1] = src[i, 0], src[i, 1]
+        _own_gaps(nxt, world, new)
         any_more = False
         for i in range(n):
             reach = speed_next[i] * speed_next[i] / (2.0 * brake_accel)
             s_i, b_i = False, False
             for j in range(n):
-                if j == i or world[i] != world[j]:
-                    continue  # inf: never closing
-                new = _gap(nxt[i, 0], nxt[i, 1], nxt[j, 0], nxt[j, 1])
-                old = _gap(xy[i, 0], xy[i, 1], xy[j, 0], xy[j, 1])
-                if new < old - 1e-9:
+                if new[i, j] < old[i, j] - 1e-9:  # closing (never on the diagonal: inf)
                     lim = base + excess[i] + excess[j]
-                    b_i |= new < lim
-                    s_i |= new < lim + reach
+                    b_i |= new[i, j] < lim
+                    s_i |= new[i, j] < lim + reach
             for j in range(mo):
-                new = _gap(nxt[i, 0], nxt[i, 1], others_next[j, 0], others_next[j, 1])
-                old = _gap(xy[i, 0], xy[i, 1], others_next[j, 0], others_next[j, 1])
-                if new < old - 1e-9:
+                g = _gap(nxt[i, 0], nxt[i, 1], others_next[j, 0], others_next[j, 1])
+                if g < old_o[i, j] - 1e-9:
                     lim = 2 * radius_m + 0.5 * omargin[j] + excess[i] + ox[j]
-                    b_i |= new < lim
-                    s_i |= new < lim + reach
+                    b_i |= g < lim
+                    s_i |= g < lim + reach
             slow[i] = run[i] and s_i
             more[i] = run[i] and not stop[i] and b_i
             any_more |= more[i]

@@ -24,11 +24,9 @@ from numba import njit
 @njit(cache=True)
 def _worst(cx, cy, nrm, c, valid, vmax, above):  # type: ignore[no-untyped-def]
     """Largest violation of candidate (cx, cy): a line's, or the speed circle's (NaN: inf);
-    inf as soon as it is known to exceed `above` (the caller has no use for it then)."""
-    r = math.hypot(cx, cy) - vmax
-    if r != r:
-        return math.inf
-    w = r
+    inf as soon as it is known to exceed `above` (the caller has no use for it then):
+    the lines first, the circle's hypot only when its square could still be under it."""
+    w = -math.inf
     for k in range(c.shape[0]):
         if valid[k]:
             s = -((nrm[k, 0] * cx + nrm[k, 1] * cy) - c[k])
@@ -38,6 +36,13 @@ def _worst(cx, cy, nrm, c, valid, vmax, above):  # type: ignore[no-untyped-def]
                 if s > above:
                     return math.inf
                 w = s
+    lim = (above + vmax) * (1.0 + 1e-9)  # hypot - vmax > above, whatever the rounding
+    if above + vmax > 0.0 and cx * cx + cy * cy > lim * lim:
+        return math.inf
+    r = math.hypot(cx, cy) - vmax
+    if r != r:
+        return math.inf
+    w = w if w >= r else r
     if w > above:
         return math.inf
     return w
