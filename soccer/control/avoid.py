@@ -147,7 +147,14 @@ class Avoider:
         self._oshare = np.zeros(0)
         r = self.p.radius_m
         self._box = (FIELD.x_min + r, FIELD.x_max - r, FIELD.y_min + r, FIELD.y_max - r)
-        self._bias = (math.cos(-self.p.bias_rad), math.sin(-self.p.bias_rad))
+        p, T = self.p, self.T
+        # the kernels' scalar arguments (soccer/control/avoid_step_kernel.py, orca_kernel.py)
+        self._pro = (T, p.radius_m, p.margin_m, p.other_margin_m, p.other_uncertainty,
+                     p.other_share, p.error_decay * T, p.rejoin_s, p.catchup_speed)
+        self._orca = (p.horizon_s, T, p.catchup_speed, math.cos(-p.bias_rad),
+                      math.sin(-p.bias_rad))
+        self._fin = (p.method != "none", T, p.radius_m, p.margin_m, p.max_turn, p.max_accel,
+                     p.catchup_speed, p.brake_accel, p.sense_m, p.leash_m, *self._box)
 
     def reset(self, mask: BoolArray, pose: FloatArray) -> None:
         """Carrots of `mask` restart at `pose` (N, 3) at rest (a fresh nominal starts there)."""
@@ -220,32 +227,34 @@ class Avoider:
         same in numpy."""
         if world is not None:
             self.world = np.ascontiguousarray(world, dtype=np.int64).reshape(self.n)
-        p, T, n = self.p, self.T, self.n
-        run = _arr(run, bool, n)
-        oxy = _NO_XY if others_xy is None else _arr(others_xy, float, (-1, 2))
+        p, n, f64 = self.p, self.n, np.float64
+        run = np.ascontiguousarray(run, dtype=np.bool_).reshape(n)
+        done = np.ascontiguousarray(nominal_done, dtype=np.bool_).reshape(n)
+        oxy = _NO_XY if others_xy is None else np.ascontiguousarray(
+            others_xy, dtype=f64).reshape(-1, 2)
         m = oxy.shape[0]
-        ovel = np.zeros((m, 2)) if others_vel is None else _arr(others_vel, float, (m, 2))
-        span, oexcess = (np.zeros(m) if a is None else _arr(a, float, m)
-                         for a in (others_span, others_excess))
-        peer, moving = (np.zeros(m, dtype=bool) if a is None else _arr(a, bool, m)
-                        for a in (others_peer, others_moving))
-        has_b = behind is not None
-        b = _arr(behind, float, n) if has_b else np.full(n, np.nan)
-        done = _arr(nominal_done, bool, n)
-        nom_now, nom_next, nom_vel, pose, goal = (
-            _arr(a, float, None) for a in (nom_now, nom_next, nom_vel, pose, goal))
+        ovel = np.zeros((m, 2)) if others_vel is None else _c(others_vel, f64, (m, 2))
+        span = np.zeros(m) if others_span is None else _c(others_span, f64, m)
+        oexcess = np.zeros(m) if others_excess is None else _c(others_excess, f64, m)
+        no = np.zeros(m, dtype=np.bool_)
+        peer = no if others_peer is None else _c(others_peer, np.bool_, m)
+        moving = no if others_moving is None else _c(others_moving, np.bool_, m)
+        has_b, has_e = behind is not None, estimate is not None
+        b = np.ascontiguousarray(behind, dtype=f64).reshape(n) if has_b else np.full(n, np.nan)
+        est = np.ascontiguousarray(estimate, dtype=f64) if has_e else np.full((n, 2), np.nan)
+        nom_now, nom_next, nom_vel = (np.ascontiguousarray(nom_now, dtype=f64),
+                                      np.ascontiguousarray(nom_next, dtype=f64),
+                                      np.ascontiguousarray(nom_vel, dtype=f64))
         (self.excess, self._omargin, self._oshare, self._ox, vel_i, blocked, p1, off, v_pref,
          dist, gap) = prologue_kernel(
-            run, pose, nom_now, nom_next, goal, done, oxy, ovel, span,
-            peer, moving, oexcess, b, has_b, self.xy, self.heading, self.speed,
-            self.on_nominal, self.error, self.world, T, p.radius_m, p.margin_m,
-            p.other_margin_m, p.other_uncertainty, p.other_share, p.error_decay * T,
-            p.rejoin_s, p.catchup_speed)
+            run, np.ascontiguousarray(pose, dtype=f64), nom_now, nom_next,
+            np.ascontiguousarray(goal, dtype=f64), done, oxy, ovel, span, peer, moving, oexcess,
+            b, has_b, self.xy, self.heading, self.speed, self.on_nominal, self.error,
+            self.world, *self._pro)
         if p.method == "none":
             v = v_pref
         else:
-            k = min(p.neighbours, n + m)
-            idx = np.ascontiguousarray(np.argsort(dist, axis=1)[:, :k])
+            idx = np.argsort(dist, axis=1)[:, :min(p.neighbours, n + m)].copy()
             rel, vj, radius, share, valid = gather_kernel(
                 idx, dist, self.xy, oxy, vel_i, ovel, run, self.excess, self._omargin,
                 self._ox, self._oshare, p.radius_m, p.margin_m, p.sense_m)
@@ -253,18 +262,13 @@ class Avoider:
                 v = sample_velocity(v_pref, vel_i, rel, vj, radius, share, valid,
                                     p.catchup_speed, p.horizon_s)
             else:
-                v = choose_kernel(v_pref, vel_i, rel, vj, radius, share, valid, p.horizon_s,
-                                  T, p.catchup_speed, *self._bias)
-        has_e = estimate is not None
-        est = _arr(estimate, float, None) if has_e else np.full((n, 2), np.nan)
+                v = choose_kernel(v_pref, vel_i, rel, vj, radius, share, valid, *self._orca)
         j = self._head
         ref_next, ref_vel, shaped, constrained, wait = finish_kernel(
-            t, v, v_pref, run, nom_now, nom_next, nom_vel, p1, off, blocked,
-            done, gap, est, has_e, b, has_b, oxy, ovel, self.world,
-            self.excess, self._omargin, self._ox, self.xy, self.heading, self.speed,
-            self.on_nominal, self._ht, self._hxy, j, p.method != "none", T, p.radius_m,
-            p.margin_m, p.max_turn, p.max_accel, p.catchup_speed, p.brake_accel, p.sense_m,
-            p.leash_m, *self._box)
+            t, v, v_pref, run, nom_now, nom_next, nom_vel, p1, off, blocked, done, gap, est,
+            has_e, b, has_b, oxy, ovel, self.world, self.excess, self._omargin, self._ox,
+            self.xy, self.heading, self.speed, self.on_nominal, self._ht, self._hxy, j,
+            *self._fin)
         self._head = (j + 1) % len(self._ht)
         return AvoidResult(ref_next=ref_next, ref_vel=ref_vel, active=shaped,
                            constrained=constrained, blocked=blocked, min_gap_m=gap, v_cmd=v,
@@ -274,7 +278,7 @@ class Avoider:
 _NO_XY = np.zeros((0, 2))
 
 
-def _arr(a: object, dtype: type, shape: int | tuple[int, int] | None) -> NDArray[Any]:
-    """`a` as a C-contiguous array of `dtype` (reshaped), without a copy when it is one."""
-    out: NDArray[Any] = np.ascontiguousarray(a, dtype=dtype)
-    return out if shape is None else out.reshape(shape)
+def _c(a: object, dtype: type, shape: int | tuple[int, int]) -> NDArray[Any]:
+    """`a` as a C-contiguous array of `dtype` and `shape` (no copy when it is one)."""
+    out: NDArray[Any] = np.ascontiguousarray(a, dtype=dtype).reshape(shape)
+    return out

@@ -245,6 +245,9 @@ class OthersInbox:
     def now(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(ids, positions (M, 2) extrapolated to t, velocities (M, 2), extrapolation spans
         (M,) s); see OtherRobots."""
+        if not (self.received or self.unidentified_frames):  # nothing seen yet: cheap
+            return (np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros((0, 2)),
+                    np.zeros(0))
         with self._lock:
             ids, xy, vel = self.board.now(t)
             span = self.board.span.copy()

@@ -146,3 +146,18 @@ def test_estop_fail_safe_merge_and_wake() -> None:
     assert not e.active and woken == [True]
     e.on_estop(codec(Estop).decode(b'{"active": true, "reason": "op"}'))
     assert e.active and woken == [True, True]
+
+
+def test_others_inbox_before_anything_is_seen_is_what_an_aged_out_one_gives() -> None:
+    """The inbox's shortcut before any other robot was seen returns what the boards give
+    once every robot seen has aged out: empty ids (int64), positions, velocities, spans."""
+    from soccer.control.inbox import OthersInbox
+
+    fresh, aged = OthersInbox({0, 1}), OthersInbox({0, 1})
+    aged.add(5, 1.0, 2.0, 10.0)
+    aged.add_unidentified(10.0, np.array([[0.5, 0.5]]))
+    a, b = fresh.now(100.0), aged.now(100.0)
+    assert fresh.received == 0 and aged.received == 1
+    for x, y in zip(a, b, strict=True):
+        assert x.dtype == y.dtype and x.shape == y.shape
+    assert aged.now(10.1)[0].tolist() == [5, -1]  # (and seen, they are there)
