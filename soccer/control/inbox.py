@@ -126,15 +126,42 @@ class PoseBoard:
         complete for this instance: every robot in view is in it or was last seen by this
         camera (a missed detection does not hold the tick up; another camera's robots do)."""
         slot, tc, cam = self.slot, frame.t_capture, frame.camera
+        rows: list[int] = []
+        xyt: list[float] = []  # x, y, theta of each row, flat
+        for r in frame.robots:
+            i = slot.get(r.robot_id)
+            if i is not None:
+                rows.append(i)
+                xyt += (r.x, r.y, r.theta)
         with self._lock:
             self.frames += 1
-            stored = False
-            for r in frame.robots:
-                i = slot.get(r.robot_id)
-                if i is not None:
-                    self.received += 1
-                    stored |= self._store(i, r.x, r.y, r.theta, tc, cam, now)
-            return stored and self._complete(tc, cam)
+            self.received += len(rows)
+            if len(set(rows)) < len(rows):  # a robot twice in one frame: one at a time
+                stored = False
+                for k, i in enumerate(rows):
+                    x, y, th = xyt[3 * k:3 * k + 3]
+                    stored |= self._store(i, x, y, th, tc, cam, now)
+                return stored and self._complete(tc, cam)
+            return self._store_rows(rows, xyt, tc, cam, now) and self._complete(tc, cam)
+
+    def _store_rows(self, rows: list[int], xyt: list[float], tc: float, cam: int,
+                    now: float) -> bool:
+        """`_store` of distinct rows of one frame (one t_capture) at once; xyt flat."""
+        if not rows:
+            return False
+        idx = np.array(rows)
+        vals = np.fromiter(xyt, float, len(xyt)).reshape(-1, 3)
+        keep = ~(tc < self.t_capture[idx])  # (as `_store`: older than what is held)
+        if not keep.all():
+            self.out_of_order += int((~keep).sum())
+            if not keep.any():
+                return False
+            idx, vals = idx[keep], vals[keep]
+        self.pose[idx] = vals
+        self.t_capture[idx] = tc
+        self.arrival[idx] = now
+        self.camera[idx] = cam
+        return True
 
     def snapshot(self, now: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(pose, t_capture, arrival) copies; the robots that arrived within IN_VIEW_S

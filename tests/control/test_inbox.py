@@ -161,3 +161,40 @@ def test_others_inbox_before_anything_is_seen_is_what_an_aged_out_one_gives() ->
     for x, y in zip(a, b, strict=True):
         assert x.dtype == y.dtype and x.shape == y.shape
     assert aged.now(10.1)[0].tolist() == [5, -1]  # (and seen, they are there)
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**31))
+def test_a_frame_is_stored_as_pose_by_pose(seed: int) -> None:
+    """`PoseBoard.on_frame` stores a frame's robots at once; the same board state, counts
+    and completions as storing them one by one (`_store`), through out-of-order frames,
+    NaN stamps, foreign robots and a robot twice in one frame."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(seed)
+    ours = [0, 1, 2, 3, 5]
+    a, b = PoseBoard(ours), PoseBoard(ours)
+    t = 50.0
+    for k in range(40):
+        t += rng.uniform(-0.02, 0.03)
+        tc = np.nan if rng.random() < 0.05 else t
+        ids = rng.choice(8, size=int(rng.integers(0, 7)), replace=bool(rng.random() < 0.2))
+        robots = [SimpleNamespace(robot_id=int(i), x=float(rng.normal()), y=float(rng.normal()),
+                                  theta=float(rng.normal())) for i in ids]
+        frame = SimpleNamespace(camera=int(rng.integers(0, 2)), t_capture=tc, robots=robots)
+        a.snapshot(float(k))
+        b.snapshot(float(k))
+        got = a.on_frame(frame, float(k))
+        with b._lock:  # the statement: one robot at a time
+            b.frames += 1
+            stored = False
+            for r in robots:
+                i = b.slot.get(r.robot_id)
+                if i is not None:
+                    b.received += 1
+                    stored |= b._store(i, r.x, r.y, r.theta, tc, frame.camera, float(k))
+            want = stored and b._complete(tc, frame.camera)
+        assert got == want
+        for f in ("pose", "t_capture", "arrival", "camera"):
+            np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+        assert (a.received, a.out_of_order, a.frames) == (b.received, b.out_of_order, b.frames)
