@@ -168,7 +168,7 @@ def test_others_inbox_before_anything_is_seen_is_what_an_aged_out_one_gives() ->
 def test_a_frame_is_stored_as_pose_by_pose(seed: int) -> None:
     """`PoseBoard.on_frame` stores a frame's robots at once; the same board state, counts
     and completions as storing them one by one (`_store`), through out-of-order frames,
-    NaN stamps, foreign robots and a robot twice in one frame."""
+    NaN stamps, repeated stamps, foreign robots and a robot twice in one frame."""
     from types import SimpleNamespace
 
     rng = np.random.default_rng(seed)
@@ -176,7 +176,8 @@ def test_a_frame_is_stored_as_pose_by_pose(seed: int) -> None:
     a, b = PoseBoard(ours), PoseBoard(ours)
     t = 50.0
     for k in range(40):
-        t += rng.uniform(-0.02, 0.03)
+        if rng.random() > 0.2:  # (else the same capture time again: another camera's)
+            t += rng.uniform(-0.02, 0.03)
         tc = np.nan if rng.random() < 0.05 else t
         ids = rng.choice(8, size=int(rng.integers(0, 7)), replace=bool(rng.random() < 0.2))
         robots = [SimpleNamespace(robot_id=int(i), x=float(rng.normal()), y=float(rng.normal()),
