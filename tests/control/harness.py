@@ -41,7 +41,8 @@ class PlantHarness:
         self.rng = np.random.default_rng(seed)
         self.noise = pose_noise
         self.state = initial_state(np.asarray(start, float).reshape(-1, 3))
-        self.wheel_cmd = np.zeros((len(self.ids), 2))
+        # (t_rx, slot, (left, right) rad/s) received and not yet integrated up to
+        self._pending: list[tuple[float, int, tuple[float, float]]] = []
         self.cmds: list[list[tuple[float, Cmd]]] = [[] for _ in self.ids]
         self.truth: list[tuple[float, np.ndarray]] = []
         self.max_step_s = 0.0
@@ -62,7 +63,7 @@ class PlantHarness:
         c = decode(Cmd, sample.payload.to_bytes())
         t_rx = time.time()
         with self._lock:
-            self.wheel_cmd[i] = (c.omega_left, c.omega_right)
+            self._pending.append((t_rx, i, (c.omega_left, c.omega_right)))
             self.cmds[i].append((t_rx, c))
 
     def cmds_of(self, robot_id: int) -> list[tuple[float, Cmd]]:
@@ -70,7 +71,8 @@ class PlantHarness:
             return list(self.cmds[self.slot[robot_id]])
 
     def overload(self) -> dict[str, float]:
-        """How late things ran: cmd issue -> applied here (p90, ms), longest plant step (ms).
+        """How late things ran: cmd issue -> applied here (p90, ms), and the longest gap
+        between the plant thread's wake-ups (ms; the plant integrates it exactly).
 
         On an overloaded machine these grow and closed-loop numbers stop being comparable
         to the offline experiment (which has neither).
@@ -79,7 +81,7 @@ class PlantHarness:
             lat = [rx - c.t_issue for per in self.cmds for rx, c in per]
         return {
             "cmd_late_p90_ms": float(np.percentile(lat, 90)) * 1e3 if lat else float("nan"),
-            "max_step_ms": self.max_step_s * 1e3,
+            "max_gap_ms": self.max_step_s * 1e3,
         }
 
     def pose_of(self, robot_id: int) -> np.ndarray:
@@ -96,49 +98,70 @@ class PlantHarness:
         bus.close_quietly(self._subs + self._pubs)
 
     def _run(self) -> None:
+        """Integrate the plant on the wall clock (time.time, the clock of `t_rx` and the
+        stamps): each wake-up integrates all the time since the last one in steps of at
+        most 1/(fps*substeps), switching each robot's wheel command exactly at its arrival
+        time and taking each frame exactly at its 1/fps boundary. A descheduled harness
+        thread therefore still behaves like a physical robot and camera (which are never
+        late); the longest gap between wake-ups is kept as `max_gap_ms`."""
         T = 1.0 / self.fps
         dt = T / self.substeps
-        origin = last = time.monotonic()
-        k = 0
+        t_plant = last_wake = time.time()
+        next_frame = t_plant + T
         frame = 0
+        wheel = np.zeros((len(self.ids), 2))
         while not self._stop.is_set():
-            k += 1
-            due = origin + k * dt
-            now = time.monotonic()
-            if due > now:
-                self._stop.wait(due - now)
-                now = time.monotonic()
+            self._stop.wait(max(0.0, t_plant + dt - time.time()))
+            now = time.time()
+            self.max_step_s = max(self.max_step_s, now - last_wake)
+            last_wake = now
             with self._lock:
-                cmd = self.wheel_cmd.copy()
-            # integrate the real elapsed time, so plant time stays on the wall clock on a
-            # loaded machine (a late step is a longer step, not a burst of steps)
-            step_dt = min(max(now - last, 1e-4), 0.05)
-            last = now
-            self.max_step_s = max(self.max_step_s, step_dt)
-            new = plant_step(self.state, cmd, step_dt, self.params, self.rng)
-            with self._lock:
-                self.state = new
-            t_wall = time.time()
-            if k % self.substeps == 0:
-                self.truth.append((t_wall, new.pose.copy()))
-                meas = new.pose.copy()
-                meas[:, :2] += self.rng.normal(0.0, self.noise[0], (len(self.ids), 2))
-                meas[:, 2] += self.rng.normal(0.0, self.noise[1], len(self.ids))
-                meas[:, 2] = np.angle(np.exp(1j * meas[:, 2]))
-                self._line.append((t_wall, meas, frame))
-                frame += 1
-            while self._line and self._line[0][0] + self.delay_s <= t_wall:
-                t_cap, meas, fr = self._line.popleft()
-                if not self.publishing.is_set():
-                    continue
-                for i, r in enumerate(self.ids):
-                    self._pubs[i].put(
-                        encode(
-                            Pose(
-                                robot_id=r, x=float(meas[i, 0]), y=float(meas[i, 1]),
-                                theta=float(meas[i, 2]), t_capture=t_cap, t_sent=time.time(),
-                                camera=0, frame=fr, confidence=1.0,
-                            )
+                todo = sorted(self._pending)
+                self._pending.clear()
+            j = 0
+            while t_plant < now - 1e-9:
+                t_next = min(t_plant + dt, next_frame, now)
+                if j < len(todo):
+                    t_next = min(t_next, max(todo[j][0], t_plant))
+                if t_next > t_plant:
+                    new = plant_step(self.state, wheel, t_next - t_plant, self.params, self.rng)
+                    with self._lock:
+                        self.state = new
+                    t_plant = t_next
+                while j < len(todo) and todo[j][0] <= t_plant:
+                    wheel[todo[j][1]] = todo[j][2]
+                    j += 1
+                if t_plant >= next_frame - 1e-9:
+                    self._take_frame(next_frame, frame)
+                    frame += 1
+                    next_frame += T
+            for _, i, w in todo[j:]:  # arrived after `now` was read: apply from here
+                wheel[i] = w
+            self._publish_due(time.time())
+
+    def _take_frame(self, t_cap: float, frame: int) -> None:
+        pose = self.state.pose
+        with self._lock:
+            self.truth.append((t_cap, pose.copy()))
+        meas = pose.copy()
+        meas[:, :2] += self.rng.normal(0.0, self.noise[0], (len(self.ids), 2))
+        meas[:, 2] += self.rng.normal(0.0, self.noise[1], len(self.ids))
+        meas[:, 2] = np.angle(np.exp(1j * meas[:, 2]))
+        self._line.append((t_cap, meas, frame))
+
+    def _publish_due(self, t_wall: float) -> None:
+        while self._line and self._line[0][0] + self.delay_s <= t_wall:
+            t_cap, meas, fr = self._line.popleft()
+            if not self.publishing.is_set():
+                continue
+            for i, r in enumerate(self.ids):
+                self._pubs[i].put(
+                    encode(
+                        Pose(
+                            robot_id=r, x=float(meas[i, 0]), y=float(meas[i, 1]),
+                            theta=float(meas[i, 2]), t_capture=t_cap, t_sent=time.time(),
+                            camera=0, frame=fr, confidence=1.0,
                         )
                     )
-                self.last_t_capture[:] = t_cap
+                )
+            self.last_t_capture[:] = t_cap

@@ -117,7 +117,7 @@ def test_late_joiner_drives_the_paper_scenario_over_zenoh(router_endpoint, sessi
         print(f"tracking error (rms, max) m: live {live}, offline {offline}; harness {load}")
         if live[0] <= 1.5 * offline[0] and live[1] <= 1.5 * offline[1]:
             return
-        overloaded = load["cmd_late_p90_ms"] > 3.0 or load["max_step_ms"] > 30.0
+        overloaded = load["cmd_late_p90_ms"] > 3.0 or load["max_gap_ms"] > 30.0
         if not overloaded:
             break
     if overloaded:
