@@ -307,16 +307,22 @@ class ControlLoop:
         # camera last saw it)
         need = d.replan.any() or (self.avoider is not None and rest.any())
         now = rollout(self._sent, pose, t_capture, t) if need else pose
+        v_now: FloatArray | None = None
         for i in np.flatnonzero(d.replan).tolist():
             # a replan starts where the robot is now: for a re-approach the previous tick's
             # estimate of this tick's pose, otherwise the delayed pose rolled forward through
             # the commands sent since (the same pose from rest; not the camera's old view of
             # a robot that drove on until a stale camera or an e-stop stopped it)
+            # (and, from a moving robot, at the speed the commands sent have given it: a
+            # robot resuming after a short stale blip or given a new goal mid-path is not
+            # asked to be at rest at its start)
             re = bool(d.reapproach[i]) and bool(np.isfinite(self._estimate[i]).all())
             start = self._estimate[i] if re else (
                 now[i] if np.isfinite(now[i]).all() else pose[i])
+            if v_now is None:
+                v_now = self._sent.speed_at(t)
             self._seg_t0[i] = t
-            self.refs.set(i, self._plan(i, start, t, re))
+            self.refs.set(i, self._plan(i, start, t, re, 0.0 if re else float(v_now[i])))
             if self.avoider is not None:  # its carrot restarts where the reference does
                 self.avoider.reset(np.arange(n) == i, np.tile(start, (n, 1)))
         if d.reset.any():
@@ -437,8 +443,9 @@ class ControlLoop:
         zero_nonfinite(v, w, wl, wr)  # never send NaN to a robot
         return v, w, wl, wr, ym, yc, err
 
-    def _plan(self, i: int, start: FloatArray, t: float, turn_first: bool = False) -> Trajectory:
+    def _plan(self, i: int, start: FloatArray, t: float, turn_first: bool = False,
+              v_start: float = 0.0) -> Trajectory:
         return self.params.planner.plan(
             np.asarray(start, float), self.goal[i], t, max_speed=self.max_speed[i],
-            turn_first=turn_first,
+            turn_first=turn_first, v_start=v_start if np.isfinite(v_start) else 0.0,
         )

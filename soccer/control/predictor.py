@@ -117,6 +117,18 @@ class CommandHistory:
                                    self.cmd, self.odom, np.ascontiguousarray(tq, dtype=float),
                                    *self.model)
 
+    def speed_at(self, t: float) -> FloatArray:
+        """The model's forward speed (N,) m/s at time t (s) at or after the newest command
+        (which is taken to hold until t); 0 for robots with no command since a reset."""
+        if self.count == 0:
+            return np.zeros(self.n)
+        j = self._last()
+        dt = max(float(t - self.t[j]), 0.0)
+        w = self._advance(self.wheels[:, j], self.cmd[:, j], self.odom[:, j], dt)[0]
+        v = (0.5 * self.robot.wheel_radius) * (w[:, 0] + w[:, 1])
+        v[self.fresh] = 0.0
+        return v
+
     def odometry_at_numpy(self, tq: FloatArray) -> FloatArray:
         """`odometry_at` in numpy (the reference the kernel is tested against)."""
         n_rec = min(self.count, self.capacity)

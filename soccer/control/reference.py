@@ -55,16 +55,16 @@ class PlannerLimits:
 
     def plan(
         self, start: ArrayLike, goal: ArrayLike, t0: float, max_speed: float | None = None,
-        turn_first: bool = False,
+        turn_first: bool = False, v_start: float = 0.0,
     ) -> Trajectory:
         """`plan_reference` within these limits; `max_speed` (m/s, e.g. a goal's) replaces the
-        speed limit for this plan only."""
+        speed limit for this plan only; `v_start` (m/s) the robot's speed at t0."""
         vmax = min(self.max_speed if max_speed is None else max_speed, self.speed_cap)
         return plan_reference(
             start, goal, t0, vmax, self.max_accel, max_lat_accel=self.max_lat_accel,
             max_omega=self.max_omega, max_alpha=self.max_alpha,
             wheel_rim_speed=self.wheel_rim_speed, wheel_base=self.wheel_base,
-            turn_first=turn_first,
+            turn_first=turn_first, v_start=v_start,
         )
 
 
@@ -159,10 +159,14 @@ def _curvature(d1: FloatArray, d2: FloatArray) -> FloatArray:
     return cross / np.maximum(n, 1e-9) ** 3
 
 
-def _profile(s: FloatArray, vmax: FloatArray, accel: float) -> tuple[FloatArray, FloatArray]:
-    """Forward/backward pass: speeds at nodes (rest at both ends) and node times."""
+def _profile(
+    s: FloatArray, vmax: FloatArray, accel: float, v_start: float = 0.0
+) -> tuple[FloatArray, FloatArray]:
+    """Forward/backward pass: speeds at nodes (v_start, within the limits and what can still
+    stop by the end, at the first; rest at the last) and node times."""
     v = vmax.copy()
-    v[0] = v[-1] = 0.0
+    v[0] = min(max(v_start, 0.0), v[0])
+    v[-1] = 0.0
     ds = np.diff(s)
     for k in range(1, len(v)):
         v[k] = min(v[k], np.sqrt(v[k - 1] ** 2 + 2 * accel * ds[k - 1]))
@@ -186,18 +190,24 @@ def plan_reference(
     wheel_rim_speed: float = 2.0,
     wheel_base: float = WHEEL_BASE_M,
     turn_first: bool = False,
+    v_start: float = 0.0,
     _split: bool = True,
 ) -> Trajectory:
     """Plan the reference from `start` to `goal` ((3,) poses) starting at time t0 (s).
 
     turn_first: turn on the spot towards the goal, drive straight, turn to the goal heading
-    (what is done anyway when the goal is behind), e.g. to close a small sideways offset."""
+    (what is done anyway when the goal is behind), e.g. to close a small sideways offset.
+    v_start (m/s): the robot's forward speed at t0 (a replan of a moving robot); the
+    reference then starts at that speed instead of at rest (within its limits and what can
+    still stop at the goal). A plan that turns on the spot first starts at rest."""
     start = np.asarray(start, dtype=float).reshape(3)
     goal = np.asarray(goal, dtype=float).reshape(3)
     if not (np.all(np.isfinite(start)) and np.all(np.isfinite(goal))):
         raise ValueError("start and goal poses must be finite")
     if max_speed <= 0 or max_accel <= 0:
         raise ValueError("max_speed and max_accel must be positive")
+    if not np.isfinite(v_start):
+        raise ValueError("v_start must be finite")
     goal = np.array([goal[0], goal[1], float(wrap_angle(goal[2]))])
     start = np.array([start[0], start[1], float(wrap_angle(start[2]))])
     dist = float(np.hypot(*(goal[:2] - start[:2])))
@@ -240,7 +250,7 @@ def plan_reference(
         vmax = np.minimum(vmax, np.sqrt(max_lat_accel / np.maximum(kappa, 1e-12)))
         vmax = np.minimum(vmax, max_omega / np.maximum(kappa, 1e-12))
     vmax = np.minimum(vmax, wheel_rim_speed / (1.0 + 0.5 * wheel_base * kappa))
-    v, t = _profile(s, vmax, max_accel)
+    v, t = _profile(s, vmax, max_accel, v_start)
     return Trajectory(t0, start, goal, ctrl, t, s, v, u, False)
 
 

@@ -227,7 +227,9 @@ def test_refbank_replanning_one_slot_into_a_compaction_keeps_every_table():
 def _dropout_run(delay_s: float, t_drop: float, gap_s: float, seed: int = 1):
     """The experiment's loop and plant with the camera frozen for gap_s from t_drop (the last
     frame held, as when frames stop arriving): per tick (state, tracking error), the final
-    true pose, and the true pose and the reference start of every replan after the first."""
+    true pose, and for every replan after the first (true pose, reference start pose, true
+    forward speed m/s, the reference's speed at its start m/s)."""
+    from soccer.kernel.robot import body_velocity
     from soccer.simbot.sensor import SensorModel
     from soccer.tools.experiment import Scenario, experiment_params
 
@@ -250,7 +252,9 @@ def _dropout_run(delay_s: float, t_drop: float, gap_s: float, seed: int = 1):
         last = (meas, tcap)
         res = loop.tick(t, meas, tcap, False)
         if res.decision.replan[0] and k > 0:
-            starts.append((plant.pose[0].copy(), loop.refs.sample(t)[0][0].copy()))
+            ref_pose, ref_vel = loop.refs.sample(t)
+            v_true = float(body_velocity(plant, sc.robot)[0][0])
+            starts.append((plant.pose[0].copy(), ref_pose[0].copy(), v_true, float(ref_vel[0, 0])))
         rows.append((int(res.decision.state[0]), float(res.tracking_error[0])))
         cmd = np.stack([res.omega_left, res.omega_right], axis=1)
         for j in range(sub):
@@ -273,8 +277,29 @@ def test_a_camera_dropout_mid_path_restarts_from_where_the_robot_is(delay_s, t_d
     states = [s for s, _ in rows]
     assert STALE in states  # the dropout was long enough to stop it
     assert len(starts) == 1, starts
-    true_at, ref_start = starts[0]
+    true_at, ref_start, _, _ = starts[0]
     assert math.hypot(*(true_at[:2] - ref_start[:2])) <= 0.02, (true_at, ref_start)
     err = [e for s, e in rows if s == TRACKING and math.isfinite(e)]
     assert max(err) <= 0.04, max(err)
+    assert math.hypot(final[0] - 2.0, final[1] - 2.0) <= 0.02, final
+
+
+@pytest.mark.parametrize(("delay_s", "t_drop"), [(0.8, 3.0), (2.0, 4.0), (0.15, 2.0)])
+def test_a_short_stale_blip_resumes_at_the_speed_the_robot_still_has(delay_s, t_drop):
+    """A camera hiccup just over the staleness margin (0.3 s) mid-path: the robot is
+    stopped, but only briefly, and is still rolling when frames come back. The new
+    reference starts at the model's speed of the robot then (not at rest), so the robot
+    goes on instead of being asked to have stopped where it starts. Before, the reference
+    started at 0 m/s with the robot at 0.33-0.60 m/s; max tracking error 4.89 / 2.26 / 4.61 cm
+    (0.8 / 2 / 0.15 s delay), now 1.28 / 1.77 / 0.85 cm; live at 0.8 s with the camera
+    thread stalled 0.3 s three times, 5.06 -> 2.14 cm."""
+    rows, final, starts = _dropout_run(delay_s, t_drop, 0.3)
+    assert STALE in [s for s, _ in rows]
+    assert len(starts) == 1, starts
+    true_at, ref_start, v_true, v_ref = starts[0]
+    assert v_true > 0.05, v_true  # it was still moving at the restart
+    assert abs(v_ref - v_true) <= 0.02, (v_ref, v_true)
+    assert math.hypot(*(true_at[:2] - ref_start[:2])) <= 0.02, (true_at, ref_start)
+    err = [e for s, e in rows if s == TRACKING and math.isfinite(e)]
+    assert max(err) <= 0.02, max(err)
     assert math.hypot(final[0] - 2.0, final[1] - 2.0) <= 0.02, final

@@ -70,3 +70,39 @@ def test_bad_input():
         plan_reference([0, 0, np.nan], [1, 1, 0], 0.0)
     with pytest.raises(ValueError):
         plan_reference([0, 0, 0], [1, 1, 0], 0.0, max_speed=0.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(x1=st.floats(0.3, 2.5), y1=coord, th1=st.floats(-1.0, 1.0),
+       v_start=st.floats(0.0, 2.0), vmax=st.floats(0.2, 1.5), amax=st.floats(0.3, 3.0))
+def test_a_reference_from_a_moving_robot_starts_at_its_speed(x1, y1, th1, v_start, vmax, amax):
+    """v_start (a replan of a moving robot): the reference starts at that speed where the
+    limits and the stop at the goal allow it (never above them), and still ends at rest in
+    the goal within the same limits."""
+    goal = np.array([x1, y1, th1])
+    tr = plan_reference(np.zeros(3), goal, 1.0, vmax, amax, v_start=v_start)
+    rest = plan_reference(np.zeros(3), goal, 1.0, vmax, amax)
+    ts = np.linspace(1.0, tr.t_end, 3001)
+    pose, vel = tr.sample_array(ts)
+    assert np.allclose(pose[0], 0.0, atol=1e-9)
+    end = tr.sample(tr.t_end)
+    assert np.allclose(end.pose[:2], goal[:2], atol=1e-9) and end.v == 0
+    assert np.all(vel[:, 0] >= 0) and vel[:, 0].max() <= vmax + 1e-9
+    acc = np.diff(vel[:, 0]) / (ts[1] - ts[0])
+    assert np.all(np.abs(acc) <= amax * 1.02 + 1e-6)
+    if not tr.spin and tr.then is None:  # one curve (not turn-drive-turn)
+        assert vel[0, 0] <= v_start + 1e-9
+        assert tr.t_end <= rest.t_end + 1e-9  # never slower than from rest
+    else:
+        assert vel[0, 0] == 0.0
+
+
+def test_a_reference_from_a_moving_robot_keeps_its_speed_when_it_can():
+    tr = plan_reference(np.zeros(3), np.array([2.0, 0.0, 0.0]), 0.0, 1.0, 1.0, v_start=0.6)
+    assert tr.sample(0.0).v == pytest.approx(0.6)
+    assert plan_reference(np.zeros(3), np.array([2.0, 0.0, 0.0]), 0.0, 1.0, 1.0).sample(0.0).v == 0
+    # too fast to stop in 0.1 m at 1 m/s^2: it starts at what can still stop there
+    tr = plan_reference(np.zeros(3), np.array([0.1, 0.0, 0.0]), 0.0, 1.0, 1.0, v_start=0.9)
+    assert tr.sample(0.0).v <= np.sqrt(2 * 1.0 * 0.1) + 1e-6
+    with pytest.raises(ValueError):
+        plan_reference(np.zeros(3), np.zeros(3), 0.0, 1.0, 1.0, v_start=float("nan"))
