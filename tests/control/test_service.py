@@ -112,18 +112,12 @@ def test_late_joiner_drives_the_paper_scenario_over_zenoh(router_endpoint, sessi
     delay = 0.15
     window = plan_reference(np.zeros(3), np.array(GOAL), 0.0).t_end + 1.0
     offline = offline_measured_error(delay, window)
-    for attempt in range(2):
-        live, load = drive_paper_scenario(session, procs, router_endpoint, f"lj{attempt}", delay)
-        print(f"tracking error (rms, max) m: live {live}, offline {offline}; harness {load}")
-        if live[0] <= 1.5 * offline[0] and live[1] <= 1.5 * offline[1]:
-            return
-        overloaded = load["cmd_late_p90_ms"] > 3.0 or load["max_gap_ms"] > 30.0
-        if not overloaded:
-            break
-    if overloaded:
-        pytest.xfail(f"machine overloaded ({load}); live {live} vs offline {offline}")
-    assert live[0] <= 1.5 * offline[0], (live, offline)
-    assert live[1] <= 1.5 * offline[1], (live, offline)
+    live, load = drive_paper_scenario(session, procs, router_endpoint, "lj", delay)
+    print(f"tracking error (rms, max) m: live {live}, offline {offline}; harness {load}")
+    # one run, no retry: the harness integrates the plant on the wall clock exactly
+    # (tests/control/harness.py), so its own lateness does not show as tracking error
+    assert live[0] <= 1.5 * offline[0], (live, offline, load)
+    assert live[1] <= 1.5 * offline[1], (live, offline, load)
 
 
 @pytest.mark.slow
