@@ -30,7 +30,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,6 +37,7 @@ from numpy.typing import NDArray
 from soccer.control.avoid import Avoider, AvoidParams, AvoidResult
 from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
 from soccer.control.kernels import zero_nonfinite
+from soccer.control.loop_types import ReferenceShaper, ShapeInput, TickResult
 from soccer.control.peers import PeerView, merge
 from soccer.control.predictor import CommandHistory, rollout
 from soccer.control.refbank import RefBank
@@ -75,71 +75,6 @@ class LoopParams:
             raise ValueError(
                 f"unknown controller {self.default_controller!r}; one of {CONTROLLER_NAMES}"
             )
-
-
-@dataclass
-class TickResult:
-    """Everything one tick decided, row per robot slot."""
-
-    t: float
-    decision: Decision
-    controller: list[str]
-    """Controller name per slot (shared between ticks until a goal changes it: read only)."""
-    v: FloatArray
-    omega: FloatArray
-    omega_left: FloatArray
-    omega_right: FloatArray
-    measured: FloatArray
-    """(N,3) pose used (NaN rows: none)."""
-    t_capture: FloatArray
-    predicted: FloatArray
-    compensated: FloatArray
-    reference: FloatArray
-    """(N,3) reference pose for t+period, Y_r(k+1) (NaN without a reference)."""
-    goal: FloatArray
-    error: FloatArray
-    """(N,4) E_x, E_y, E_theta, E_d (NaN where the controller did not run)."""
-    delay: FloatArray
-    """t - t_capture, s."""
-    tracking_error: FloatArray
-    """|reference(t_capture) - measured| in the plane, m (NaN without reference/pose)."""
-    avoid: AvoidResult | None = None
-    """What avoidance did this tick (None: avoidance off)."""
-
-
-@dataclass(frozen=True)
-class ShapeInput:
-    """What an avoidance stage sees each tick (row per slot; see the module doc)."""
-
-    t: float
-    """Tick time, s; the reference is for t + period."""
-    period_s: float
-    robot_ids: list[int]
-    world: IntArray
-    """(N,) field of each slot; only slots of the same world interact."""
-    state: NDArray[np.int8]
-    """(N,) supervisor states (soccer.control.supervisor)."""
-    run: NDArray[np.bool_]
-    """(N,) slots whose controller runs this tick."""
-    measured: FloatArray
-    """(N,3) latest (delayed) measured pose, NaN: none."""
-    t_capture: FloatArray
-    """(N,) its capture time, s."""
-    estimate: FloatArray
-    """(N,3) this tick's Y_c(k+1), the predicted pose at t + period (NaN: not run)."""
-    ref_next: FloatArray
-    """(N,3) planned Y_r(k+1) (NaN: no reference)."""
-    ref_vel: FloatArray
-    """(N,2) its (v m/s, omega rad/s)."""
-    goal: FloatArray
-    """(N,3) goal poses (NaN: none)."""
-
-
-class ReferenceShaper(Protocol):
-    def __call__(self, inp: ShapeInput) -> tuple[FloatArray, FloatArray]:
-        """The reference (N,3) and (v, omega) (N,2) to track instead of inp.ref_next /
-        inp.ref_vel (return them unchanged to leave a slot alone)."""
-        ...
 
 
 class ControlLoop:
@@ -307,24 +242,8 @@ class ControlLoop:
         # camera last saw it)
         need = d.replan.any() or (self.avoider is not None and rest.any())
         now = rollout(self._sent, pose, t_capture, t) if need else pose
-        v_now: FloatArray | None = None
-        for i in np.flatnonzero(d.replan).tolist():
-            # a replan starts where the robot is now: for a re-approach the previous tick's
-            # estimate of this tick's pose, otherwise the delayed pose rolled forward through
-            # the commands sent since (the same pose from rest; not the camera's old view of
-            # a robot that drove on until a stale camera or an e-stop stopped it)
-            # (and, from a moving robot, at the speed the commands sent have given it: a
-            # robot resuming after a short stale blip or given a new goal mid-path is not
-            # asked to be at rest at its start)
-            re = bool(d.reapproach[i]) and bool(np.isfinite(self._estimate[i]).all())
-            start = self._estimate[i] if re else (
-                now[i] if np.isfinite(now[i]).all() else pose[i])
-            if v_now is None:
-                v_now = self._sent.speed_at(t)
-            self._seg_t0[i] = t
-            self.refs.set(i, self._plan(i, start, t, re, 0.0 if re else float(v_now[i])))
-            if self.avoider is not None:  # its carrot restarts where the reference does
-                self.avoider.reset(np.arange(n) == i, np.tile(start, (n, 1)))
+        if d.replan.any():
+            self._replan(t, d, pose, now)
         if d.reset.any():
             for c in self._controllers.values():
                 c.reset(d.reset)
@@ -341,31 +260,11 @@ class ControlLoop:
                 run=run, measured=pose, t_capture=t_capture, estimate=est,
                 ref_next=ref_next, ref_vel=ref_vel, goal=self.goal,
             ))
-        av = None
         self.last_run = run
+        av, behind = None, np.full(n, np.nan)
         if self.avoider is not None:
-            then = self.avoider.history_at(t_capture)  # the carrots when the camera looked
-            behind = np.hypot(then[:, 0] - pose[:, 0], then[:, 1] - pose[:, 1])
-            # a frame taken before the current reference's first sample (at its start + T)
-            # was not tracking it (at rest, stopped, or on a previous reference): no error
-            behind[t_capture < self._seg_t0 + T] = np.nan
-            nb = None
-            if peers is not None and others_xy is not None:
-                m = np.asarray(others_xy).reshape(-1, 2).shape[0]
-                nb = merge(others_ids, others_xy,
-                           np.zeros((m, 2)) if others_vel is None else others_vel,
-                           np.zeros(m) if others_span is None else others_span, peers)
-            elif peers is not None:
-                nb = merge(None, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), peers)
-            av = self.avoider.step(
-                t, self.refs.sample(t)[0], ref_next, ref_vel, run, now, self.goal,
-                self.refs.done(t + T),
-                others_xy if nb is None else nb.xy, others_vel if nb is None else nb.vel,
-                world=self.world, others_span=others_span if nb is None else nb.span,
-                others_peer=None if nb is None else nb.peer,
-                others_moving=None if nb is None else nb.moving, estimate=est,
-                behind=behind, others_excess=None if nb is None else nb.excess,
-            )
+            av, behind = self._avoid(t, run, pose, t_capture, now, ref_next, ref_vel, est,
+                                     others_xy, others_vel, others_span, others_ids, peers)
             ref_next, ref_vel = av.ref_next, av.ref_vel
         out = self._command(groups, ref_next, ref_vel)
         self._estimate = out[5]
@@ -374,30 +273,69 @@ class ControlLoop:
         self._sent.record(t + self.control_params.actuation_delay_s, cmd)
         if av is not None:
             d.state[run & av.blocked] = BLOCKED
-            # the carrots at the frames' capture times, taken before the step (its new
-            # entry is at t + T, after every capture): `behind` is the tracking error
-            tracking_error = behind
-        else:  # the same against the reference at t_capture, compiled
-            tracking_error = self.refs.tracking_error(t_capture, pose, self._seg_t0, T)
+        else:  # the same as `behind`, against the reference at t_capture, compiled
+            behind = self.refs.tracking_error(t_capture, pose, self._seg_t0, T)
         return TickResult(
-            t=t,
-            decision=d,
-            controller=self._names,
-            v=out[0],
-            omega=out[1],
-            omega_left=out[2],
-            omega_right=out[3],
-            measured=pose,
-            t_capture=t_capture,
-            predicted=out[4],
-            compensated=out[5],
-            reference=ref_next,
-            goal=self.goal.copy(),
-            error=out[6],
-            delay=t - t_capture,
-            tracking_error=tracking_error,
-            avoid=av,
+            t=t, decision=d, controller=self._names, v=out[0], omega=out[1],
+            omega_left=out[2], omega_right=out[3], measured=pose, t_capture=t_capture,
+            predicted=out[4], compensated=out[5], reference=ref_next, goal=self.goal.copy(),
+            error=out[6], delay=t - t_capture, tracking_error=behind, avoid=av,
         )
+
+    def _replan(self, t: float, d: Decision, pose: FloatArray, now: FloatArray) -> None:
+        """New references for the rows `d.replan` says, from where each robot is now.
+
+        A re-approach starts at the previous tick's estimate of this tick's pose; any other
+        replan at the delayed pose rolled forward through the commands sent since (`now`;
+        the same pose from rest; not the camera's old view of a robot that drove on until
+        a stale camera or an e-stop stopped it), and at the forward speed those commands
+        have given it (a robot resuming after a short stale blip, or given a new goal
+        mid-path, is not asked to be at rest where it starts)."""
+        n = self.n
+        v_now = self._sent.speed_at(t)
+        for i in np.flatnonzero(d.replan).tolist():
+            re = bool(d.reapproach[i]) and bool(np.isfinite(self._estimate[i]).all())
+            start = self._estimate[i] if re else (
+                now[i] if np.isfinite(now[i]).all() else pose[i])
+            self._seg_t0[i] = t
+            self.refs.set(i, self._plan(i, start, t, re, 0.0 if re else float(v_now[i])))
+            if self.avoider is not None:  # its carrot restarts where the reference does
+                self.avoider.reset(np.arange(n) == i, np.tile(start, (n, 1)))
+
+    def _avoid(
+        self, t: float, run: NDArray[np.bool_], pose: FloatArray, t_capture: FloatArray,
+        now: FloatArray, ref_next: FloatArray, ref_vel: FloatArray, est: FloatArray,
+        others_xy: FloatArray | None, others_vel: FloatArray | None,
+        others_span: FloatArray | None, others_ids: IntArray | None, peers: PeerView | None,
+    ) -> tuple[AvoidResult, FloatArray]:
+        """The avoidance step (see `tick` for the others_* and peers), and the tracking
+        error against the carrots at the frames' capture times (taken before the step: its
+        new entry is at t + T, after every capture)."""
+        assert self.avoider is not None
+        T = self.params.period_s
+        then = self.avoider.history_at(t_capture)  # the carrots when the camera looked
+        behind = np.hypot(then[:, 0] - pose[:, 0], then[:, 1] - pose[:, 1])
+        # a frame taken before the current reference's first sample (at its start + T)
+        # was not tracking it (at rest, stopped, or on a previous reference): no error
+        behind[t_capture < self._seg_t0 + T] = np.nan
+        nb = None
+        if peers is not None and others_xy is not None:
+            m = np.asarray(others_xy).reshape(-1, 2).shape[0]
+            nb = merge(others_ids, others_xy,
+                       np.zeros((m, 2)) if others_vel is None else others_vel,
+                       np.zeros(m) if others_span is None else others_span, peers)
+        elif peers is not None:
+            nb = merge(None, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), peers)
+        av = self.avoider.step(
+            t, self.refs.sample(t)[0], ref_next, ref_vel, run, now, self.goal,
+            self.refs.done(t + T),
+            others_xy if nb is None else nb.xy, others_vel if nb is None else nb.vel,
+            world=self.world, others_span=others_span if nb is None else nb.span,
+            others_peer=None if nb is None else nb.peer,
+            others_moving=None if nb is None else nb.moving, estimate=est,
+            behind=behind, others_excess=None if nb is None else nb.excess,
+        )
+        return av, behind
 
     def _prepare(
         self, t: float, run: NDArray[np.bool_], pose: FloatArray, t_capture: FloatArray,
