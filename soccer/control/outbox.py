@@ -2,7 +2,7 @@
 
 `cmd_batch` builds the tick's `CmdBatch` (the one message the radio waits for);
 `telemetry` builds each robot's `Telemetry`; both are pure functions of a
-`TickResult`, returning the generated structs of `soccer.kernel.messages.codec`.
+`TickResult`, returning the generated structs of `soccer.kernel.fastcodec.codec`.
 `Outbox` is a worker thread that, after the batch is out, encodes and publishes the
 per-robot `cmd` (for tools; marked `keys.DERIVED`) and `telemetry`, so none of that
 runs before the last command has left (docs/topics.md, "The hot path").
@@ -20,15 +20,8 @@ import numpy as np
 from soccer.control.loop import TickResult
 from soccer.control.supervisor import STATE_NAMES
 from soccer.fabric.worker import BoundedWorker
-from soccer.kernel.messages import (
-    Cmd,
-    CmdBatch,
-    Command,
-    Pose2D,
-    PoseError,
-    Telemetry,
-    codec,
-)
+from soccer.kernel.fastcodec import codec
+from soccer.kernel.messages import Cmd, CmdBatch, Command, Pose2D, PoseError, Telemetry
 
 CMD, BATCH, TEL = codec(Cmd), codec(CmdBatch), codec(Telemetry)
 _Cmd, _Batch, _Tel = CMD.struct, BATCH.struct, TEL.struct

@@ -27,7 +27,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from soccer.kernel.messages import MAX_ROBOTS, Intent, IntentRobot, codec
+from soccer.kernel.fastcodec import codec
+from soccer.kernel.messages import MAX_ROBOTS, Intent, IntentRobot
 
 if TYPE_CHECKING:
     from soccer.control.loop import ControlLoop

@@ -42,6 +42,7 @@ from soccer.fabric.bus import keys
 from soccer.fabric.port import Bus, Sample
 from soccer.fabric.runner import Run, serve
 from soccer.fabric.zenoh_bus import ZenohBus
+from soccer.kernel.fastcodec import codec
 from soccer.kernel.messages import (
     DetectionFrame,
     Estop,
@@ -49,7 +50,6 @@ from soccer.kernel.messages import (
     MessageError,
     Pose,
     UnidentifiedRobots,
-    codec,
     decode,
 )
 

@@ -10,22 +10,18 @@ Every model rejects unknown fields and non-finite numbers. Encoding is JSON
 Raw camera frames are the one exception (binary, see `FrameHeader`).
 
 The hot path (a camera's `DetectionFrame` in, a tick's `CmdBatch` out, telemetry) uses
-`codec(cls)`: msgspec structs generated from these models at import (same fields, order,
-defaults and bounds), 4-7x faster than pydantic for the same JSON (docs/topics.md, "Codecs").
-The models stay the one definition; `soccer-host schemas` prints theirs.
+`soccer.kernel.fastcodec.codec(cls)`: msgspec structs generated from these models (same
+fields, order, defaults and bounds), 4-7x faster than pydantic for the same JSON
+(docs/topics.md, "Codecs"). The models stay the one definition; `soccer-host schemas` prints
+theirs.
 """
 
 from __future__ import annotations
 
-import functools
 import json
-import types
-from typing import Annotated, Any, Generic, Literal, TypeVar, Union, get_args, get_origin
+from typing import Annotated, Any, Literal, TypeVar
 
-import annotated_types as at
-import msgspec
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
-from pydantic.fields import FieldInfo
 
 __all__ = [
     "MAX_ROBOTS",
@@ -57,9 +53,6 @@ __all__ = [
     "MessageError",
     "encode",
     "decode",
-    "Codec",
-    "codec",
-    "struct_of",
     "MESSAGE_TYPES",
     "json_schemas",
 ]
@@ -428,93 +421,3 @@ def json_schemas() -> dict[str, Any]:
 
 def dumps_schemas() -> str:
     return json.dumps(json_schemas(), indent=2, sort_keys=True)
-
-
-# -- fast codecs: msgspec structs derived from the models ---------------------------------
-_BOUNDS = {at.Ge: "ge", at.Gt: "gt", at.Le: "le", at.Lt: "lt",
-           at.MaxLen: "max_length", at.MinLen: "min_length"}
-
-
-def _meta(metadata: list[Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for m in metadata:
-        if isinstance(m, FieldInfo):
-            out.update(_meta(m.metadata))
-        elif type(m) in _BOUNDS:
-            name = _BOUNDS[type(m)]
-            out[name] = getattr(m, name)
-    return out
-
-
-def _struct_type(tp: Any, metadata: list[Any]) -> Any:
-    """The msgspec type of a model field's annotation with its pydantic bounds."""
-    origin = get_origin(tp)
-    if origin is Annotated:
-        base, *extra = get_args(tp)
-        return _struct_type(base, [*extra, *metadata])
-    if origin in (Union, types.UnionType):  # bounds apply to the non-None members
-        args = [a if a is type(None) else _struct_type(a, metadata) for a in get_args(tp)]
-        return functools.reduce(lambda a, b: a | b, args)
-    if origin is list:
-        (item,) = get_args(tp)
-        tp = list[_struct_type(item, [])]  # type: ignore[misc]
-    elif origin is dict:
-        k, v = get_args(tp)
-        tp = dict[_struct_type(k, []), _struct_type(v, [])]  # type: ignore[misc]
-    elif isinstance(tp, type) and issubclass(tp, Message):
-        tp = struct_of(tp)
-    elif origin is not Literal and tp not in (int, float, bool, str, type(None)):
-        raise TypeError(f"no msgspec type for {tp!r}")
-    bounds = _meta(metadata)
-    return Annotated[tp, msgspec.Meta(**bounds)] if bounds else tp
-
-
-@functools.cache
-def struct_of(cls: type[Message]) -> type[msgspec.Struct]:
-    """The msgspec struct of a model: same fields in the same order, same defaults and
-    bounds, unknown fields rejected (generated, so it cannot drift from the model)."""
-    fields: list[tuple[str, Any, Any]] = []
-    for name, f in cls.model_fields.items():
-        tp = _struct_type(f.annotation, list(f.metadata))
-        fields.append((name, tp) if f.is_required() else (name, tp, f.default))  # type: ignore[arg-type]
-    return msgspec.defstruct(
-        cls.__name__, fields, kw_only=True, forbid_unknown_fields=True, module=__name__,
-        gc=False,  # no reference cycles: keep the hot path's many small structs out of the GC
-    )
-
-
-
-
-class Codec(Generic[M]):
-    """JSON codec of one message type through its generated struct (`struct_of`).
-
-    `decode` validates like the model (ranges, unknown fields, non-finite numbers are out
-    of range for JSON) and returns the struct; `encode` writes a struct (or a model) as
-    the same JSON the model writes. Structs are built unvalidated: build them from values
-    the caller owns (a loop's finite outputs), decode what comes from outside."""
-
-    def __init__(self, cls: type[M]) -> None:
-        self.cls = cls
-        self.struct: type[msgspec.Struct] = struct_of(cls)
-        self._dec = msgspec.json.Decoder(self.struct, strict=False)
-        self._enc = msgspec.json.Encoder()
-
-    def decode(self, payload: bytes | bytearray | memoryview | str) -> Any:
-        try:
-            return self._dec.decode(payload)
-        except (msgspec.ValidationError, msgspec.DecodeError) as exc:
-            raise MessageError(f"invalid {self.cls.__name__}: {exc}") from None
-
-    def encode(self, obj: msgspec.Struct | Message) -> bytes:
-        if isinstance(obj, Message):
-            return encode(obj)
-        return self._enc.encode(obj)
-
-    def model(self, obj: msgspec.Struct) -> M:
-        """The pydantic model of a decoded struct (validated again; off the hot path)."""
-        return self.cls.model_validate(msgspec.to_builtins(obj))
-
-
-@functools.cache
-def codec(cls: type[M]) -> Codec[M]:
-    return Codec(cls)

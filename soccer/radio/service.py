@@ -24,15 +24,8 @@ from soccer.fabric.config import ServiceSettings
 from soccer.fabric.port import Sample
 from soccer.fabric.runner import Run, serve
 from soccer.fabric.zenoh_bus import ZenohBus
-from soccer.kernel.messages import (
-    Cmd,
-    CmdBatch,
-    Estop,
-    Feedback,
-    MessageError,
-    RadioStats,
-    codec,
-)
+from soccer.kernel.fastcodec import codec
+from soccer.kernel.messages import Cmd, CmdBatch, Estop, Feedback, MessageError, RadioStats
 from soccer.radio import codec as radio_codec
 from soccer.radio.faults import FaultConfig, FaultyTransport
 from soccer.radio.link import RadioCore

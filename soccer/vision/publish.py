@@ -21,14 +21,8 @@ import numpy as np
 from soccer.fabric.bus import keys
 from soccer.fabric.port import Bus, Publisher
 from soccer.fabric.worker import BoundedWorker
-from soccer.kernel.messages import (
-    Ball,
-    DetectedBall,
-    DetectedRobot,
-    DetectionFrame,
-    Pose,
-    codec,
-)
+from soccer.kernel.fastcodec import codec
+from soccer.kernel.messages import Ball, DetectedBall, DetectedRobot, DetectionFrame, Pose
 from soccer.vision.detect import Detections
 
 FRAME, POSE, BALL = codec(DetectionFrame), codec(Pose), codec(Ball)

@@ -7,14 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from soccer.control.inbox import IN_VIEW_S, EstopFlag, GoalInbox, PoseBoard
-from soccer.kernel.messages import (
-    DetectedRobot,
-    DetectionFrame,
-    Estop,
-    Goal,
-    Pose,
-    codec,
-)
+from soccer.kernel.fastcodec import codec
+from soccer.kernel.messages import DetectedRobot, DetectionFrame, Estop, Goal, Pose
 
 
 def _pose(rid: int, tc: float, x: float = 0.0, camera: int = 0) -> Pose:

@@ -1,4 +1,4 @@
-"""The fast codecs (`messages.codec`, msgspec structs generated from the models) accept,
+"""The fast codecs (`fastcodec.codec`, msgspec structs generated from the models) accept,
 reject and write exactly what the pydantic models do, for every message type."""
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from soccer.kernel.fastcodec import codec
 from soccer.kernel.messages import (
     MESSAGE_TYPES,
     Cmd,
@@ -18,7 +19,6 @@ from soccer.kernel.messages import (
     DetectionFrame,
     Message,
     MessageError,
-    codec,
     decode,
     encode,
 )

@@ -7,7 +7,8 @@ import numpy as np
 from soccer.fabric.bus import keys
 from soccer.fabric.memory_bus import MemoryBus
 from soccer.fabric.port import Sample
-from soccer.kernel.messages import Ball, DetectionFrame, Pose, codec, decode
+from soccer.kernel.fastcodec import codec
+from soccer.kernel.messages import Ball, DetectionFrame, Pose, decode
 from soccer.vision.detect import Detections
 from soccer.vision.publish import FramePublisher, detection_frame
 

@@ -3,7 +3,7 @@
 For an N-robot `DetectionFrame` (decoded by control) and `CmdBatch` (encoded by control,
 decoded by radio), and N `Telemetry` (encoded by control's outbox): pydantic
 (`model_validate_json`, model construction + `model_dump_json`) against the msgspec
-structs generated from the same models (`soccer.kernel.messages.codec`). Median of
+structs generated from the same models (`soccer.kernel.fastcodec.codec`). Median of
 `repeats` timed calls after a warm-up, in microseconds, in this process (no I/O).
 """
 
@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from soccer.kernel.fastcodec import codec
 from soccer.kernel.messages import (
     Cmd,
     CmdBatch,
@@ -23,7 +24,6 @@ from soccer.kernel.messages import (
     DetectionFrame,
     Pose2D,
     Telemetry,
-    codec,
 )
 
 

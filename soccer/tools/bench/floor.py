@@ -24,14 +24,8 @@ from typing import Any
 import numpy as np
 
 from soccer.fabric import bus
-from soccer.kernel.messages import (
-    Cmd,
-    CmdBatch,
-    DetectedBall,
-    DetectedRobot,
-    DetectionFrame,
-    codec,
-)
+from soccer.kernel.fastcodec import codec
+from soccer.kernel.messages import Cmd, CmdBatch, DetectedBall, DetectedRobot, DetectionFrame
 
 PING = "soccer/bench/floor/{}/frame"
 PONG = "soccer/bench/floor/{}/answer"

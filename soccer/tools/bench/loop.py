@@ -93,7 +93,8 @@ def measure(
 ) -> dict[str, Any]:
     """One run: a control process for robots 0..n-1; returns latency statistics (ms)."""
     from soccer.fabric.zenoh_bus import ZenohBus
-    from soccer.kernel.messages import CmdBatch, codec
+    from soccer.kernel.fastcodec import codec
+    from soccer.kernel.messages import CmdBatch
     from soccer.tools.bench.floor import frames
     from soccer.vision.publish import FramePublisher
     from soccer.web.goals import GoalServer, GoalStore
