@@ -14,6 +14,9 @@
 ARG BASE=python:3.11-slim-bookworm
 
 FROM ${BASE} AS deps
+# on every stage (they inherit it): .ci/compose-e2e.sh removes the untagged images a rebuild
+# leaves behind by this label, and nothing else
+LABEL org.opencontainers.image.title="soccer-host"
 ENV PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1

@@ -20,5 +20,8 @@ echo "compose e2e: engine up; running tests/tools/test_compose_engine.py (log: $
 nice -n 10 .venv/bin/python -m pytest -q -s -p no:rerunfailures -m docker \
   tests/tools/test_compose_engine.py
 rc=$?
+# each rebuild re-tags soccer-host and leaves the previous image untagged; on the vfs storage
+# driver every layer is a full copy, so they add up quickly: remove ours (by label) only
+docker image prune -f --filter "label=org.opencontainers.image.title=soccer-host" >/dev/null 2>&1 || true
 grep -E 'TIME|TIMES' "$SOCCER_COMPOSE_E2E_LOG" || true
 exit $rc
