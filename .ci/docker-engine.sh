@@ -69,9 +69,12 @@ else
     mkdir -p "$(dirname "$DOCKERD_LOG")"
     : >"$DOCKERD_LOG"
     started=yes
-    # setsid + nohup: the daemon outlives this script and the CI step that ran it
-    setsid nohup dockerd --iptables=false --ip-masq=false --bridge=none \
-      --storage-driver=vfs >>"$DOCKERD_LOG" 2>&1 </dev/null &
+    # setsid + nohup: the daemon outlives this script and the CI step that ran it; every
+    # inherited descriptor above 2 is closed first, so the daemon (and its containerd) do not
+    # keep a caller's lock or pipe open for ever (e.g. `flock LOCK .ci/run` would never free)
+    ( for fd in /proc/self/fd/*; do n=${fd##*/}; [ "$n" -gt 2 ] && eval "exec $n>&-"; done 2>/dev/null
+      exec setsid nohup dockerd --iptables=false --ip-masq=false --bridge=none \
+        --storage-driver=vfs >>"$DOCKERD_LOG" 2>&1 </dev/null ) &
   fi
   deadline=$((SECONDS + WAIT_S))
   until engine_up; do
