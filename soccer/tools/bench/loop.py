@@ -179,9 +179,11 @@ def measure(
     }
 
 
-def tick_cost(n: int, ticks: int = 200) -> dict[str, float]:
-    """In-process cost of one tick, ms: the hot path (loop step + the `CmdBatch` encoded)
-    and, apart, what the outbox does after it (n per-robot `cmd` + n `telemetry`)."""
+def tick_cost(n: int, ticks: int = 200, idle_s: float = 1.0 / 60.0) -> dict[str, float]:
+    """In-process cost of one tick, ms: the hot path (loop step + the `CmdBatch` encoded),
+    back to back, after `idle_s` asleep (`cold_*`: the service ticks once per camera frame)
+    and after `idle_s` spinning (`busy_wait_p50_ms`); and, apart, what the outbox does
+    after it (n per-robot `cmd` + n `telemetry`)."""
     from soccer.control.outbox import Outbox, Sent, cmd_batch
     from soccer.control.service import ControlService, ControlSettings
 
@@ -208,11 +210,27 @@ def tick_cost(n: int, ticks: int = 200) -> dict[str, float]:
         a = time.perf_counter()
         outbox.send(Sent(batch, res))
         after.append(time.perf_counter() - a)
+    cold: list[float] = []
+    busy: list[float] = []
+    for j in range(ticks // 2 + ticks // 5):  # one tick per period, asleep in between, and
+        svc.board.t_capture[:] = time.time() - 0.15  # (the last fifth) spinning instead:
+        if j < ticks // 2:  # what the idle CPU costs (its wake-up), not cache eviction
+            time.sleep(idle_s)
+        else:
+            end = time.perf_counter() + idle_s
+            while time.perf_counter() < end:
+                pass
+        a = time.perf_counter()
+        svc.tick()
+        (cold if j < ticks // 2 else busy).append(time.perf_counter() - a)
     c, u, o = (np.asarray(x[20:]) * 1e3 for x in (costs, cpu, after))
+    k, w = np.asarray(cold[5:]) * 1e3, np.asarray(busy[5:]) * 1e3
     return {
         "robots": n, "p50_ms": _pct(c, 50), "p99_ms": _pct(c, 99),
         "cpu_p50_ms": _pct(u, 50), "cpu_p99_ms": _pct(u, 99),
         "after_batch_p50_ms": _pct(o, 50), "after_batch_p99_ms": _pct(o, 99),
+        "cold_p50_ms": _pct(k, 50), "cold_p99_ms": _pct(k, 99), "idle_s": idle_s,
+        "busy_wait_p50_ms": _pct(w, 50),
     }
 
 
@@ -324,13 +342,16 @@ def _run_bench(
     finally:
         _stop(router)
     for n in (8, 16, 22, 32):
-        c = tick_cost(n)
+        c = tick_cost(n, idle_s=period_ms / 1e3)
         results["tick_cost"].append(c)
         print(
             f"in-process tick cost {n:3d} robots (loop + batch encoded): wall p50 "
             f"{c['p50_ms']:.2f} p99 {c['p99_ms']:.2f} ms, cpu p50 {c['cpu_p50_ms']:.2f} p99 "
-            f"{c['cpu_p99_ms']:.2f} ms | after the batch (worker: {n} cmd + {n} telemetry "
-            f"encoded) p50 {c['after_batch_p50_ms']:.2f} p99 {c['after_batch_p99_ms']:.2f} ms",
+            f"{c['cpu_p99_ms']:.2f} ms; after {c['idle_s'] * 1e3:.1f} ms asleep p50 "
+            f"{c['cold_p50_ms']:.2f} p99 {c['cold_p99_ms']:.2f} ms, spinning "
+            f"{c['busy_wait_p50_ms']:.2f} | after the batch (worker: {n} cmd + {n} "
+            f"telemetry encoded) p50 {c['after_batch_p50_ms']:.2f} p99 "
+            f"{c['after_batch_p99_ms']:.2f} ms",
             flush=True,
         )
     ok = [r["robots"] for r in results["runs"] if r["latency_ms"]["p99"] < period_ms]
