@@ -33,3 +33,5 @@ def test_bench_loop_reports_floor_and_pipeline(tmp_path: Path) -> None:
     lat = run["latency_ms"]
     assert all(math.isfinite(lat[k]) and lat[k] > 0 for k in ("p50", "p99", "max"))
     assert [c["robots"] for c in res["tick_cost"]] == [8, 16, 22, 32]
+    for c in res["tick_cost"]:  # hot, after a period asleep, after a period spinning
+        assert all(c[k] > 0 for k in ("p50_ms", "cold_p50_ms", "busy_wait_p50_ms"))
