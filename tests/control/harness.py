@@ -4,13 +4,22 @@ It plays robots and camera for a control service under test: subscribes to the
 robots' `cmd`, integrates `soccer.kernel.robot.plant_step` in real time, takes a "frame" at
 the camera rate (pose + seeded noise, stamped `t_capture`) and publishes each pose
 once it is `delay_s` old (stamped `t_sent`), like a slow vision pipeline.
+
+`PlantHarness` runs the plant (`_Plant`) in its own spawned process with its own Zenoh
+session, as a robot and a camera are apart from the host: a stall of the test process (a
+long GIL hold by a finaliser, a collection, another thread) then cannot hold back the
+robot's reception of commands, its physics or its camera. CI saw such a stall once (the
+plant thread 0.6 s without a wake-up, commands received and applied 0.6 s late, a 27 cm
+"tracking error"); inside the plant's own process it still integrates all wall time exactly.
 """
 
 from __future__ import annotations
 
 import collections
+import multiprocessing
 import threading
 import time
+from multiprocessing.managers import BaseManager
 from typing import Any
 
 import numpy as np
@@ -21,10 +30,13 @@ from soccer.kernel.messages import Cmd, Pose, decode, encode
 from soccer.kernel.robot import RobotParams, initial_state, plant_step
 
 
-class PlantHarness:
+class _Plant:
+    """The plant, the camera delay line and the robots' radio end, in one process (the
+    harness's child); `endpoint` is the router's."""
+
     def __init__(
         self,
-        session: Any,
+        endpoint: str,
         robot_ids: list[int],
         start: np.ndarray,
         delay_s: float,
@@ -33,7 +45,7 @@ class PlantHarness:
         seed: int = 7,
         pose_noise: tuple[float, float] = (0.002, 0.01),
     ) -> None:
-        self.session = session
+        self.session = session = bus.open_session([endpoint])
         self.ids = list(robot_ids)
         self.slot = {r: i for i, r in enumerate(self.ids)}
         self.delay_s, self.fps, self.substeps = delay_s, fps, substeps
@@ -88,14 +100,29 @@ class PlantHarness:
         with self._lock:
             return self.state.pose[self.slot[robot_id]].copy()
 
-    def start(self) -> PlantHarness:
+    def start(self) -> None:
         self._thread.start()
-        return self
 
     def close(self) -> None:
         self._stop.set()
         self._thread.join(5)
         bus.close_quietly(self._subs + self._pubs)
+        self.session.close()
+
+    def set_publishing(self, on: bool) -> None:
+        (self.publishing.set if on else self.publishing.clear)()
+
+    def last_capture(self) -> np.ndarray:
+        return self.last_t_capture.copy()
+
+    def truth_count(self) -> int:
+        with self._lock:
+            return len(self.truth)
+
+    def truth_since(self, k: int) -> list[tuple[float, np.ndarray]]:
+        """The true poses (t, (N, 3)) of every frame from the k-th on."""
+        with self._lock:
+            return list(self.truth[k:])
 
     def _run(self) -> None:
         """Integrate the plant on the wall clock (time.time, the clock of `t_rx` and the
@@ -165,3 +192,81 @@ class PlantHarness:
                     )
                 )
             self.last_t_capture[:] = t_cap
+
+
+class _Manager(BaseManager):
+    pass
+
+
+_Manager.register("Plant", _Plant)
+
+
+class _Publishing:
+    """`PlantHarness.publishing`: `clear()` stops the camera (frames are dropped), `set()`
+    resumes it (an Event's two methods, across the process boundary)."""
+
+    def __init__(self, plant: Any) -> None:
+        self._plant = plant
+
+    def set(self) -> None:
+        self._plant.set_publishing(True)
+
+    def clear(self) -> None:
+        self._plant.set_publishing(False)
+
+
+class PlantHarness:
+    """The plant harness (module doc) in a spawned child process; the same calls as the
+    plant itself, each a round trip to the child."""
+
+    def __init__(
+        self,
+        endpoint: str,
+        robot_ids: list[int],
+        start: np.ndarray,
+        delay_s: float,
+        fps: float = 60.0,
+        substeps: int = 4,
+        seed: int = 7,
+        pose_noise: tuple[float, float] = (0.002, 0.01),
+    ) -> None:
+        # spawn, not fork: the test process holds Zenoh sessions and their threads
+        self._mgr = _Manager(ctx=multiprocessing.get_context("spawn"))
+        self._mgr.start()
+        try:
+            self._plant: Any = self._mgr.Plant(  # type: ignore[attr-defined]
+                endpoint, list(robot_ids), np.asarray(start, float).reshape(-1, 3),
+                float(delay_s), fps, substeps, seed, tuple(pose_noise))
+        except BaseException:
+            self._mgr.shutdown()
+            raise
+        self.publishing = _Publishing(self._plant)
+
+    def start(self) -> PlantHarness:
+        self._plant.start()
+        return self
+
+    def close(self) -> None:
+        try:
+            self._plant.close()
+        finally:
+            self._mgr.shutdown()
+
+    def pose_of(self, robot_id: int) -> np.ndarray:
+        return np.asarray(self._plant.pose_of(robot_id))
+
+    def cmds_of(self, robot_id: int) -> list[tuple[float, Cmd]]:
+        return list(self._plant.cmds_of(robot_id))
+
+    def overload(self) -> dict[str, float]:
+        return dict(self._plant.overload())
+
+    def last_capture(self) -> np.ndarray:
+        """(N,) t_capture of the last frame published per robot (NaN: none yet)."""
+        return np.asarray(self._plant.last_capture())
+
+    def truth_count(self) -> int:
+        return int(self._plant.truth_count())
+
+    def truth_since(self, k: int = 0) -> list[tuple[float, np.ndarray]]:
+        return list(self._plant.truth_since(k))

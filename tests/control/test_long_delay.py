@@ -29,7 +29,7 @@ from tests.control.test_service import GOAL, Telemetries, wait_ready
 @pytest.mark.parametrize("delay_s", [2.0, 0.8])
 def test_reaches_the_goal_behind_a_long_camera_delay(router_endpoint, session, procs, delay_s):
     tel = Telemetries(session)
-    h = PlantHarness(session, [0], np.zeros((1, 3)), delay_s=delay_s, seed=11).start()
+    h = PlantHarness(router_endpoint, [0], np.zeros((1, 3)), delay_s=delay_s, seed=11).start()
     inst = f"long{int(delay_s * 1e3)}"
     try:
         p = procs("control", "--robots", "0", "--connect", router_endpoint, "--instance", inst,
@@ -70,7 +70,7 @@ def test_a_camera_dropout_mid_path_at_2_s_restarts_where_the_robot_is(
     47.8 cm tracking error and a 2.6 s longer trip after such a blip."""
     delay_s = 2.0
     tel = Telemetries(session)
-    h = PlantHarness(session, [0], np.zeros((1, 3)), delay_s=delay_s, seed=12).start()
+    h = PlantHarness(router_endpoint, [0], np.zeros((1, 3)), delay_s=delay_s, seed=12).start()
     try:
         p = procs("control", "--robots", "0", "--connect", router_endpoint, "--instance",
                   "drop", env={"SOCCER_DELAY_MS": "2000"}, name="control-drop")
@@ -84,8 +84,7 @@ def test_a_camera_dropout_mid_path_at_2_s_restarts_where_the_robot_is(
         h.publishing.clear()
         t_off = time.time()
         assert wait_until(lambda: tel.state(0) == "stale", 5), p.output()
-        with h._lock:
-            n_stop = len(h.truth)
+        n_stop = h.truth_count()
         d_stop = math.hypot(*(h.pose_of(0)[:2] - GOAL[:2]))
         # the outage lasts 0.6 s of wall time (the scenario, not a synchronisation)
         assert wait_until(lambda: time.time() - t_off >= 0.6, 2)
@@ -97,9 +96,8 @@ def test_a_camera_dropout_mid_path_at_2_s_restarts_where_the_robot_is(
         final = h.pose_of(0)
         err = [m.tracking_error for m in ms if m.state == "tracking"
                and m.tracking_error is not None]
-        with h._lock:
-            after = [math.hypot(*(pose[0, :2] - GOAL[:2])) for _, pose in h.truth[n_stop:]]
-            truth = list(h.truth)
+        truth = h.truth_since(0)
+        after = [math.hypot(*(pose[0, :2] - GOAL[:2])) for _, pose in truth[n_stop:]]
         # the fix itself: the first reference after the stop starts where the robot is
         k_st = next(k for k, m in enumerate(ms) if m.state == "stale" and m.t >= t_off)
         back = next(m for m in ms[k_st:] if m.state == "tracking" and m.reference is not None)

@@ -81,7 +81,7 @@ def drive_paper_scenario(session, procs, endpoint, instance, delay):
     web = GoalServer(session, GoalStore())
     web.set(Goal(robot_id=0, x=GOAL[0], y=GOAL[1], theta=GOAL[2], controller="pfc-delay"))
     tel = Telemetries(session)
-    h = PlantHarness(session, [0], np.zeros((1, 3)), delay_s=delay).start()
+    h = PlantHarness(endpoint, [0], np.zeros((1, 3)), delay_s=delay).start()
     try:
         p = start_control(procs, endpoint, "0", instance, "--delay-ms", str(delay * 1e3))
         wait_ready(session, p, instance)
@@ -126,7 +126,8 @@ def test_stale_pose_zeroes_within_two_periods_and_resumes(router_endpoint, sessi
     delay_ms, stale_ms = 50.0, 100.0
     web = GoalServer(session, GoalStore())
     tel = Telemetries(session)
-    h = PlantHarness(session, [3], np.array([[0.0, 0.0, 0.0]]), delay_s=delay_ms / 1e3).start()
+    h = PlantHarness(router_endpoint, [3], np.array([[0.0, 0.0, 0.0]]),
+                     delay_s=delay_ms / 1e3).start()
     try:
         p = start_control(
             procs, router_endpoint, "3", "st", "--delay-ms", str(delay_ms), "--stale-ms",
@@ -141,7 +142,7 @@ def test_stale_pose_zeroes_within_two_periods_and_resumes(router_endpoint, sessi
         ), p.output()
         h.publishing.clear()
         assert wait_until(lambda: tel.state(3) == "stale", 10), p.output()
-        threshold = float(h.last_t_capture[0]) + (delay_ms + stale_ms) / 1e3
+        threshold = float(h.last_capture()[0]) + (delay_ms + stale_ms) / 1e3
 
         def cmds_after() -> list:
             return [c for _, c in h.cmds_of(3) if c.t_issue > threshold]
@@ -177,7 +178,7 @@ def test_two_instances_estop_and_overlap_refused(router_endpoint, session, procs
     web = GoalServer(session, GoalStore())
     tel = Telemetries(session)
     start = np.array([[0.0, -0.4 + 0.3 * i, 0.0] for i in ids])
-    h = PlantHarness(session, ids, start, delay_s=0.05).start()
+    h = PlantHarness(router_endpoint, ids, start, delay_s=0.05).start()
     try:
         a = start_control(procs, router_endpoint, "0-1", "a", "--delay-ms", "50")
         b = start_control(  # the other trigger mode, side by side

@@ -167,7 +167,7 @@ def test_restart_restores_goals_disarmed_and_control_does_not_move(procs, router
     assert fetch_goals(session, [0], timeout_s=1.0) == {}  # not served to control
 
     tel = Telemetries(session)
-    h = PlantHarness(session, [0], np.zeros((1, 3)), delay_s=0.05).start()
+    h = PlantHarness(router_endpoint, [0], np.zeros((1, 3)), delay_s=0.05).start()
     try:
         control = procs("control", "--robots", "0", "--connect", router_endpoint,
                         "--instance", "dis", name="control")  # fmt: skip
