@@ -129,12 +129,25 @@ class keys:  # noqa: N801 - a namespace of key-expression helpers
         return int(parts[2])
 
 
+_HANDED_OUT: set[tuple[int, int]] = set()
+_HANDED_OUT_LOCK = threading.Lock()
+
+
 def free_port(kind: int = socket.SOCK_STREAM) -> int:
     """A currently free localhost port (TCP by default; socket.SOCK_DGRAM for UDP), for
-    benches and tests that start their own router and services."""
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    benches and tests that start their own router and services; never one this process
+    has handed out before. Zenoh sessions retry their endpoints for ever, so a session or
+    process left over from an earlier run would otherwise join a later, unrelated router
+    that happens to get the same port (and bring its state: tokens, subscriptions)."""
+    with _HANDED_OUT_LOCK:
+        for _ in range(64):
+            with socket.socket(socket.AF_INET, kind) as s:
+                s.bind(("127.0.0.1", 0))
+                port = int(s.getsockname()[1])
+            if (kind, port) not in _HANDED_OUT:
+                _HANDED_OUT.add((kind, port))
+                return port
+    raise OSError("no localhost port that was not handed out before")
 
 
 def make_config(
