@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from soccer.tools.bench.live import summarise, tracking_errors
 
@@ -55,3 +56,18 @@ def test_vision_noise_and_prediction_error_split() -> None:
     assert abs(p["prediction_bias_along_m"] - 0.01) < 1e-6
     assert abs(p["prediction_bias_across_m"] - 0.002) < 1e-6
     assert vision_noise(poses[:0], truth) == {} and prediction_error(comp[:0], truth, period) == {}
+
+
+def test_offline_comparison_runs_at_the_noise_vision_measured() -> None:
+    """bench live's offline side simulates the camera with the noise measured live (the
+    same sensor on both sides); more noise there gives a larger offline error."""
+    from soccer.tools.bench.live import _measured_noise, offline
+
+    rows = [{"per_run": [{"vision_xy_std_m": 0.002, "vision_theta_std_rad": 0.012},
+                         {"vision_xy_std_m": 0.004, "vision_theta_std_rad": 0.014}]},
+            {"per_run": [{"error": "timed out"}]}]
+    assert _measured_noise(rows) == pytest.approx((0.003, 0.013))
+    assert _measured_noise([{"per_run": [{}]}]) is None
+    base = offline([150.0], "pfc-delay", seeds=3)[150.0]
+    noisy = offline([150.0], "pfc-delay", seeds=3, noise=(0.006, 0.03))[150.0]
+    assert noisy["tracking_rms_error_m"] > 1.5 * base["tracking_rms_error_m"], (base, noisy)

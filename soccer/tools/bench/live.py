@@ -285,10 +285,13 @@ def live(
 
 
 def offline(
-    delays_ms: list[float], controller: str, settle_s: float = 3.0, seeds: int = 30
+    delays_ms: list[float], controller: str, settle_s: float = 3.0, seeds: int = 30,
+    noise: tuple[float, float] | None = None,
 ) -> dict[float, dict[str, Any]]:
     """The offline experiment's numbers for the same scenario, mean over its seeds
     (30 by default: with 10 the mean max error moves by about 20% with the noise draw).
+    noise: (xy std m, heading std rad) of the simulated camera; None: the experiment's
+    default (2 mm, 0.01 rad).
 
     Uses `soccer-host experiment --json` (the documented contract); falls back to
     `soccer.tools.experiment` in-process where that command is not there.
@@ -301,6 +304,9 @@ def offline(
             "--delays-ms", ",".join(f"{x:g}" for x in delays_ms), "--seeds", str(seeds),
             "--json", str(path),
         ]
+        if noise is not None:
+            cmd += ["--noise-mm", f"{noise[0] * 1e3:.4g}", "--noise-deg",
+                    f"{np.degrees(noise[1]):.4g}"]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
         if r.returncode == 0 and path.exists():
             rows = json.loads(path.read_text())["results"]
@@ -353,14 +359,14 @@ def main(
     repeats: int = 1,
     control_args: tuple[str, ...] = (),
 ) -> list[dict[str, Any]]:
-    """Live runs (mean over `repeats`) beside the offline experiment's mean over seeds."""
+    """Live runs (mean over `repeats`) beside the offline experiment's mean over seeds.
+
+    The offline runs simulate the camera with the noise vision was measured to have in these
+    live runs (per-axis xy std and heading std against truth, mean over the runs): the same
+    sensor, so that the ratio compares the control loops, not two noise levels. The
+    experiment's default noise (2 mm, 0.01 rad) is kept beside it (`default_offline_*`,
+    `default_ratio_*`)."""
     rows: list[dict[str, Any]] = []
-    ref: dict[float, dict[str, Any]] = {}
-    if offline_too:
-        try:
-            ref = offline(delays_ms, controller)
-        except (RuntimeError, KeyError, ValueError, subprocess.TimeoutExpired) as exc:
-            print(f"offline experiment unavailable: {exc}", file=sys.stderr)
     for d in delays_ms:
         runs = [
             live(d, controller, timeout_s, simbot_args=simbot_args,
@@ -380,15 +386,48 @@ def main(
         row["per_run"] = [{k: v for k, v in r.items() if k != "series"} for r in runs]
         if len(runs) == 1:
             row["series"] = runs[0].get("series")
-        off = ref.get(float(d))
-        if off is not None:
-            for k in METRICS:
-                row[f"offline_{k}"] = off.get(k)
-                if row.get(k) is not None and off.get(k):
-                    row[f"ratio_{k}"] = row[k] / off[k]
-            row["offline_runs"] = off.get("runs")
         rows.append(row)
+    if offline_too:
+        _compare_offline(rows, delays_ms, controller)
     return rows
+
+
+def _measured_noise(rows: list[dict[str, Any]]) -> tuple[float, float] | None:
+    """Mean (xy std m, heading std rad) of vision against truth over every live run."""
+    xy = [r["vision_xy_std_m"] for row in rows for r in row["per_run"]
+          if r.get("vision_xy_std_m") is not None]
+    th = [r["vision_theta_std_rad"] for row in rows for r in row["per_run"]
+          if r.get("vision_theta_std_rad") is not None]
+    return (float(np.mean(xy)), float(np.mean(th))) if xy and th else None
+
+
+def _compare_offline(rows: list[dict[str, Any]], delays_ms: list[float],
+                     controller: str) -> None:
+    noise = _measured_noise(rows)
+    for prefix, nz in (("", noise), ("default_", None)):
+        if prefix == "" and nz is None:
+            continue
+        try:
+            ref = offline(delays_ms, controller, noise=nz)
+        except (RuntimeError, KeyError, ValueError, subprocess.TimeoutExpired) as exc:
+            print(f"offline experiment unavailable: {exc}", file=sys.stderr)
+            continue
+        for row in rows:
+            off = ref.get(float(row["delay_ms"]))
+            if off is None:
+                continue
+            for k in METRICS:
+                row[f"{prefix}offline_{k}"] = off.get(k)
+                if row.get(k) is not None and off.get(k):
+                    row[f"{prefix}ratio_{k}"] = row[k] / off[k]
+            row[f"{prefix}offline_runs"] = off.get("runs")
+            if nz is not None:
+                row["offline_noise_xy_m"], row["offline_noise_theta_rad"] = nz
+    if noise is None:  # no vision statistics: the default-noise comparison is the one
+        for row in rows:
+            for k in list(row):
+                if k.startswith("default_"):
+                    row[k[len("default_"):]] = row[k]
 
 
 def table(rows: list[dict[str, Any]]) -> str:
@@ -418,4 +457,13 @@ def table(rows: list[dict[str, Any]]) -> str:
             f"{cm(g('offline_max_error_m'))}{cm(g('offline_rms_error_m'))}"
             f"   ({g('runs')} live, {g('offline_runs') or 0} offline runs)"
         )
+    nz = next((r for r in rows if r.get("offline_noise_xy_m") is not None), None)
+    if nz is not None:
+        lines.append(
+            f"offline camera noise as vision measured it here: "
+            f"{nz['offline_noise_xy_m'] * 1e3:.2f} mm, "
+            f"{np.degrees(nz['offline_noise_theta_rad']):.2f} deg; at the experiment's "
+            "default (2 mm, 0.57 deg) the ratios max / rms are "
+            + ", ".join(f"{r['delay_ms']:.0f} ms {x(r.get('default_ratio_tracking_max_error_m'))}"
+                        f" /{x(r.get('default_ratio_tracking_rms_error_m'))}" for r in rows))
     return "\n".join(lines)
