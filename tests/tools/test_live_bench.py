@@ -61,7 +61,7 @@ def test_vision_noise_and_prediction_error_split() -> None:
 def test_offline_comparison_runs_at_the_noise_vision_measured() -> None:
     """bench live's offline side simulates the camera with the noise measured live (the
     same sensor on both sides); more noise there gives a larger offline error."""
-    from soccer.tools.bench.live import _measured_noise, offline
+    from soccer.tools.bench.live_offline import _measured_noise, offline
 
     rows = [{"per_run": [{"vision_xy_std_m": 0.002, "vision_theta_std_rad": 0.012},
                          {"vision_xy_std_m": 0.004, "vision_theta_std_rad": 0.014}]},
