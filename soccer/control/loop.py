@@ -261,7 +261,7 @@ class ControlLoop:
                 ref_next=ref_next, ref_vel=ref_vel, goal=self.goal,
             ))
         self.last_run = run
-        av, behind = None, np.full(n, np.nan)
+        av = None
         if self.avoider is not None:
             av, behind = self._avoid(t, run, pose, t_capture, now, ref_next, ref_vel, est,
                                      others_xy, others_vel, others_span, others_ids, peers)
@@ -273,7 +273,7 @@ class ControlLoop:
         self._sent.record(t + self.control_params.actuation_delay_s, cmd)
         if av is not None:
             d.state[run & av.blocked] = BLOCKED
-        else:  # the same as `behind`, against the reference at t_capture, compiled
+        else:  # what `_avoid` gives, against the reference at t_capture, compiled
             behind = self.refs.tracking_error(t_capture, pose, self._seg_t0, T)
         return TickResult(
             t=t, decision=d, controller=self._names, v=out[0], omega=out[1],

@@ -56,8 +56,7 @@ def test_a_stalled_test_process_does_not_hold_back_the_plant(router_endpoint, se
             assert wait_until(lambda t_end=t_end: time.monotonic() - t_end >= 0.3, 2, poll_s=0.05)
         assert wait_until(lambda: tel.state(0) == "holding", 15), (tel.state(0), p.output())
         final = h.pose_of(0)
-        err = [m.tracking_error for m in tel.of(0) if m.state == "tracking"
-               and m.tracking_error is not None]
+        err = tel.tracking_errors(0)
         load = h.overload()
         print(f"GIL held {[round(x, 2) for x in held]} s; max tracking error "
               f"{max(err) * 100:.2f} cm; harness {load}")

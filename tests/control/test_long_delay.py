@@ -44,8 +44,7 @@ def test_reaches_the_goal_behind_a_long_camera_delay(router_endpoint, session, p
         ms = tel.of(0)
         t_hold = next(m.t for m in ms if m.state == "holding" and m.t > t_set)
         final = h.pose_of(0)
-        err = [m.tracking_error for m in ms if m.state == "tracking"
-               and m.tracking_error is not None]
+        err = tel.tracking_errors(0)
         load = h.overload()
         print(f"delay {delay_s} s: holding after {t_hold - t_set:.2f} s, final {final}, "
               f"max tracking error {max(err) * 100:.2f} cm, harness {load}")
@@ -94,8 +93,7 @@ def test_a_camera_dropout_mid_path_at_2_s_restarts_where_the_robot_is(
         ms = tel.of(0)
         t_hold = next(m.t for m in ms if m.state == "holding" and m.t > t_set)
         final = h.pose_of(0)
-        err = [m.tracking_error for m in ms if m.state == "tracking"
-               and m.tracking_error is not None]
+        err = tel.tracking_errors(0)
         truth = h.truth_since(0)
         after = [math.hypot(*(pose[0, :2] - GOAL[:2])) for _, pose in truth[n_stop:]]
         # the fix itself: the first reference after the stop starts where the robot is

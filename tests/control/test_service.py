@@ -37,6 +37,11 @@ class Telemetries:
         with self._lock:
             return list(self.by_robot.get(rid, []))
 
+    def tracking_errors(self, rid: int) -> list[float]:
+        """The tracking error (m) of every telemetry while the robot was tracking."""
+        return [m.tracking_error for m in self.of(rid)
+                if m.state == "tracking" and m.tracking_error is not None]
+
     def state(self, rid: int) -> str | None:
         ms = self.of(rid)
         return ms[-1].state if ms else None

@@ -99,9 +99,12 @@ def compare_offline(rows: list[dict[str, Any]], delays_ms: list[float], controll
     at the noise vision was measured to have (`offline_*`, `ratio_*`) and at the
     experiment's default noise (`default_offline_*`, `default_ratio_*`)."""
     noise = _measured_noise(rows)
-    for prefix, nz in (("", noise), ("default_", None)):
-        if prefix == "" and nz is None:
-            continue
+    # (camera noise, the row prefixes its numbers go to): the measured noise is the
+    # comparison; without vision statistics the default-noise run is both
+    plans: list[tuple[tuple[float, float] | None, tuple[str, ...]]] = (
+        [(noise, ("",)), (None, ("default_",))] if noise is not None
+        else [(None, ("", "default_"))])
+    for nz, prefixes in plans:
         try:
             ref = offline(delays_ms, controller, noise=nz)
         except (RuntimeError, KeyError, ValueError, subprocess.TimeoutExpired) as exc:
@@ -111,16 +114,11 @@ def compare_offline(rows: list[dict[str, Any]], delays_ms: list[float], controll
             off = ref.get(float(row["delay_ms"]))
             if off is None:
                 continue
-            for k in metrics:
-                row[f"{prefix}offline_{k}"] = off.get(k)
-                if row.get(k) is not None and off.get(k):
-                    row[f"{prefix}ratio_{k}"] = row[k] / off[k]
-            row[f"{prefix}offline_runs"] = off.get("runs")
+            for prefix in prefixes:
+                for k in metrics:
+                    row[f"{prefix}offline_{k}"] = off.get(k)
+                    if row.get(k) is not None and off.get(k):
+                        row[f"{prefix}ratio_{k}"] = row[k] / off[k]
+                row[f"{prefix}offline_runs"] = off.get("runs")
             if nz is not None:
                 row["offline_noise_xy_m"], row["offline_noise_theta_rad"] = nz
-    if noise is None:  # no vision statistics: the default-noise comparison is the one
-        for row in rows:
-            for k in list(row):
-                if k.startswith("default_"):
-                    row[k[len("default_"):]] = row[k]
-
