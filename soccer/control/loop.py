@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 
 from soccer.control.avoid import Avoider, AvoidParams, AvoidResult
 from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
+from soccer.control.fast_tick import FastTick
 from soccer.control.kernels import zero_nonfinite
 from soccer.control.loop_types import ReferenceShaper, ShapeInput, TickResult
 from soccer.control.peers import PeerView, merge
@@ -85,9 +86,11 @@ class ControlLoop:
         *,
         world: Sequence[int] | None = None,
         shaper: ReferenceShaper | None = None,
+        fused: bool = True,
     ) -> None:
         """robot_ids: one slot per robot. world: field id per slot (default all 0).
-        shaper: the avoidance stage (see the module doc), or None."""
+        shaper: the avoidance stage (see the module doc), or None. fused: run the common
+        tick compiled (soccer/control/fast_tick.py; False: always the step below)."""
         self.params = params or LoopParams()
         self.robot_ids = [int(r) for r in robot_ids]
         n = len(self.robot_ids)
@@ -125,6 +128,9 @@ class ControlLoop:
             None if self.params.avoid is None
             else Avoider(n, self.params.period_s, self.params.avoid)
         )
+        self.fused = fused
+        self._fast_ok: bool | None = None  # FastTick.applies, until a goal changes it
+        self._fast: FastTick | None = None
 
     @property
     def controller_of(self) -> list[str]:
@@ -170,6 +176,7 @@ class ControlLoop:
         self.controller_k[i] = CONTROLLER_NAMES.index(name)
         self._names = self._names.copy()  # results already handed out keep theirs
         self._names[i] = name
+        self._fast_ok = None
         self.has_goal[i] = True
         self._new_goal[i] = True
 
@@ -187,6 +194,7 @@ class ControlLoop:
                 raise ValueError(f"need {self.n} controller names of {CONTROLLER_NAMES}")
             self.controller_k[:] = [CONTROLLER_NAMES.index(c) for c in controllers]
             self._names = list(controllers)
+            self._fast_ok = None
         self.goal[:] = g
         self.max_speed = [None] * self.n
         self.has_goal[:] = True
@@ -223,9 +231,35 @@ class ControlLoop:
         (`soccer.control.peers`): those robots are avoided as planned, reciprocally, and
         their rows of `others_*` (matched by `others_ids`) are dropped.
         """
-        n, T = self.n, self.params.period_s
-        pose = np.asarray(pose, dtype=float).reshape(n, 3)
-        t_capture = np.asarray(t_capture, dtype=float).reshape(n)
+        n = self.n
+        pose = np.ascontiguousarray(pose, dtype=float).reshape(n, 3)
+        t_capture = np.ascontiguousarray(t_capture, dtype=float).reshape(n)
+        others = (others_xy, others_vel, others_span, others_ids)
+        fast = self._fast_tick()
+        if fast is None:
+            d = self._decide(t, pose, t_capture, estop)
+        else:  # compiled (soccer/control/fast_tick.py); a replan or reset goes on here
+            r = fast.tick(t, pose, t_capture, estop, others, peers)
+            if isinstance(r, TickResult):
+                return r
+            d = r
+        return self._step(t, d, pose, t_capture, others, peers)
+
+    def _fast_tick(self) -> FastTick | None:
+        """The compiled tick when it applies (`FastTick.applies`; `fused=False`: never)."""
+        if not self.fused or self.shaper is not None:
+            return None
+        if self._fast_ok is None:
+            self._fast_ok = FastTick.applies(self)
+        if not self._fast_ok:
+            return None
+        if self._fast is None:
+            self._fast = FastTick(self)
+        return self._fast
+
+    def _decide(self, t: float, pose: FloatArray, t_capture: FloatArray,
+                estop: bool) -> Decision:
+        """The supervisor's step on the goal errors and the references' ends."""
         ref_done = self.refs.done(t)
         if self.avoider is not None:  # the reference has ended when the carrot is back on it
             ref_done = ref_done & self.avoider.on_nominal
@@ -235,6 +269,15 @@ class ControlLoop:
             self.refs.done(t_capture),
         )
         self._new_goal[:] = False
+        return d
+
+    def _step(
+        self, t: float, d: Decision, pose: FloatArray, t_capture: FloatArray,
+        others: tuple[FloatArray | None, FloatArray | None, FloatArray | None, IntArray | None],
+        peers: PeerView | None,
+    ) -> TickResult:
+        """The tick after the supervisor's decision d (the statement of the compiled one)."""
+        n, T = self.n, self.params.period_s
         rest = ~d.run  # run: state == TRACKING
         # where every robot is now: its delayed pose rolled forward through the commands sent
         # (for a replan's start, and for avoidance: a robot that is not driven this tick,
@@ -264,7 +307,7 @@ class ControlLoop:
         av = None
         if self.avoider is not None:
             av, behind = self._avoid(t, run, pose, t_capture, now, ref_next, ref_vel, est,
-                                     others_xy, others_vel, others_span, others_ids, peers)
+                                     *others, peers)
             ref_next, ref_vel = av.ref_next, av.ref_vel
         out = self._command(groups, ref_next, ref_vel)
         self._estimate = out[5]
@@ -318,6 +361,21 @@ class ControlLoop:
         # a frame taken before the current reference's first sample (at its start + T)
         # was not tracking it (at rest, stopped, or on a previous reference): no error
         behind[t_capture < self._seg_t0 + T] = np.nan
+        av = self._avoid_step(t, run, now, ref_next, ref_vel, est, self.refs.sample(t)[0],
+                              self.refs.done(t + T), behind, others_xy, others_vel,
+                              others_span, others_ids, peers)
+        return av, behind
+
+    def _avoid_step(
+        self, t: float, run: NDArray[np.bool_], now: FloatArray, ref_next: FloatArray,
+        ref_vel: FloatArray, est: FloatArray, nom_now: FloatArray,
+        nom_done: NDArray[np.bool_], behind: FloatArray, others_xy: FloatArray | None,
+        others_vel: FloatArray | None, others_span: FloatArray | None,
+        others_ids: IntArray | None, peers: PeerView | None,
+    ) -> AvoidResult:
+        """`Avoider.step` on the nominal reference at t (nom_now) and t + T, with the
+        others merged with the peers (see `tick`)."""
+        assert self.avoider is not None
         nb = None
         if peers is not None and others_xy is not None:
             m = np.asarray(others_xy).reshape(-1, 2).shape[0]
@@ -327,15 +385,14 @@ class ControlLoop:
         elif peers is not None:
             nb = merge(None, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), peers)
         av = self.avoider.step(
-            t, self.refs.sample(t)[0], ref_next, ref_vel, run, now, self.goal,
-            self.refs.done(t + T),
+            t, nom_now, ref_next, ref_vel, run, now, self.goal, nom_done,
             others_xy if nb is None else nb.xy, others_vel if nb is None else nb.vel,
             world=self.world, others_span=others_span if nb is None else nb.span,
             others_peer=None if nb is None else nb.peer,
             others_moving=None if nb is None else nb.moving, estimate=est,
             behind=behind, others_excess=None if nb is None else nb.excess,
         )
-        return av, behind
+        return av
 
     def _prepare(
         self, t: float, run: NDArray[np.bool_], pose: FloatArray, t_capture: FloatArray,
