@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from soccer.control.controllers import CONTROLLER_NAMES, PfcDelayCtl
+from soccer.control.fast_avoid import fused_avoid_tick
 from soccer.control.fuzzy import METHODS
 from soccer.control.loop_types import TickResult
 from soccer.control.supervisor import TRACKING, Decision
@@ -54,6 +55,12 @@ class FastTick:
             fz.v.half_range, fz.omega.half_range])
         self._fz = (a_theta, a_d, cons, cen)
         self._ones = np.ones(n, dtype=bool)
+        av = loop.avoider
+        self._avoid_fused = av is not None and av.p.method in ("orca", "none")
+        if av is not None:  # its kernels' scalars (soccer/control/avoid_tick_kernel.py)
+            self._pro = np.array(av._pro, dtype=float)
+            self._orca = np.array(av._orca, dtype=float)
+            self._fin = np.array(av._fin, dtype=float)
         self.ticks = 0
         """Ticks run compiled to the end (the others went on in the loop's step)."""
 
@@ -90,7 +97,9 @@ class FastTick:
              peers: Any) -> TickResult | Decision:
         """The tick, or the supervisor's decision when the loop's own path must go on."""
         lp = self.loop
-        if lp.avoider is not None:
+        if self._avoid_fused:
+            return fused_avoid_tick(self, t, pose, t_capture, estop, others, peers)
+        if lp.avoider is not None:  # (`sample`: its numpy step)
             return self._tick_avoid(t, pose, t_capture, estop, others, peers)
         a = self._common_args(t, pose, t_capture, estop)
         (state, replan, reset, reap, common, run, zero, v, w, wl, wr, ym, yc, ref, err, behind,
