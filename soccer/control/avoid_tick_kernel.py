@@ -19,7 +19,7 @@ it is inside them, in its order, on the same values (soccer/control/fast_tick.py
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, objmode
 
 from soccer.control.avoid_step_kernel import finish_kernel, gather_kernel, prologue_kernel
 from soccer.control.orca_kernel import choose_kernel
@@ -74,3 +74,42 @@ def close_kernel(t, t_rec, orca_on, idx, dist, run, ok, y, nom_now, nom_next, no
                           ht, head, count, valid_from, fresh, wheels, cmd, odom, model, state,
                           blocked)
     return (ref_next, ref_vel, shaped, constrained, wait, v), cmds
+
+
+@njit(cache=True)
+def avoid_tick_kernel(t, T, target, pose, t_capture, estop, goal, has_goal, new_goal,  # type: ignore[no-untyped-def]
+                      on_nominal, valid, t0, t_end, k, off, tpose, tvel, dt, prev, seen_prev,
+                      sv, ht, head, count, valid_from, fresh, wheels, cmd, odom, model, eT,
+                      known, last_tc, est, seg_t0, a_ht, a_hxy, oxy, ovel, span, peer, moving,
+                      oexcess, xy, heading, speed, error, world, pro, orca_on, k_nb, t_rec,
+                      a_head, fin, orca, law, a_theta, a_d, cons, cen):
+    """`open_kernel`, numpy's argsort (in object mode: numpy's own order of equal
+    distances), `close_kernel`, in one call: ((state, the decision's state, replan, reset,
+    reapproach, common, run, zero, tracking error, delay), (excess, omargin, oshare, ox,
+    blocked, gap), `close_kernel`'s two tuples); the last two empty when not common."""
+    out, pro_out = open_kernel(
+        t, T, target, pose, t_capture, estop, goal, has_goal, new_goal, on_nominal, valid, t0,
+        t_end, k, off, tpose, tvel, dt, prev, seen_prev, sv, ht, head, count, valid_from,
+        fresh, wheels, cmd, odom, model, eT, known, last_tc, est, seg_t0, a_ht, a_hxy, oxy,
+        ovel, span, peer, moving, oexcess, xy, heading, speed, error, world, pro)
+    (state, replan, reset, reap, common, run, zero, ok, y, estimate, _, ref_next, ref_vel,
+     nom_now, done_next, behind, delay) = out
+    excess, omargin, oshare, ox, vel_i, blocked, p1, offs, v_pref, dist, gap = pro_out
+    dstate = state.copy()  # the decision's (blocked rows marked in it)
+    head_out = (state, dstate, replan, reset, reap, common, run, zero, behind, delay)
+    av_out = (excess, omargin, oshare, ox, blocked, gap)
+    if not common:
+        e1, e2, e3 = np.empty(0), np.empty((0, 2)), np.empty((0, 3))
+        return head_out, av_out, (e3, e2, replan, replan, replan, e2), \
+            (e1, e1, e1, e1, e3, e3, np.empty((0, 4)))
+    idx = np.zeros((0, 0), dtype=np.int64)
+    if orca_on:
+        with objmode(idx="int64[:, ::1]"):
+            idx = np.argsort(dist, axis=1)[:, :k_nb].copy()
+    shaped, cmds = close_kernel(
+        t, t_rec, orca_on, idx, dist, run, ok, y, nom_now, ref_next, ref_vel, p1, offs,
+        blocked, done_next, gap, estimate, behind, oxy, ovel, world, excess, omargin, ox,
+        oshare, vel_i, v_pref, xy, heading, speed, on_nominal, a_ht, a_hxy, a_head, fin, orca,
+        law, a_theta, a_d, cons, cen, ht, head, count, valid_from, fresh, wheels, cmd, odom,
+        model, dstate)
+    return head_out, av_out, shaped, cmds

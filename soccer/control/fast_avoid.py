@@ -14,13 +14,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from soccer.control.avoid import AvoidResult
-from soccer.control.avoid_tick_kernel import close_kernel, open_kernel
+from soccer.control.avoid_tick_kernel import avoid_tick_kernel
 from soccer.control.loop_types import TickResult
 from soccer.control.peers import merge
 from soccer.control.supervisor import TRACKING, Decision
 
 if TYPE_CHECKING:
-    from soccer.control.avoid import Avoider
     from soccer.control.fast_tick import FastTick, Others
 
 f64 = np.float64
@@ -54,10 +53,6 @@ def neighbours(others: Others, peers: Any) -> tuple[Any, ...]:
             np.zeros(m) if excess is None else _c(excess, f64, m))
 
 
-def _state(av: Avoider) -> tuple[Any, ...]:
-    return av.xy, av.heading, av.speed, av.error, av.world
-
-
 def fused_avoid_tick(fast: FastTick, t: float, pose: Any, t_capture: Any, estop: bool,
                      others: Others, peers: Any) -> TickResult | Decision:
     """The tick (or, when a slot replans or resets, the supervisor's decision)."""
@@ -66,30 +61,22 @@ def fused_avoid_tick(fast: FastTick, t: float, pose: Any, t_capture: Any, estop:
     assert av is not None
     av.world = lp.world
     nb = neighbours(others, peers)
-    out, pro = open_kernel(*fast._common_args(t, pose, t_capture, estop), lp._seg_t0,  # type: ignore[call-arg]
-                           av._ht, av._hxy, *nb[:6], *_state(av), fast._pro)
-    (state, replan, reset, reap, common, run, zero, ok, y, est, now, ref_next, ref_vel,
-     nom_now, done_next, behind, delay) = out
+    n, m = lp.n, nb[0].shape[0]
+    j = av._head
+    (state, dstate, replan, reset, reap, common, run, zero, behind, delay), avs, shaped, cmds = \
+        avoid_tick_kernel(  # type: ignore[call-arg]
+            *fast._common_args(t, pose, t_capture, estop), lp._seg_t0, av._ht, av._hxy, *nb,
+            av.xy, av.heading, av.speed, av.error, av.world, fast._pro, fast._orca_on,
+            min(av.p.neighbours, n + m), t + fast._act, j, fast._fin, fast._orca, fast._law,
+            *fast._fz)
     lp.supervisor.state = state
     if not common:
         run = state == TRACKING
         return Decision(state=state.copy(), run=run, zero=~run, replan=replan, reset=reset,
                         reapproach=reap)
-    d = Decision(state=state.copy(), run=run, zero=zero, replan=replan, reset=reset,
-                 reapproach=reap)
+    d = Decision(state=dstate, run=run, zero=zero, replan=replan, reset=reset, reapproach=reap)
     lp.last_run = run
-    av.excess, av._omargin, av._oshare, av._ox, vel_i, blocked, p1, off, v_pref, dist, gap = pro
-    orca_on = av.p.method != "none"
-    n, m = lp.n, nb[0].shape[0]
-    idx = (np.argsort(dist, axis=1)[:, :min(av.p.neighbours, n + m)].copy() if orca_on
-           else _NO_IDX)
-    h, j = lp._sent, av._head
-    shaped, cmds = close_kernel(  # type: ignore[call-arg]
-        t, t + fast._act, orca_on, idx, dist, run, ok, y, nom_now, ref_next, ref_vel, p1, off,
-        blocked, done_next, gap, est, behind, nb[0], nb[1], av.world, av.excess, av._omargin,
-        av._ox, av._oshare, vel_i, v_pref, av.xy, av.heading, av.speed, av.on_nominal, av._ht,
-        av._hxy, j, fast._fin, fast._orca, fast._law, *fast._fz, h.t, h.head, h.count,
-        h.valid_from, h.fresh, h.wheels, h.cmd, h.odom, fast._model, d.state)
+    av.excess, av._omargin, av._oshare, av._ox, blocked, gap = avs
     av._head = (j + 1) % len(av._ht)
     rn, rv, active, constrained, wait, v_cmd = shaped
     res = AvoidResult(ref_next=rn, ref_vel=rv, active=active, constrained=constrained,
@@ -101,5 +88,3 @@ def fused_avoid_tick(fast: FastTick, t: float, pose: Any, t_capture: Any, estop:
         measured=pose, t_capture=t_capture, predicted=ym, compensated=yc, reference=rn,
         goal=lp.goal.copy(), error=err, delay=delay, tracking_error=behind, avoid=res)
 
-
-_NO_IDX = np.zeros((0, 0), dtype=np.int64)

@@ -61,6 +61,7 @@ class FastTick:
             self._pro = np.array(av._pro, dtype=float)
             self._orca = np.array(av._orca, dtype=float)
             self._fin = np.array(av._fin, dtype=float)
+            self._orca_on = av.p.method == "orca"
         self.ticks = 0
         """Ticks run compiled to the end (the others went on in the loop's step)."""
 
