@@ -19,6 +19,7 @@ import numpy as np
 from soccer.control.controllers import CONTROLLER_NAMES, PfcDelayCtl
 from soccer.control.fast_avoid import fused_avoid_tick
 from soccer.control.fuzzy import METHODS
+from soccer.control.loop_groups import avoid_step
 from soccer.control.loop_types import TickResult
 from soccer.control.supervisor import TRACKING, Decision
 from soccer.control.tick_kernel import command_kernel, prepare_kernel, tick_kernel
@@ -136,7 +137,7 @@ class FastTick:
         d = Decision(state=state.copy(), run=run, zero=zero, replan=replan, reset=reset,
                      reapproach=reap)
         lp.last_run = run
-        res = lp._avoid_step(t, run, now, ref_next, ref_vel, est, nom_now, done_next, behind,
+        res = avoid_step(lp, t, run, now, ref_next, ref_vel, est, nom_now, done_next, behind,
                              *others, peers)
         v, w, wl, wr, ym, yc, err = command_kernel(
             t + self._act, run, ok, y, res.ref_next, res.ref_vel, self._law, *self._fz, h.t,

@@ -37,13 +37,13 @@ from numpy.typing import NDArray
 from soccer.control.avoid import Avoider, AvoidParams, AvoidResult
 from soccer.control.controllers import CONTROLLER_NAMES, ControlParams, make_controller
 from soccer.control.fast_tick import FastTick
-from soccer.control.kernels import zero_nonfinite
+from soccer.control.loop_groups import avoid_step, command_groups, prepare_groups
 from soccer.control.loop_types import ReferenceShaper, ShapeInput, TickResult
-from soccer.control.peers import PeerView, merge
+from soccer.control.peers import PeerView
 from soccer.control.predictor import CommandHistory, rollout
 from soccer.control.refbank import RefBank
 from soccer.control.reference import PlannerLimits, Trajectory
-from soccer.control.step import Controller, Prepared
+from soccer.control.step import Controller
 from soccer.control.supervisor import (
     BLOCKED,
     Decision,
@@ -293,7 +293,7 @@ class ControlLoop:
 
         ref_next, ref_vel = self.refs.sample(t + T)
         run = d.run  # (state == TRACKING)
-        groups = self._prepare(t, run, pose, t_capture, ref_next, ref_vel)
+        groups = prepare_groups(self, t, run, pose, t_capture, ref_next, ref_vel)
         est = np.full((n, 3), np.nan)  # Y_c(k+1) of every running row
         for rows, _, prep in groups:
             est[rows] = prep.yc[rows]
@@ -309,7 +309,7 @@ class ControlLoop:
             av, behind = self._avoid(t, run, pose, t_capture, now, ref_next, ref_vel, est,
                                      *others, peers)
             ref_next, ref_vel = av.ref_next, av.ref_vel
-        out = self._command(groups, ref_next, ref_vel)
+        out = command_groups(self, groups, ref_next, ref_vel)
         self._estimate = out[5]
         cmd = np.empty((n, 2))
         cmd[:, 0], cmd[:, 1] = out[2], out[3]
@@ -361,82 +361,10 @@ class ControlLoop:
         # a frame taken before the current reference's first sample (at its start + T)
         # was not tracking it (at rest, stopped, or on a previous reference): no error
         behind[t_capture < self._seg_t0 + T] = np.nan
-        av = self._avoid_step(t, run, now, ref_next, ref_vel, est, self.refs.sample(t)[0],
-                              self.refs.done(t + T), behind, others_xy, others_vel,
-                              others_span, others_ids, peers)
+        av = avoid_step(self, t, run, now, ref_next, ref_vel, est, self.refs.sample(t)[0],
+                        self.refs.done(t + T), behind, others_xy, others_vel, others_span,
+                        others_ids, peers)
         return av, behind
-
-    def _avoid_step(
-        self, t: float, run: NDArray[np.bool_], now: FloatArray, ref_next: FloatArray,
-        ref_vel: FloatArray, est: FloatArray, nom_now: FloatArray,
-        nom_done: NDArray[np.bool_], behind: FloatArray, others_xy: FloatArray | None,
-        others_vel: FloatArray | None, others_span: FloatArray | None,
-        others_ids: IntArray | None, peers: PeerView | None,
-    ) -> AvoidResult:
-        """`Avoider.step` on the nominal reference at t (nom_now) and t + T, with the
-        others merged with the peers (see `tick`)."""
-        assert self.avoider is not None
-        nb = None
-        if peers is not None and others_xy is not None:
-            m = np.asarray(others_xy).reshape(-1, 2).shape[0]
-            nb = merge(others_ids, others_xy,
-                       np.zeros((m, 2)) if others_vel is None else others_vel,
-                       np.zeros(m) if others_span is None else others_span, peers)
-        elif peers is not None:
-            nb = merge(None, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), peers)
-        av = self.avoider.step(
-            t, nom_now, ref_next, ref_vel, run, now, self.goal, nom_done,
-            others_xy if nb is None else nb.xy, others_vel if nb is None else nb.vel,
-            world=self.world, others_span=others_span if nb is None else nb.span,
-            others_peer=None if nb is None else nb.peer,
-            others_moving=None if nb is None else nb.moving, estimate=est,
-            behind=behind, others_excess=None if nb is None else nb.excess,
-        )
-        return av
-
-    def _prepare(
-        self, t: float, run: NDArray[np.bool_], pose: FloatArray, t_capture: FloatArray,
-        ref_next: FloatArray, ref_vel: FloatArray,
-    ) -> list[tuple[NDArray[np.bool_], Controller, Prepared]]:
-        """`prepare` of every controller in use, on its rows (others NaN)."""
-        groups = []
-        ck = self.controller_k
-        uniform = bool((ck == ck[0]).all())  # (np.unique is slow for the common case)
-        ks = ([int(ck[0])] if run.any() else []) if uniform else np.unique(ck[run]).tolist()
-        for k in ks:
-            rows = run if uniform else run & (ck == k)
-            ctl = self._controller(CONTROLLER_NAMES[k])
-            if rows.all():
-                p, rn, rv = pose, ref_next, ref_vel
-            else:
-                rc = rows[:, None]
-                p = np.where(rc, pose, np.nan)
-                rn, rv = np.where(rc, ref_next, np.nan), np.where(rc, ref_vel, 0.0)
-            groups.append((rows, ctl, ctl.prepare(t, p, t_capture, rn, rv, self.goal)))
-        return groups
-
-    def _command(
-        self, groups: list[tuple[NDArray[np.bool_], Controller, Prepared]],
-        ref_next: FloatArray, ref_vel: FloatArray,
-    ) -> tuple[FloatArray, ...]:
-        """`command` of every prepared controller; (v, omega, left, right, predicted,
-        compensated, error), zero / NaN on rows not run."""
-        n = self.n
-        if len(groups) == 1 and bool(groups[0][0].all()):
-            o = groups[0][1].command(groups[0][2], ref_next, ref_vel)
-            zero_nonfinite(o.v, o.omega, o.omega_left, o.omega_right)  # never send NaN
-            return o.v, o.omega, o.omega_left, o.omega_right, o.predicted, o.compensated, o.error
-        v, w, wl, wr = (np.zeros(n) for _ in range(4))
-        ym, yc = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
-        err = np.full((n, 4), np.nan)
-        for rows, ctl, prep in groups:
-            rc = rows[:, None]
-            o = ctl.command(prep, np.where(rc, ref_next, np.nan), np.where(rc, ref_vel, 0.0))
-            for dst, src in ((v, o.v), (w, o.omega), (wl, o.omega_left), (wr, o.omega_right),
-                             (ym, o.predicted), (yc, o.compensated), (err, o.error)):
-                dst[rows] = src[rows]
-        zero_nonfinite(v, w, wl, wr)  # never send NaN to a robot
-        return v, w, wl, wr, ym, yc, err
 
     def _plan(self, i: int, start: FloatArray, t: float, turn_first: bool = False,
               v_start: float = 0.0) -> Trajectory:

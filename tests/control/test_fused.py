@@ -151,3 +151,18 @@ def test_fused_tick_is_the_loop_step_tick_by_tick(n: int, ticks: int, avoid: str
 def test_fused_tick_with_an_actuation_delay() -> None:
     assert _run(5, 400, None, seed=3, act_s=0.01) > 200
     assert _run(5, 300, "orca", seed=4, act_s=0.01) > 150
+
+
+def test_warm_up_compiles_the_fused_tick() -> None:
+    """After `warm_kernels` (its loops run with and without avoidance) no compiled tick
+    adds a signature: no tick of the service pays for a compilation."""
+    from soccer.control import avoid_tick_kernel, tick_kernel
+    from soccer.control.warm import warm_kernels
+
+    kernels = (tick_kernel.tick_kernel, avoid_tick_kernel.avoid_tick_kernel)
+    lp = loop_params()
+    warm_kernels(lp)
+    before = [len(k.signatures) for k in kernels]
+    assert all(before)
+    assert _run(3, 60, None, seed=1) > 30 and _run(3, 60, "orca", seed=2) > 30
+    assert [len(k.signatures) for k in kernels] == before

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
+from soccer.control.avoid import AvoidParams
 from soccer.control.controllers import CONTROLLER_NAMES, make_controller
 from soccer.control.fuzzy import paper_fuzzy
 from soccer.control.loop import ControlLoop
@@ -39,14 +41,21 @@ def _time_controller(name: str, n: int, repeat: int, delay_s: float) -> tuple[fl
     return best * 1e6, best_cpu * 1e6
 
 
-def _time_loop(n: int, repeat: int, delay_s: float) -> tuple[float, float]:
+def _time_loop(n: int, repeat: int, delay_s: float, avoid: bool = False
+               ) -> tuple[float, float]:
     """us per `ControlLoop.tick` (the loop step the service runs: supervisor, reference
     lookup, pfc-delay prepare + command) for n robots tracking their references: each is fed
-    its own reference at the capture time plus 2 mm noise, `delay_s` old."""
+    its own reference at the capture time plus 2 mm noise, `delay_s` old. avoid: with the
+    service's avoidance (`orca`), the robots starting on a 0.3 m grid."""
     lp = loop_params(expected_delay_s=delay_s)
     rng = np.random.default_rng(0)
+    if avoid:
+        lp = replace(lp, avoid=AvoidParams())
     loop = ControlLoop(range(n), lp)
     start = np.column_stack([rng.uniform(0, 1, n), rng.uniform(0, 1, n), rng.uniform(-3, 3, n)])
+    if avoid:
+        cols = int(np.ceil(np.sqrt(n)))
+        start[:, 0], start[:, 1] = 0.3 * (np.arange(n) % cols), 0.3 * (np.arange(n) // cols)
     goal = start + np.column_stack([rng.uniform(2, 3, n), rng.uniform(-1, 1, n), np.zeros(n)])
     T = lp.period_s
     k_total = 5 * max(1, repeat // 5) + int(delay_s / T) + 10
@@ -126,6 +135,7 @@ def bench_controllers(counts: list[int], repeat: int = 200, delay_s: float = 0.8
     out: dict[str, Any] = {
         "delay_s": delay_s, "repeat": repeat, "step_us": {}, "step_cpu_us": {},
         "fuzzy_infer_us": {}, "loop_step_us": {}, "loop_step_cpu_us": {},
+        "loop_step_avoid_us": {}, "loop_step_avoid_cpu_us": {},
     }
     f = paper_fuzzy("centroid")
     for n in counts:
@@ -142,6 +152,8 @@ def bench_controllers(counts: list[int], repeat: int = 200, delay_s: float = 0.8
         out["fuzzy_infer_us"][str(n)] = best * 1e6
         w, c = _time_loop(n, repeat, delay_s)
         out["loop_step_us"][str(n)], out["loop_step_cpu_us"][str(n)] = w, c
+        w, c = _time_loop(n, repeat, delay_s, avoid=True)
+        out["loop_step_avoid_us"][str(n)], out["loop_step_avoid_cpu_us"][str(n)] = w, c
     out["skfuzzy_one_eval_us"] = _time_skfuzzy()
     return out
 
@@ -160,6 +172,9 @@ def format_bench(res: dict[str, Any]) -> str:
                  "(process CPU): " + ", ".join(
                      f"{n} robots {w:.0f} ({res['loop_step_cpu_us'][n]:.0f})"
                      for n, w in res["loop_step_us"].items()))
+    lines.append("loop step with avoidance (orca), us wall (process CPU): " + ", ".join(
+        f"{n} robots {w:.0f} ({res['loop_step_avoid_cpu_us'][n]:.0f})"
+        for n, w in res["loop_step_avoid_us"].items()))
     sk = res["skfuzzy_one_eval_us"]
     lines.append("scikit-fuzzy, one evaluation (1 robot): "
                  + ("not installed" if sk is None else f"{sk:.0f} us"))
