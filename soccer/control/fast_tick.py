@@ -99,9 +99,10 @@ class FastTick:
              peers: Any) -> TickResult | Decision:
         """The tick, or the supervisor's decision when the loop's own path must go on."""
         lp = self.loop
-        if self._avoid_fused:
-            return fused_avoid_tick(self, t, pose, t_capture, estop, others, peers)
-        if lp.avoider is not None:  # (`sample`: its numpy step)
+        av = lp.avoider
+        if av is not None:  # its step compiled in, unless `sample` (numpy) or replaced
+            if self._avoid_fused and "step" not in vars(av):
+                return fused_avoid_tick(self, t, pose, t_capture, estop, others, peers)
             return self._tick_avoid(t, pose, t_capture, estop, others, peers)
         a = self._common_args(t, pose, t_capture, estop)
         (state, replan, reset, reap, common, run, zero, v, w, wl, wr, ym, yc, ref, err, behind,
