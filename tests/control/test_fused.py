@@ -44,10 +44,11 @@ def _same_state(a: ControlLoop, b: ControlLoop) -> None:
     assert (ha.head, ha.count) == (hb.head, hb.count)
     for f in ("t", "cmd", "wheels", "odom", "valid_from", "fresh"):
         _same(getattr(ha, f), getattr(hb, f), f"history.{f}")
-    ea = a._controllers["pfc-delay"].estimator  # type: ignore[attr-defined]
-    eb = b._controllers["pfc-delay"].estimator  # type: ignore[attr-defined]
-    for f in ("T", "known", "last_tc"):
-        _same(getattr(ea, f), getattr(eb, f), f"estimator.{f}")
+    if "pfc-delay" in b._controllers:  # (the plain loop builds it when a row first runs)
+        ea = a._controllers["pfc-delay"].estimator  # type: ignore[attr-defined]
+        eb = b._controllers["pfc-delay"].estimator  # type: ignore[attr-defined]
+        for f in ("T", "known", "last_tc"):
+            _same(getattr(ea, f), getattr(eb, f), f"estimator.{f}")
     _same(a._estimate, b._estimate, "_estimate")
     _same(a.last_run, b.last_run, "last_run")
     if a.avoider is not None and b.avoider is not None:
@@ -89,7 +90,10 @@ def _events(rng: np.random.Generator, loops: list[ControlLoop], n: int, k: int,
             lp.clear_goal(ids[i])
 
 
-def _run(n: int, ticks: int, avoid: str | None, seed: int, act_s: float = 0.0) -> int:
+def _run(n: int, ticks: int, avoid: str | None, seed: int, act_s: float = 0.0,
+         swap: bool = False) -> int:
+    """Ticks the fused loop ran compiled; swap: robots in two mirrored rows change sides
+    (equal distances between carrots: the neighbours' order)."""
     lp = loop_params(expected_delay_s=0.15, actuation_delay_s=act_s)
     if avoid is not None:
         lp = replace(lp, avoid=AvoidParams(method=avoid))
@@ -100,13 +104,19 @@ def _run(n: int, ticks: int, avoid: str | None, seed: int, act_s: float = 0.0) -
     start = np.column_stack([rng.uniform(0, 2, n), rng.uniform(0, 2, n), rng.uniform(-3, 3, n)])
     pose = start.copy()
     goals = start + np.column_stack([rng.uniform(-1, 1, (n, 2)), np.zeros(n)])
-    for lp_ in loops:
-        lp_.set_goals(goals)
+    if swap:
+        y = np.linspace(-0.6, 0.6, n)
+        start = np.column_stack([np.where(np.arange(n) % 2, 0.5, -0.5), y, np.zeros(n)])
+        pose, goals = start.copy(), np.column_stack([-start[:, 0], y[::-1], np.full(n, 1.5)])
     stale_until, estop_until = -1, -1
     compiled = 0
     for k in range(ticks):
         t = 100.0 + k * T
-        _events(rng, loops, n, k, ticks, pose)
+        if k == 3:  # (three ticks without goals first: a fresh command history)
+            for lp_ in loops:
+                lp_.set_goals(goals)
+        if not swap:
+            _events(rng, loops, n, k, ticks, pose)
         tc = np.full(n, t - delay)
         if rng.random() < 0.005:
             stale_until = k + int(rng.integers(5, 40))
@@ -146,6 +156,11 @@ def _run(n: int, ticks: int, avoid: str | None, seed: int, act_s: float = 0.0) -
 def test_fused_tick_is_the_loop_step_tick_by_tick(n: int, ticks: int, avoid: str | None) -> None:
     compiled = _run(n, ticks, avoid, seed=n + ticks)
     assert compiled > ticks // 2  # the compiled tick ran (the rest fell back)
+
+
+@pytest.mark.parametrize("avoid", ["orca", "none"])
+def test_fused_tick_through_a_mirror_swap(avoid: str) -> None:
+    assert _run(8, 300, avoid, seed=8, swap=True) > 150
 
 
 def test_fused_tick_with_an_actuation_delay() -> None:
