@@ -103,11 +103,12 @@ class Outbox:
 
     def __init__(
         self, robot_ids: list[int], instance: str,
-        publish: Callable[[int, str, bytes], None], depth: int = 4,
+        publish: Callable[[int, str, bytes], None], depth: int = 4, delay_s: float = 0.0,
     ) -> None:
+        """delay_s: each tick's messages go out no earlier than this after its submit."""
         self.robot_ids, self.instance, self._publish = robot_ids, instance, publish
         self._worker: BoundedWorker[Sent] = BoundedWorker(
-            self.send, name="control-outbox", depth=depth
+            self.send, name="control-outbox", depth=depth, delay_s=delay_s
         )
 
     @property

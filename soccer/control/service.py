@@ -148,7 +148,8 @@ class ControlService:
         if self.loop.avoider is not None:
             self.intent_pub = b.publisher(keys.intent(self.instance), priority="real_time")
             self._decls.append(self.intent_pub)
-        self.outbox = Outbox(self.robot_ids, self.instance, self._publish_derived)
+        self.outbox = Outbox(self.robot_ids, self.instance, self._publish_derived,
+                             delay_s=st.derived_delay_ms / 1000.0)
 
     def _fetch(self, selector: str, cls: type[Any], timeout_s: float) -> dict[Any, Any]:
         """Late-join answers, valid ones only: robot id -> Goal (ours), or key -> Estop."""

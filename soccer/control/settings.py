@@ -63,6 +63,10 @@ class ControlSettings(ServiceSettings):
     """Added to two robot radii between robots of this instance (their tracking error)."""
     avoid_other_margin_mm: float = 50.0
     """The same against robots seen only through their (extrapolated) poses."""
+    derived_delay_ms: float = 2.0
+    """The per-robot `cmd` and `telemetry` of a tick go out this long after its `CmdBatch`
+    (a worker thread; docs/topics.md, "The hot path"): their encoding and 2 x N puts then
+    do not compete for the CPUs with the batch's way to the radio, ms (0 - 50)."""
     cmd_express: bool = False
     """Send each cmd at once instead of letting zenoh batch them (see docs/topics.md)."""
     instance: str = ""
@@ -80,6 +84,8 @@ class ControlSettings(ServiceSettings):
     def loop_params(self) -> LoopParams:
         """The loop's parameters from these settings and the robot model, through the one
         function the experiment and the benches use too (soccer/control/params.py)."""
+        if not 0.0 <= self.derived_delay_ms <= 50.0:
+            raise ValueError(f"derived_delay_ms must be in [0, 50], got {self.derived_delay_ms}")
         if not 0.0 <= self.actuation_delay_ms < self.period_ms:
             raise ValueError(
                 f"actuation_delay_ms must be in [0, period_ms), got {self.actuation_delay_ms}"

@@ -55,6 +55,7 @@ def running() -> Iterator[tuple[MemoryBus, ControlService]]:
         g = encode(Goal(robot_id=r, x=2.0, y=0.1 * r, theta=0.0, max_speed=0.1))
         bus.queryable(keys.goal(r), lambda _sel, r=r, g=g: [(keys.goal(r), g)])
     svc = ControlService(bus, _settings())
+    svc.loop.warm_up(time.time())  # as `main` does: no first tick that loads the kernels
     svc.declare()
     stop = threading.Event()
     th = threading.Thread(target=svc.run, args=(stop, 30.0), daemon=True)
@@ -105,6 +106,35 @@ def test_cmd_and_telemetry_follow_the_batch(running) -> None:
     tel = [decode(Telemetry, p) for _, p in after[3:]]
     assert [t.t for t in tel] == [batch.t_issue] * 3
     assert [t.command.v for t in tel] == [c.v for c in batch.cmds]
+
+
+def test_cmd_and_telemetry_go_out_the_derived_delay_after_the_batch() -> None:
+    """`derived_delay_ms`: the per-robot messages of a tick leave that long after its batch
+    (off the batch's way to the radio), and every tick's still do."""
+    bus = MemoryBus()
+    seen: list[tuple[str, float]] = []
+    lock = threading.Lock()
+
+    def note(s) -> None:  # type: ignore[no-untyped-def]
+        with lock:
+            seen.append((s.key, time.monotonic()))
+
+    bus.subscribe(keys.cmd_batch("mem"), note)
+    bus.subscribe(keys.cmd(0), note)
+    svc = ControlService(bus, _settings(derived_delay_ms=40.0))
+    svc.declare()
+    try:
+        for _ in range(3):
+            svc.tick()
+        assert svc.outbox is not None and svc.outbox.flush(5)
+    finally:
+        svc.undeclare()
+    batches = [t for k, t in seen if k == keys.cmd_batch("mem")]
+    cmds = [t for k, t in seen if k == keys.cmd(0)]
+    assert len(batches) == len(cmds) == 3
+    assert all(c - b >= 0.040 for b, c in zip(batches, cmds, strict=True))
+    with pytest.raises(ValueError, match="derived_delay_ms"):
+        _settings(derived_delay_ms=-1.0)
 
 
 def test_vision_derived_poses_are_skipped_and_a_users_poses_taken(running) -> None:
