@@ -6,7 +6,8 @@ schedule. It subscribes to every camera's `soccer/vision/{camera}/detections` (t
 path: one message per frame) and, for users' own vision, to `soccer/robot/{id}/pose`
 (poses vision derives from its frames carry `keys.DERIVED` and are skipped), to
 `soccer/robot/{id}/goal` (a DELETE clears the goal) and `soccer/estop`; at start it asks
-for the current goals and the e-stop state. It claims each robot with a liveliness token
+for the current goals and the e-stop state. The callbacks that decode and store what
+arrives are `soccer.control.intake.Intake`'s. It claims each robot with a liveliness token
 (`keys.claim(id)`) and refuses to start when a live instance already holds one.
 Each tick publishes the `CmdBatch` first; the per-robot `cmd` and `telemetry` follow from
 a worker thread (`soccer.control.outbox`). Ticks follow a drift-free grid
@@ -32,6 +33,7 @@ import zenoh
 from soccer.control.avoid_view import avoid_telemetry
 from soccer.control.claims import ClaimError, check_claims, rival_claims
 from soccer.control.inbox import EstopFlag, GoalInbox, OthersInbox, PeersInbox, PoseBoard
+from soccer.control.intake import Intake
 from soccer.control.loop import ControlLoop, TickResult
 from soccer.control.outbox import BATCH, Outbox, Sent, cmd_batch
 from soccer.control.peers import INTENT, intent_of
@@ -39,25 +41,13 @@ from soccer.control.schedule import PhaseAligner, Schedule
 from soccer.control.settings import ControlSettings
 from soccer.fabric import bus
 from soccer.fabric.bus import keys
-from soccer.fabric.port import Bus, Sample
+from soccer.fabric.port import Bus
 from soccer.fabric.runner import Run, serve
 from soccer.fabric.zenoh_bus import ZenohBus
-from soccer.kernel.fastcodec import codec
-from soccer.kernel.messages import (
-    DetectionFrame,
-    Estop,
-    Goal,
-    MessageError,
-    Pose,
-    UnidentifiedRobots,
-    decode,
-)
+from soccer.kernel.messages import Estop, Goal, MessageError, decode
 
 log = logging.getLogger(__name__)
 
-
-FRAME, POSE, ESTOP = codec(DetectionFrame), codec(Pose), codec(Estop)
-UNIDENTIFIED = codec(UnidentifiedRobots)
 
 
 class ControlService:
@@ -79,6 +69,9 @@ class ControlService:
         self.estop = EstopFlag(self.wake.set)
         self.others = OthersInbox(set(self.robot_ids))
         self.peers = PeersInbox(set(self.robot_ids), self.instance)
+        self.intake = Intake(self.board, self.goals, self.estop, self.others, self.peers,
+                             avoid=self.loop.avoider is not None,
+                             on_complete=self._frame_complete)
         self.intent_pub: Any = None
         self.seq = np.zeros(len(self.robot_ids), dtype=np.int64)
         self.aligner = (
@@ -121,21 +114,22 @@ class ControlService:
                 f"instance ({', '.join(sorted({i for _, i in losing}))}, started at the same "
                 f"time); pick a disjoint --robots set"
             )
-        self._decls.append(b.subscribe(keys.ALL_DETECTIONS, self.on_detections))
+        inp = self.intake
+        self._decls.append(b.subscribe(keys.ALL_DETECTIONS, inp.on_detections))
         if self.loop.avoider is not None:  # every per-robot pose: ours and the others'
-            self._decls.append(b.subscribe(keys.ALL_POSES, self.on_any_pose))
+            self._decls.append(b.subscribe(keys.ALL_POSES, inp.on_any_pose))
             # and the other control instances' intents (their robots' carrots)
-            self._decls.append(b.subscribe(keys.ALL_INTENTS, self.on_intent))
+            self._decls.append(b.subscribe(keys.ALL_INTENTS, inp.on_intent))
             # and the robots vision saw without an id
-            self._decls.append(b.subscribe(keys.ALL_UNIDENTIFIED, self.on_unidentified))
+            self._decls.append(b.subscribe(keys.ALL_UNIDENTIFIED, inp.on_unidentified))
         else:
             for rid in self.robot_ids:
                 self._decls.append(
-                    b.subscribe(keys.pose(rid), functools.partial(self.on_pose, rid))
+                    b.subscribe(keys.pose(rid), functools.partial(inp.on_pose, rid))
                 )
         for rid in self.robot_ids:
-            self._decls.append(b.subscribe(keys.goal(rid), functools.partial(self.on_goal, rid)))
-        self._decls.append(b.subscribe(keys.ESTOP, self.on_estop))
+            self._decls.append(b.subscribe(keys.goal(rid), functools.partial(inp.on_goal, rid)))
+        self._decls.append(b.subscribe(keys.ESTOP, inp.on_estop))
         self.goals.offer_fetched(self._fetch(keys.ALL_GOALS, Goal, st.goal_fetch_s))
         # the e-stop state too (the web service answers `get` on soccer/estop)
         self.estop.offer_fetched(list(self._fetch(keys.ESTOP, Estop, st.goal_fetch_s).values()))
@@ -181,95 +175,6 @@ class ControlService:
             self.outbox = None
         bus.close_quietly(reversed(self._decls))
         self._decls.clear()
-
-    # -- what arrives (the bus's threads) -------------------------------------------------
-    def on_detections(self, sample: Sample) -> None:
-        self._take(sample, FRAME, self._on_frame)
-
-    def _on_frame(self, frame: Any, now: float) -> bool:
-        """A detection frame: ours to the board, every other robot to avoidance."""
-        if self.loop.avoider is not None:
-            for r in frame.robots:
-                if r.robot_id not in self.board.slot:
-                    self.others.add(r.robot_id, r.x, r.y, frame.t_capture)
-        return bool(self.board.on_frame(frame, now))
-
-    def on_any_pose(self, sample: Sample) -> None:
-        """A per-robot pose (one subscription for all, not vision's derived copies): ours
-        go to the board as `on_pose` takes them, the others' to avoidance."""
-        if sample.kind != "put" or sample.attachment == keys.DERIVED:
-            return
-        try:
-            rid = int(sample.key.split("/")[2])
-        except (IndexError, ValueError):
-            return
-        if rid in self.board.slot:
-            self._take(sample, POSE, functools.partial(self.board.on_pose, rid))
-            return
-        try:
-            msg = POSE.decode(sample.payload)
-        except MessageError:
-            return  # a bad pose of another robot: that robot is just not seen
-        if msg.robot_id == rid:
-            self.others.add(msg.robot_id, msg.x, msg.y, msg.t_capture)
-
-    def on_intent(self, sample: Sample) -> None:
-        """Another control instance's `Intent` (its robots' carrots) for avoidance."""
-        if sample.kind != "put":
-            return
-        try:
-            msg = INTENT.decode(sample.payload)
-        except MessageError as exc:
-            log.warning("dropped intent %s: %s", sample.key, exc)
-            return
-        self.peers.add(msg.instance, msg.t, msg.robots)
-
-    def on_unidentified(self, sample: Sample) -> None:
-        """Robots vision saw without an id: obstacles for avoidance (tracked, extrapolated)."""
-        if sample.kind != "put":
-            return
-        try:
-            msg = UNIDENTIFIED.decode(sample.payload)
-        except MessageError as exc:
-            log.warning("dropped unidentified robots %s: %s", sample.key, exc)
-            return
-        xy = np.array([(r.x, r.y) for r in msg.robots], dtype=float).reshape(-1, 2)
-        self.others.add_unidentified(msg.t_capture, xy)
-
-    def on_pose(self, robot_id: int, sample: Sample) -> None:
-        if sample.attachment == keys.DERIVED:
-            return  # vision's own per-robot poses: its detection frame already came
-        self._take(sample, POSE, functools.partial(self.board.on_pose, robot_id))
-
-    def _take(self, sample: Sample, fast: Any, store: Any) -> None:
-        """Decode a pose-carrying sample, store it; tick at once if it completes a frame."""
-        if sample.kind != "put":
-            return
-        now = time.monotonic()
-        try:
-            msg = fast.decode(sample.payload)
-        except MessageError as exc:
-            self.board.reject(f"{sample.key}: {exc}")
-            return
-        if store(msg, now) and self.frame_trigger:
-            self.tick_frame()
-
-    def on_goal(self, robot_id: int, sample: Sample) -> None:
-        if sample.kind == "delete":
-            self.goals.on_goal(robot_id, None)
-            return
-        try:
-            self.goals.on_goal(robot_id, decode(Goal, sample.payload))
-        except MessageError as exc:
-            self.goals.reject(f"{sample.key}: {exc}")
-
-    def on_estop(self, sample: Sample) -> None:
-        if sample.kind != "put":
-            return
-        try:
-            self.estop.on_estop(ESTOP.decode(sample.payload))
-        except MessageError as exc:
-            log.warning("dropped estop: %s", exc)
 
     # -- one tick -------------------------------------------------------------------------
     def apply_goals(self) -> None:
@@ -318,6 +223,10 @@ class ControlService:
         self._last_arrival = arrival
         self.ticks += 1
         return res
+
+    def _frame_complete(self) -> None:
+        if self.frame_trigger:
+            self.tick_frame()
 
     def tick_frame(self) -> None:
         """A frame is complete: tick now, in the receiving thread (no hand-off), unless
