@@ -29,7 +29,7 @@ from soccer.kernel.messages import (
     TruthRobot,
     decode,
 )
-from soccer.tools import record
+from soccer.tools import record, replay
 from tests.conftest import wait_until
 
 BLOCK = zenoh.CongestionControl.BLOCK
@@ -120,10 +120,10 @@ def test_publish_time_is_the_senders_stamp() -> None:
 
 def test_replay_offsets_keep_gaps_and_scale_by_speed() -> None:
     ns = [10_000_000_000, 10_500_000_000, 12_000_000_000]
-    assert record.replay_offsets_s(ns, 1.0) == [0.0, 0.5, 2.0]
-    assert record.replay_offsets_s(ns, 2.0) == [0.0, 0.25, 1.0]
+    assert replay.replay_offsets_s(ns, 1.0) == [0.0, 0.5, 2.0]
+    assert replay.replay_offsets_s(ns, 2.0) == [0.0, 0.25, 1.0]
     with pytest.raises(ValueError):
-        record.replay_offsets_s(ns, 0.0)
+        replay.replay_offsets_s(ns, 0.0)
 
 
 @settings(max_examples=30, deadline=None)
@@ -243,7 +243,7 @@ def test_replay_publishes_with_original_timing(session: zenoh.Session, tmp_path:
     subs = [session.declare_subscriber(k, on) for k in ("soccer/robot/**", keys.frame(0))]
     pub_session = session  # same session: local delivery, no routing delay
     t_start = time.monotonic()
-    sent = record.replay(pub_session, path, speed=speed)
+    sent = replay.replay(pub_session, path, speed=speed)
     elapsed = time.monotonic() - t_start
     assert wait_until(lambda: len(got) == n + 1, 10)
     for s in subs:
@@ -265,10 +265,10 @@ def test_replay_marks_poses_derived_when_frames_were_recorded(
     """MCAP keeps no attachment: replay restores vision's "derived" mark on the per-robot
     poses of a recording with detection frames (control reads each frame once), and leaves
     per-robot cmds alone when no batch was recorded (radio still takes them)."""
-    assert record.derived_topics([keys.detections(0), keys.pose(1), keys.cmd(1)]) == {
+    assert replay.derived_topics([keys.detections(0), keys.pose(1), keys.cmd(1)]) == {
         keys.pose(1)
     }
-    assert record.derived_topics([keys.cmd_batch("a"), keys.pose(1), keys.cmd(1)]) == {
+    assert replay.derived_topics([keys.cmd_batch("a"), keys.pose(1), keys.cmd(1)]) == {
         keys.cmd(1)
     }
     path = tmp_path / "frames.mcap"
@@ -282,7 +282,7 @@ def test_replay_marks_poses_derived_when_frames_were_recorded(
     sub = session.declare_subscriber("soccer/**", lambda s: got.setdefault(
         str(s.key_expr), s.attachment.to_bytes() if s.attachment is not None else None))
     try:
-        record.replay(session, path)
+        replay.replay(session, path)
         assert wait_until(lambda: len(got) == 3, 10)
     finally:
         sub.undeclare()
@@ -293,11 +293,11 @@ def test_replay_duration_bounds_the_run(session: zenoh.Session, tmp_path: Path) 
     path = tmp_path / "long.mcap"
     _write_file(path, 40, 100_000_000)  # 4 s of recording
     t_start = time.monotonic()
-    sent = record.replay(session, path, speed=1.0, duration_s=0.5)
+    sent = replay.replay(session, path, speed=1.0, duration_s=0.5)
     assert time.monotonic() - t_start < 3.0
     assert 1 <= sent[keys.cmd(1)] <= 6
     with pytest.raises(ValueError):
-        record.replay(session, path, speed=1000.0)
+        replay.replay(session, path, speed=1000.0)
 
 
 def test_record_frames_when_asked(

@@ -172,11 +172,11 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
     ) -> None:
         """Publish a recording back onto Zenoh with its original timing."""
         from soccer.fabric import bus
-        from soccer.tools import record
+        from soccer.tools import replay
 
         stop = _stop_on_signals()
         with bus.open_session(connect or env_connect()) as session:
-            sent = record.replay(session, file, speed=speed, stop=stop, duration_s=duration)
+            sent = replay.replay(session, file, speed=speed, stop=stop, duration_s=duration)
         typer.echo(f"replayed {sum(sent.values())} messages on {len(sent)} topics")
 
     @bench.command("live")
