@@ -66,11 +66,17 @@ class LoopParams:
     planner: PlannerLimits = field(default_factory=PlannerLimits)
     avoid: AvoidParams | None = None
     """Avoidance (soccer/control/avoid.py) shaping the references; None: off."""
-    """Limits of the reference trajectories (soccer.control.params takes the robot's)."""
+    cmd_hold_s: float = 0.2
+    """How long the robot end keeps driving on a command with no newer one: the radio
+    resends it for its `stale_ms` (200 ms), then STOP. After a tick gap longer than this
+    (a stalled host) the model has the robots stop there too (`CommandHistory.expire`);
+    0: never."""
 
     def __post_init__(self) -> None:
         if not (0.0 < self.period_s <= 1.0):
             raise ValueError(f"period_s must be in (0, 1] s, got {self.period_s}")
+        if not (self.cmd_hold_s >= 0.0 and math.isfinite(self.cmd_hold_s)):
+            raise ValueError(f"cmd_hold_s must be finite and >= 0, got {self.cmd_hold_s}")
         if self.default_controller not in CONTROLLER_NAMES:
             raise ValueError(
                 f"unknown controller {self.default_controller!r}; one of {CONTROLLER_NAMES}"
@@ -224,6 +230,10 @@ class ControlLoop:
         their rows of `others_*` (matched by `others_ids`) are dropped.
         """
         n, T = self.n, self.params.period_s
+        if self._sent.expire(t, self.params.cmd_hold_s, T):
+            # a stalled host: the robots stopped (the radio's STOP) while their references
+            # ran on; plan afresh from where they stand, as for a new goal
+            self._new_goal |= self.has_goal
         pose = np.asarray(pose, dtype=float).reshape(n, 3)
         t_capture = np.asarray(t_capture, dtype=float).reshape(n)
         ref_done = self.refs.done(t)

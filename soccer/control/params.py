@@ -81,6 +81,7 @@ def loop_params(
     slow_down: bool = True,
     reapproach_m: float = 0.02,
     avoid: AvoidParams | None = None,
+    cmd_hold_s: float = 0.2,
 ) -> LoopParams:
     """LoopParams for a robot model and the service's settings (SI units).
 
@@ -89,7 +90,9 @@ def loop_params(
     actuation delay and history are set here (and, at long delays, its heading correction
     gain unless given). slow_down: cap the reference speed at long delays
     (`delay_speed_cap`). reapproach_m: see SupervisorParams. `avoid`: the avoidance stage
-    (soccer/control/avoid.py), None: off. Raises ValueError on inconsistent values.
+    (soccer/control/avoid.py), None: off. cmd_hold_s: how long the robot end keeps driving
+    on a command with no newer one (the radio's `stale_ms`; `LoopParams.cmd_hold_s`).
+    Raises ValueError on inconsistent values.
     """
     robot = robot or RobotParams()
     if not 0.0 <= actuation_delay_s < period_s:
@@ -131,4 +134,5 @@ def loop_params(
         control=cp,
         planner=planner,
         avoid=avoid,
+        cmd_hold_s=cmd_hold_s,
     )

@@ -15,6 +15,8 @@ All arrays are per robot (first axis N). Times in seconds, wheel speeds in rad/s
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -100,6 +102,35 @@ class CommandHistory:
         self.cmd[:, c] = cmd
         self.head = (c + 1) % self.capacity
         self.count += 1
+
+    def expire(self, t: float, hold_s: float, step_s: float) -> bool:
+        """At time t, a newest command older than `hold_s` (s) no longer drives the robots.
+
+        The radio resends the newest command every tick for its `stale_ms`, then sends
+        STOP and the robots ramp down (a robot without a radio does the same on its own
+        watchdog). After a stall of the control host the robots therefore stood still
+        while the model, extrapolating the newest command, would have them roll on.
+        Records what the robots got instead: that command again every `step_s` until its
+        time + hold_s, then zero every `step_s` until the model's wheels have stopped (or
+        t), so every interval is one the model integrates well. Returns True when it
+        recorded; hold_s <= 0: never."""
+        if self.count == 0 or not (hold_s > 0.0 and step_s > 0.0):
+            return False
+        j = self._last()
+        t0, cmd = float(self.t[j]), self.cmd[:, j].copy()
+        if t < t0 + hold_s or not bool(np.any(cmd != 0.0)):
+            return False
+        r = self.robot
+        settle = r.max_wheel_speed * r.wheel_radius / r.max_accel + 5.0 * r.motor_tau
+        step = max(step_s, (hold_s + settle) / max(self.capacity - 4, 1))
+        held = np.arange(t0 + step, t0 + hold_s - 1e-9, step)
+        stopped = t0 + hold_s + step * np.arange(int(math.ceil(settle / step)) + 1)
+        zero = np.zeros((self.n, 2))
+        for tk in held:
+            self.record(float(tk), cmd)
+        for tk in stopped[stopped <= t]:
+            self.record(float(tk), zero)
+        return True
 
     def ordered(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(t (N, H), cmd (N, H, 2), wheels (N, H, 2)), oldest first; NaN t = unknown."""

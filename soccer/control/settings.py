@@ -63,6 +63,10 @@ class ControlSettings(ServiceSettings):
     """Added to two robot radii between robots of this instance (their tracking error)."""
     avoid_other_margin_mm: float = 50.0
     """The same against robots seen only through their (extrapolated) poses."""
+    cmd_hold_ms: float = 200.0
+    """How long the robot end keeps driving on a command with no newer one: radio's
+    `stale_ms` (it resends the command that long, then STOP). After a longer gap between
+    ticks (a stalled host) the predictor has the robots stop there, ms (0: never)."""
     derived_delay_ms: float = 2.0
     """The per-robot `cmd` and `telemetry` of a tick go out this long after its `CmdBatch`
     (a worker thread; docs/topics.md, "The hot path"): their encoding and 2 x N puts then
@@ -99,6 +103,7 @@ class ControlSettings(ServiceSettings):
             goal_tol_rad=math.radians(self.goal_tol_deg),
             controller=self.controller,
             actuation_delay_s=self.actuation_delay_ms / 1000.0,
+            cmd_hold_s=self.cmd_hold_ms / 1000.0,
             avoid=None if self.avoid == "off" else AvoidParams(
                 method=self.avoid, margin_m=self.avoid_margin_mm / 1000.0,
                 other_margin_m=self.avoid_other_margin_mm / 1000.0,

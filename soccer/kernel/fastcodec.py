@@ -66,7 +66,12 @@ def struct_of(cls: type[Message]) -> type[msgspec.Struct]:
     fields: list[tuple[str, Any, Any]] = []
     for name, f in cls.model_fields.items():
         tp = _struct_type(f.annotation, list(f.metadata))
-        fields.append((name, tp) if f.is_required() else (name, tp, f.default))  # type: ignore[arg-type]
+        if f.is_required():
+            fields.append((name, tp))  # type: ignore[arg-type]
+        elif f.default_factory is not None:  # (its `default` is pydantic's Undefined)
+            fields.append((name, tp, msgspec.field(default_factory=f.default_factory)))  # type: ignore[arg-type]
+        else:
+            fields.append((name, tp, f.default))
     return msgspec.defstruct(
         cls.__name__, fields, kw_only=True, forbid_unknown_fields=True, module=__name__,
         gc=False,  # no reference cycles: keep the hot path's many small structs out of the GC

@@ -52,7 +52,8 @@ class RadioSettings(ServiceSettings):
     coalesce_ms: float = 2.0
     """Send at most this long after the first new command of a tick, ms."""
     stale_ms: float = 200.0
-    """A command older than this is replaced by STOP, ms."""
+    """A command older than this is replaced by STOP, ms (until then it is resent every
+    tick). Control's predictor assumes the same (`control --cmd-hold-ms`, default 200)."""
     ack_timeout_ms: float = 250.0
     """A packet not acknowledged within this long counts as lost (link stats), ms."""
     key_hex: str | None = None

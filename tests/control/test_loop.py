@@ -303,3 +303,67 @@ def test_a_short_stale_blip_resumes_at_the_speed_the_robot_still_has(delay_s, t_
     err = [e for s, e in rows if s == TRACKING and math.isfinite(e)]
     assert max(err) <= 0.02, max(err)
     assert math.hypot(final[0] - 2.0, final[1] - 2.0) <= 0.02, final
+
+
+def _stall_run(delay_s: float, t_stall: float, stall_s: float, hold_s: float, seed: int = 2):
+    """The experiment's loop and plant with the control host stalled (no tick) for stall_s
+    from t_stall; the robot end as radio and firmware behave: the last command for hold_s
+    (the radio resends it), then STOP (the plant's zero command: its acceleration limit is
+    the firmware's ramp). The camera goes on. Returns per tick after the stall (state,
+    tracking error), the first such tick's |Y_c(k+1) - true pose at t + T| and the final
+    true pose."""
+    from dataclasses import replace
+
+    from soccer.simbot.sensor import SensorModel
+    from soccer.tools.experiment import Scenario, experiment_params
+
+    sc = Scenario(controllers=("pfc-delay",), delays_s=(delay_s,), seeds=1)
+    lp = replace(experiment_params(sc, None, delay_s), cmd_hold_s=hold_s)
+    loop = ControlLoop([0], lp)
+    loop.set_goals(np.array([[2.0, 2.0, math.pi / 2]]), ["pfc-delay"])
+    rng = np.random.default_rng(seed)
+    sensor = SensorModel(60.0, np.array([delay_s]), 0.002, 0.01, rng,
+                         capacity=int((delay_s + 0.5) * 500) + 16)
+    plant = initial_state(np.zeros((1, 3)))
+    T, sub = lp.period_s, 8
+    rows, first_err, cmd, t_cmd = [], None, np.zeros((1, 2)), 0.0
+    for k in range(int(round(14.0 / T))):
+        t = k * T
+        stalled = t_stall <= t < t_stall + stall_s
+        if not stalled:
+            sensor.record(t, plant.pose)
+            meas, tcap, _ = sensor.read(t)
+            res = loop.tick(t, meas, tcap, False)
+            cmd, t_cmd = np.stack([res.omega_left, res.omega_right], axis=1), t
+            if t >= t_stall + stall_s:
+                rows.append((int(res.decision.state[0]), float(res.tracking_error[0])))
+        for j in range(sub):
+            tj = t + j * T / sub
+            if stalled and j == 0:
+                sensor.record(tj, plant.pose)
+            wheels = cmd if tj < t_cmd + lp.cmd_hold_s + 1e-9 or hold_s == 0 else 0 * cmd
+            if hold_s == 0 and stalled and tj >= t_cmd + 0.2:
+                wheels = 0 * cmd  # the robot end stops all the same; the model does not know
+            plant = plant_step(plant, wheels, T / sub, sc.robot, rng)
+            if j < sub - 1 and not stalled:
+                sensor.record(t + (j + 1) * T / sub, plant.pose)
+        if not stalled and t >= t_stall + stall_s and first_err is None:
+            first_err = math.hypot(*(res.compensated[0, :2] - plant.pose[0, :2]))
+    return rows, first_err, plant.pose[0]
+
+
+@pytest.mark.parametrize("delay_s", [0.15, 0.8])
+def test_a_stalled_host_replans_from_where_the_robots_stopped(delay_s):
+    """The control host stalls 0.6 s mid-path: the radio holds the last command 0.2 s,
+    then STOP, and the robot stands while its reference runs on. The loop notices the gap
+    (`CommandHistory.expire`), has the model stop the robot there too and plans afresh from
+    where it stands: its estimate right after the stall is within a centimetre and it
+    tracks on. Without (`cmd_hold_s=0`), the model has the robot rolled on along its
+    reference, a reference 20-30 cm ahead of a robot it believes on it."""
+    rows, first, final = _stall_run(delay_s, 2.0, 0.6, 0.2)
+    _, first_old, _ = _stall_run(delay_s, 2.0, 0.6, 0.0)
+    assert first is not None and first <= 0.01, first
+    assert first_old is not None and first_old >= 0.05, first_old
+    err = [e for s, e in rows if s == TRACKING and math.isfinite(e)]
+    assert max(err) <= 0.03, max(err)
+    assert math.hypot(final[0] - 2.0, final[1] - 2.0) <= 0.02, final

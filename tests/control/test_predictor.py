@@ -112,3 +112,37 @@ def test_model_substeps_follow_a_chattering_command():
     assert errs[8] < 1e-6 < errs[1]
     with pytest.raises(ValueError):
         CommandHistory(1, 10, p, substeps=0)
+
+
+def test_a_command_older_than_the_hold_time_stops_the_model():
+    """A stall of the control host: the radio resends the last command for its stale time,
+    then STOP; the rollout after the stall must find the robot where it stopped, not
+    rolled on under the last command (noise-free plant playing that robot end)."""
+    p = RobotParams(slip=0.0)
+    T, dt, hold = 1 / 60, 1 / 960, 0.2
+    rng = np.random.default_rng(1)
+    state = initial_state(np.zeros((2, 3)))
+    hists = [CommandHistory(2, 200, p) for _ in range(2)]  # with / without `expire`
+    cmd = np.array([[40.0, 44.0], [30.0, 30.0]])
+    log: dict[int, np.ndarray] = {}
+    for k in range(60):  # 1 s of driving, a command every period
+        log[k] = state.pose.copy()
+        for h in hists:
+            h.record(k * T, cmd)
+        for _ in range(16):
+            state = plant_step(state, cmd, dt, p, rng)
+    t_last = 59 * T
+    t = t_last + dt * 16
+    while t < t_last + 0.6:  # stalled: the robot ends the command at t_last + hold
+        wheels = cmd if t < t_last + hold else np.zeros((2, 2))
+        state = plant_step(state, wheels, dt, p, rng)
+        t += dt
+    assert hists[0].expire(t, hold, T) and not hists[0].expire(t, hold, T)  # once
+    assert not hists[1].expire(t, 0.0, T)
+    assert not CommandHistory(2, 10, p).expire(1.0, hold, T)  # nothing recorded yet
+    seen_k = 50  # the camera's newest pose is from before the stall
+    est, old = (rollout(h, log[seen_k], np.full(2, seen_k * T), t) for h in hists)
+    err_new = np.hypot(*(est[:, :2] - state.pose[:, :2]).T)
+    err_old = np.hypot(*(old[:, :2] - state.pose[:, :2]).T)
+    assert err_new.max() < 0.01, err_new
+    assert err_old.min() > 0.05, err_old  # rolled on at ~0.2-0.3 m/s for ~0.4 s

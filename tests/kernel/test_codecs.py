@@ -90,6 +90,18 @@ def test_fast_codec_agrees_with_the_model(cls: type[Message], data: st.DataObjec
     assert decode(cls, fast.encode(got)) == want
 
 
+def test_a_field_with_a_default_factory_left_out_gets_its_default() -> None:
+    """RadioStats without `link_errors` (a `default_factory` field): the fast codec fills
+    in {} as the model does (it took pydantic's Undefined and could not encode it)."""
+    from soccer.kernel.messages import RadioStats
+
+    raw = json.dumps({"t": 1.0, "link": "udp", "packets_sent": 0, "packets_received": 0,
+                      "corrupt": 0, "robots": []}).encode()
+    got = codec(RadioStats).decode(raw)
+    assert got.link_errors == {}
+    assert json.loads(codec(RadioStats).encode(got)) == json.loads(encode(decode(RadioStats, raw)))
+
+
 def test_bad_payloads_get_a_clear_error() -> None:
     for raw in (b"", b"{", b"[]", b'{"camera": -1}', b"\xff\xfe"):
         with pytest.raises(MessageError, match="invalid DetectionFrame"):
