@@ -77,6 +77,7 @@ class FastTick:
         rb, sv, h = lp.refs, lp.supervisor, lp._sent
         es = self.ctl.estimator
         on = self._ones if lp.avoider is None else lp.avoider.on_nominal
+        t = float(t)  # (an int or numpy time: the signature compiled for a float)
         return (t, lp.params.period_s, t + self._period + self._ahead, pose, t_capture,
                 bool(estop), lp.goal, lp.has_goal, lp._new_goal, on, rb._valid, rb._t0,
                 rb._t_end, rb._k, rb._off, rb._pose, rb._vel, rb.dt, sv.state, sv._seen_done,
