@@ -131,8 +131,10 @@ class ControllerBase:
         mask = np.asarray(mask, dtype=bool)
         if self._own_history:
             self.history.reset(mask)
-        self.last_v[mask] = 0.0
-        self.last_omega[mask] = 0.0
+        # new arrays, not in place: last_v / last_omega are the arrays of a `TickResult`
+        # handed out (the outbox may still be encoding it: soccer/control/outbox.py)
+        self.last_v = np.where(mask, 0.0, self.last_v)
+        self.last_omega = np.where(mask, 0.0, self.last_omega)
         self._reset_extra(mask)
 
     def step(

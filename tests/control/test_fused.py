@@ -181,3 +181,22 @@ def test_warm_up_compiles_the_fused_tick() -> None:
     assert all(before)
     assert _run(3, 60, None, seed=1) > 30 and _run(3, 60, "orca", seed=2) > 30
     assert [len(k.signatures) for k in kernels] == before
+
+
+def test_a_reset_leaves_the_results_handed_out_alone() -> None:
+    """A controller reset (a robot going stale) replaces its last commands: it does not
+    zero, in place, the `v` / `omega` of a `TickResult` the outbox may still encode."""
+    loop = ControlLoop([0, 1], loop_params())
+    loop.set_goals(np.array([[1.0, 0.5, 0.0], [1.0, -0.5, 0.0]]))
+    T = loop.params.period_s
+    res = None
+    for k in range(10):
+        t = 100.0 + k * T
+        res = loop.tick(t, np.zeros((2, 3)), np.full(2, t - 0.15), False)
+    assert res is not None and (res.v != 0).all()
+    v, w = res.v.copy(), res.omega.copy()
+    t = 100.0 + 10 * T
+    later = loop.tick(t, np.zeros((2, 3)), np.array([t - 0.15, np.nan]), False)  # 1: stale
+    assert later.decision.reset[1]
+    np.testing.assert_array_equal(res.v, v)
+    np.testing.assert_array_equal(res.omega, w)
