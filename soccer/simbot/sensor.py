@@ -59,17 +59,28 @@ class SensorModel:
         return interpolate_poses(p0, p1, a)
 
     def _frame_noise(self, frames: NDArray[np.int64]) -> FloatArray:
+        """Each frame's noise, drawn once per (row, frame) when the row first reads that
+        frame: a row's draws follow its own frames only, not which frames rows at other
+        delays read. A generator with `standard_normal_rows(mask, shape)` (the offline
+        experiment's per-run streams, soccer/tools/experiment.py) draws for those rows
+        alone; a plain Generator draws one block for them."""
         out = np.empty((self.n, 3))
         for f in np.unique(frames):
             f = int(f)
-            if f not in self._noise:
-                z = self.rng.standard_normal((self.n, 3))
-                z[:, :2] *= self.noise_xy_m
-                z[:, 2] *= self.noise_theta_rad
-                self._noise[f] = z
-                self._noise.pop(f - 400, None)  # keep the cache bounded
             rows = frames == f
-            out[rows] = self._noise[f][rows]
+            z = self._noise.get(f)
+            if z is None:
+                z = self._noise[f] = np.full((self.n, 3), np.nan)
+                self._noise.pop(f - 400, None)  # keep the cache bounded
+            need = rows & np.isnan(z[:, 0])
+            if need.any():
+                rows_draw = getattr(self.rng, "standard_normal_rows", None)
+                d = (rows_draw(need, (3,)) if rows_draw is not None
+                     else self.rng.standard_normal((int(need.sum()), 3)))
+                d[:, :2] *= self.noise_xy_m
+                d[:, 2] *= self.noise_theta_rad
+                z[need] = d
+            out[rows] = z[rows]
         return out
 
     def read(self, t: float) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:

@@ -103,13 +103,42 @@ def experiment_params(
     )
 
 
+class RunStreams:
+    """A Generator stand-in whose draws of M rows come one row from each of M generators:
+    every run (delay, seed) has its own random stream, seeded by (stream, seed, delay in
+    us) only, so a run draws the same slip, pose noise and command loss whichever other
+    delays and seeds share the call (`--delays-ms 150` alone and `150,800,2000` give the
+    150 ms runs the same numbers; `--seed 5 --seeds 1` is seed 5 of `--seeds 10`)."""
+
+    def __init__(self, stream: int, seeds: list[int], delays_s: list[float]) -> None:
+        self.gens = [np.random.default_rng([stream, int(s), int(round(d * 1e6))])
+                     for s, d in zip(seeds, delays_s, strict=True)]
+
+    def _check(self, m: int) -> None:
+        if m != len(self.gens):
+            raise ValueError(f"{m} rows drawn from {len(self.gens)} run streams")
+
+    def standard_normal(self, shape: tuple[int, ...]) -> FloatArray:
+        self._check(shape[0])
+        return np.stack([g.standard_normal(shape[1:]) for g in self.gens])
+
+    def random(self, n: int) -> FloatArray:
+        self._check(n)
+        return np.array([g.random() for g in self.gens])
+
+    def standard_normal_rows(self, rows: NDArray[np.bool_], shape: tuple[int, ...]) -> FloatArray:
+        """Draws of `shape` for the rows set in `rows` (M,) only, from their own streams."""
+        self._check(rows.shape[0])
+        return np.stack([self.gens[j].standard_normal(shape) for j in np.flatnonzero(rows)])
+
+
 class CommonNoise:
     """Common random numbers: a Generator stand-in whose draws for N = copies x M rows are M
     draws repeated `copies` times, so every controller's run of one (delay, seed) sees the
     same wheel slip, pose noise and command loss (rows ci * M + j). Controllers are then
     compared on equal terms, not through different noise draws (docs/control.md)."""
 
-    def __init__(self, rng: np.random.Generator, copies: int) -> None:
+    def __init__(self, rng: np.random.Generator | RunStreams, copies: int) -> None:
         self.rng, self.copies = rng, copies
 
     def _shape(self, shape: tuple[int, ...]) -> tuple[int, ...]:
@@ -124,7 +153,30 @@ class CommonNoise:
         return self._tile(self.rng.standard_normal(self._shape(tuple(shape))))
 
     def random(self, n: int) -> FloatArray:
-        return self._tile(self.rng.random(self._shape((n,))))
+        return self._tile(self.rng.random(self._shape((n,))[0]))
+
+    def standard_normal_rows(self, rows: NDArray[np.bool_], shape: tuple[int, ...]) -> FloatArray:
+        """Draws for the rows set in `rows` (N,): the copies' masks must be equal (the same
+        delays), each copy gets the same draws."""
+        m = self._shape((rows.shape[0],))[0]
+        first = rows[:m]
+        if not (rows.reshape(self.copies, m) == first).all():
+            raise ValueError("rows of the copies differ")
+        draw = getattr(self.rng, "standard_normal_rows", None)
+        z = (draw(first, shape) if draw is not None
+             else self.rng.standard_normal((int(first.sum()), *shape)))
+        return self._tile(z)
+
+
+def run_noise(sc: Scenario, stream: int) -> np.random.Generator:
+    """The noise of every row of `run_experiment` (controller, delay, seed): one stream per
+    (delay, seed) (`RunStreams`), shared by the controllers (`CommonNoise`). stream 0: the
+    plant's slip and the command loss; 1: the camera's pose noise."""
+    S = int(sc.seeds)
+    seeds = [sc.seed + si for _ in sc.delays_s for si in range(S)]
+    delays = [d for d in sc.delays_s for _ in range(S)]
+    return cast(np.random.Generator,
+                CommonNoise(RunStreams(stream, seeds, delays), len(sc.controllers)))
 
 
 def settle_time(sc: Scenario) -> float:
@@ -179,12 +231,10 @@ def run_experiment(
     t_end = max(lp.params.planner.plan(start, goal, 0.0).t_end for _, lp in loops)
     T = sc.control_period_s
     K = int(math.ceil((t_end + settle_time(sc)) / T)) + 1
-    times = np.arange(K) * T
-    C = len(sc.controllers)
-    rng = cast(np.random.Generator, CommonNoise(np.random.default_rng(sc.seed), C))
+    times: FloatArray = np.arange(K, dtype=np.float64) * T
+    rng = run_noise(sc, 0)
     sensor = SensorModel(
-        sc.camera_fps, delay_rows, sc.noise_xy_m, sc.noise_theta_rad,
-        cast(np.random.Generator, CommonNoise(np.random.default_rng(sc.seed + 7919), C)),
+        sc.camera_fps, delay_rows, sc.noise_xy_m, sc.noise_theta_rad, run_noise(sc, 1),
         capacity=int((max(sc.delays_s) + 0.5) * max(sc.plant_hz, sc.camera_fps)) + 16,
     )
     plant = initial_state(np.tile(start, (N, 1)))

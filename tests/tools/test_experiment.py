@@ -41,6 +41,27 @@ def test_deterministic_given_seed():
     assert a == b and a[0]["max_error_m"] != c[0]["max_error_m"]
 
 
+def test_a_run_draws_the_same_noise_whatever_else_is_in_the_sweep():
+    """A run (delay, seed) has its own random stream: alone, beside other delays, or as
+    one seed of many, it gives the same series (the bench live's offline side runs 150 ms
+    with 800 and 2000 ms; the 150 ms reference must not move with them)."""
+    base = Scenario(controllers=("pfc-delay",), delays_s=(0.15,), seeds=1, seed=1,
+                    settle_s=0.2, plant_hz=240)
+    alone = run_experiment(base)[0]
+    crowd = run_experiment(replace(base, controllers=("pfc-delay", "pid"),
+                                   delays_s=(0.8, 0.15), seeds=3, seed=0))
+    same = [r for r in crowd if r["controller"] == "pfc-delay" and r["delay_ms"] == 150.0
+            and r["seed"] == 1]
+    assert len(same) == 1
+    a, b = (np.asarray(r["series"]["error_m"]) for r in (alone, same[0]))
+    k = min(len(a), len(b))  # the crowd runs longer (its 800 ms rows settle longer)
+    assert k > 200 and np.array_equal(a[:k], b[:k])
+    assert alone["max_error_m"] == same[0]["max_error_m"]
+    other = [r for r in crowd if r["controller"] == "pfc-delay" and r["delay_ms"] == 150.0
+             and r["seed"] == 2][0]
+    assert not np.array_equal(a[:k], np.asarray(other["series"]["error_m"])[:k])
+
+
 def test_sensor_delay_and_prefill():
     s = SensorModel(60.0, np.array([0.0, 0.5]), 0.0, 0.0, np.random.default_rng(0))
     for k in range(61):

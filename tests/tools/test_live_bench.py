@@ -71,3 +71,28 @@ def test_offline_comparison_runs_at_the_noise_vision_measured() -> None:
     base = offline([150.0], "pfc-delay", seeds=3)[150.0]
     noisy = offline([150.0], "pfc-delay", seeds=3, noise=(0.006, 0.03))[150.0]
     assert noisy["tracking_rms_error_m"] > 1.5 * base["tracking_rms_error_m"], (base, noisy)
+
+
+def test_tracking_bias_splits_along_and_across_the_heading() -> None:
+    from soccer.tools.bench.live import tracking_bias, vision_noise
+
+    ts = np.arange(0.0, 2.0, 0.01)
+    heading = np.pi / 2  # moving along +y at 0.5 m/s
+    truth = np.column_stack([ts, np.zeros_like(ts), 0.5 * ts, np.full_like(ts, heading)])
+    period = 0.02
+    t = np.arange(0.0, 1.5, period)
+    # the reference 1 mm ahead of the robot and 0.5 mm to its left (the -x side)
+    tel = np.column_stack([t, np.full_like(t, -0.0005), 0.5 * (t + period) + 0.001])
+    b = tracking_bias(tel, truth, period)
+    assert abs(b["tracking_along_mean_m"] - 0.001) < 1e-9
+    assert abs(b["tracking_across_mean_m"] - 0.0005) < 1e-9
+    assert b["tracking_along_std_m"] < 1e-9 and b["tracking_across_std_m"] < 1e-9
+    early = tracking_bias(tel, truth, period, t_until=0.5)
+    assert abs(early["tracking_along_mean_m"] - 0.001) < 1e-9
+    assert tracking_bias(tel, truth, period, t_until=-1.0) == {}
+    # vision seeing the robot 0.3 mm to its left (-x when heading +y): the same split
+    poses = np.column_stack([ts, np.full_like(ts, -0.0003), 0.5 * ts, np.full_like(ts, heading)])
+    v = vision_noise(poses, truth)
+    assert abs(v["vision_bias_left_m"] - 0.0003) < 1e-9
+    assert abs(v["vision_bias_x_m"] + 0.0003) < 1e-9
+    assert abs(v["vision_bias_forward_m"]) < 1e-9 and abs(v["vision_bias_y_m"]) < 1e-9

@@ -47,6 +47,38 @@ def tracking_errors(
     return t_ref, err
 
 
+def tracking_bias(
+    tel: np.ndarray, truth: np.ndarray, period_s: float, t_until: float | None = None,
+) -> dict[str, float]:
+    """The tracking error split along / across the robot's true heading (pure): mean and
+    std of (reference - truth) at each reference's time, m. A mean along the heading is a
+    timing error (the robot behind or ahead of its reference: an unmodelled delay between
+    the command and the wheels shows here), across it a turning error.
+
+    tel: (K, 3) rows (t, ref_x, ref_y), ref for t + period; truth: (M, 4) rows
+    (t, x, y, theta), sorted by t; t_until: only references up to this time (s)."""
+    if len(tel) == 0 or len(truth) < 2:
+        return {}
+    t = tel[:, 0] + period_s
+    inside = (t >= truth[0, 0]) & (t <= truth[-1, 0])
+    if t_until is not None:
+        inside &= t <= t_until
+    if not inside.any():
+        return {}
+    t, r = t[inside], tel[inside]
+    ex = r[:, 1] - np.interp(t, truth[:, 0], truth[:, 1])
+    ey = r[:, 2] - np.interp(t, truth[:, 0], truth[:, 2])
+    th = np.interp(t, truth[:, 0], np.unwrap(truth[:, 3]))
+    along = ex * np.cos(th) + ey * np.sin(th)
+    across = -ex * np.sin(th) + ey * np.cos(th)
+    return {
+        "tracking_along_mean_m": float(along.mean()),
+        "tracking_along_std_m": float(along.std()),
+        "tracking_across_mean_m": float(across.mean()),
+        "tracking_across_std_m": float(across.std()),
+    }
+
+
 def vision_noise(poses: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     """Vision's own error against the truth at each pose's `t_capture` (pure).
 
@@ -79,6 +111,11 @@ def vision_noise(poses: np.ndarray, truth: np.ndarray) -> dict[str, float]:
         "vision_theta_autocorr_lag10": autocorr(dth, 10),
         "vision_xy_autocorr_lag1": (autocorr(dx, 1) + autocorr(dy, 1)) / 2,
         "vision_xy_autocorr_lag10": (autocorr(dx, 10) + autocorr(dy, 10)) / 2,
+        # a bias is not averaged away by any filter: the loop tracks the biased pose
+        "vision_bias_x_m": float(dx.mean()),
+        "vision_bias_y_m": float(dy.mean()),
+        "vision_bias_forward_m": float(np.mean(dx * np.cos(th) + dy * np.sin(th))),
+        "vision_bias_left_m": float(np.mean(-dx * np.sin(th) + dy * np.cos(th))),
         "vision_error_p50_m": float(np.percentile(r, 50)),
         "vision_error_p95_m": float(np.percentile(r, 95)),
         "vision_xy_std_m": float(np.sqrt(np.mean(dx**2 + dy**2) / 2)),
@@ -257,6 +294,7 @@ def live(
     if end is not None and len(times):
         moving = times <= end + period
         result.update(phase_summary(err[moving]))
+        result.update(tracking_bias(tel_a, truth_a, period, t_until=end + period))
     result["period_s"] = period
     with lock:
         pose_a = np.array(poses, float).reshape(-1, 4)
@@ -285,7 +323,7 @@ def main(
     simbot_args: tuple[str, ...] = (),
     verbose: bool = False,
     radio_tick_ms: float | None = None,
-    repeats: int = 1,
+    repeats: int = 3,
     control_args: tuple[str, ...] = (),
 ) -> list[dict[str, Any]]:
     """Live runs (mean over `repeats`) beside the offline experiment's mean over seeds.
@@ -321,6 +359,12 @@ def main(
     return rows
 
 
+def _span(row: dict[str, Any]) -> str:
+    vals = [r["tracking_rms_error_m"] for r in row.get("per_run", [])
+            if r.get("tracking_rms_error_m") is not None]
+    return f"{100 * min(vals):.2f}-{100 * max(vals):.2f}" if vals else "-"
+
+
 def table(rows: list[dict[str, Any]]) -> str:
     """While the reference moves (the paper's window), then the whole run incl. settling."""
 
@@ -348,6 +392,15 @@ def table(rows: list[dict[str, Any]]) -> str:
             f"{cm(g('offline_max_error_m'))}{cm(g('offline_rms_error_m'))}"
             f"   ({g('runs')} live, {g('offline_runs') or 0} offline runs)"
         )
+    spread = [
+        f"{r['delay_ms']:.0f} ms live {_span(r)}, offline sd "
+        + ("-" if r.get("offline_tracking_rms_sd_m") is None
+           else f"{100 * r['offline_tracking_rms_sd_m']:.2f}")
+        for r in rows if r.get("runs")
+    ]
+    if spread:
+        lines.append("spread of the RMS while the reference moves, cm (live runs min-max; "
+                     "offline sd over seeds): " + "; ".join(spread))
     nz = next((r for r in rows if r.get("offline_noise_xy_m") is not None), None)
     if nz is not None:
         lines.append(

@@ -79,6 +79,7 @@ def offline(
         if phases:
             for k in ("tracking_max_error_m", "tracking_rms_error_m"):
                 row[k] = float(np.mean([p[k] for p in phases]))
+            row["tracking_rms_sd_m"] = float(np.std([p["tracking_rms_error_m"] for p in phases]))
         row["runs"] = len(mine)
         out[float(d_ms)] = row
     return out
@@ -120,5 +121,6 @@ def compare_offline(rows: list[dict[str, Any]], delays_ms: list[float], controll
                     if row.get(k) is not None and off.get(k):
                         row[f"{prefix}ratio_{k}"] = row[k] / off[k]
                 row[f"{prefix}offline_runs"] = off.get("runs")
+                row[f"{prefix}offline_tracking_rms_sd_m"] = off.get("tracking_rms_sd_m")
             if nz is not None:
                 row["offline_noise_xy_m"], row["offline_noise_theta_rad"] = nz

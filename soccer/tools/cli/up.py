@@ -193,7 +193,10 @@ def register(app: typer.Typer, bench: typer.Typer) -> None:
             None, "--radio-tick-ms", min=1, max=100,
             help="radio keep-alive tick (default up's: 16.667 ms)",
         ),
-        repeats: int = typer.Option(1, "--repeats", min=1, max=20, help="live runs per delay"),
+        repeats: int = typer.Option(
+            3, "--repeats", min=1, max=20,
+            help="live runs per delay (their mean is compared: one run's RMS varies ~15%)",
+        ),
         control_args: str = typer.Option("", "--control-args", help="extra control options"),
     ) -> None:
         """The paper's scenario live through every process; tracking error vs offline."""
