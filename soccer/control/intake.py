@@ -41,6 +41,17 @@ FRAME, POSE, ESTOP = codec(DetectionFrame), codec(Pose), codec(Estop)
 UNIDENTIFIED = codec(UnidentifiedRobots)
 
 
+def _decoded(sample: Sample, fast: Any, what: str) -> Any:
+    """The decoded struct of a put sample; None for a delete or (logged) a bad payload."""
+    if sample.kind != "put":
+        return None
+    try:
+        return fast.decode(sample.payload)
+    except MessageError as exc:
+        log.warning("dropped %s %s: %s", what, sample.key, exc)
+        return None
+
+
 class Intake:
     """The service's bus callbacks over its inboxes. avoid: other robots, intents and
     unidentified robots are kept for avoidance (else dropped); on_complete: called in the
@@ -86,23 +97,14 @@ class Intake:
 
     def on_intent(self, sample: Sample) -> None:
         """Another control instance's `Intent` (its robots' carrots) for avoidance."""
-        if sample.kind != "put":
-            return
-        try:
-            msg = INTENT.decode(sample.payload)
-        except MessageError as exc:
-            log.warning("dropped intent %s: %s", sample.key, exc)
-            return
-        self.peers.add(msg.instance, msg.t, msg.robots)
+        msg = _decoded(sample, INTENT, "intent")
+        if msg is not None:
+            self.peers.add(msg.instance, msg.t, msg.robots)
 
     def on_unidentified(self, sample: Sample) -> None:
         """Robots vision saw without an id: obstacles for avoidance (tracked, extrapolated)."""
-        if sample.kind != "put":
-            return
-        try:
-            msg = UNIDENTIFIED.decode(sample.payload)
-        except MessageError as exc:
-            log.warning("dropped unidentified robots %s: %s", sample.key, exc)
+        msg = _decoded(sample, UNIDENTIFIED, "unidentified robots")
+        if msg is None:
             return
         xy = np.array([(r.x, r.y) for r in msg.robots], dtype=float).reshape(-1, 2)
         self.others.add_unidentified(msg.t_capture, xy)
@@ -135,9 +137,6 @@ class Intake:
             self.goals.reject(f"{sample.key}: {exc}")
 
     def on_estop(self, sample: Sample) -> None:
-        if sample.kind != "put":
-            return
-        try:
-            self.estop.on_estop(ESTOP.decode(sample.payload))
-        except MessageError as exc:
-            log.warning("dropped estop: %s", exc)
+        msg = _decoded(sample, ESTOP, "estop")
+        if msg is not None:
+            self.estop.on_estop(msg)

@@ -224,23 +224,32 @@ def test_refbank_replanning_one_slot_into_a_compaction_keeps_every_table():
                 assert np.hypot(*(pose[j, :2] - tr.sample(t).pose[:2])) < 3e-4, (step, j)
 
 
+def _paper_run(delay_s: float, seed: int, **loop_changes: float):
+    """The paper's scenario for one robot as the experiment runs it: (scenario, loop
+    parameters (with `loop_changes`), the loop with its goal set, rng, camera, plant)."""
+    from dataclasses import replace
+
+    from soccer.simbot.sensor import SensorModel
+    from soccer.tools.experiment import Scenario, experiment_params
+
+    sc = Scenario(controllers=("pfc-delay",), delays_s=(delay_s,), seeds=1)
+    lp = replace(experiment_params(sc, None, delay_s), **loop_changes)
+    loop = ControlLoop([0], lp)
+    loop.set_goals(np.array([[2.0, 2.0, math.pi / 2]]), ["pfc-delay"])
+    rng = np.random.default_rng(seed)
+    sensor = SensorModel(60.0, np.array([delay_s]), 0.002, 0.01, rng,
+                         capacity=int((delay_s + 0.5) * 500) + 16)
+    return sc, lp, loop, rng, sensor, initial_state(np.zeros((1, 3)))
+
+
 def _dropout_run(delay_s: float, t_drop: float, gap_s: float, seed: int = 1):
     """The experiment's loop and plant with the camera frozen for gap_s from t_drop (the last
     frame held, as when frames stop arriving): per tick (state, tracking error), the final
     true pose, and for every replan after the first (true pose, reference start pose, true
     forward speed m/s, the reference's speed at its start m/s)."""
     from soccer.kernel.robot import body_velocity
-    from soccer.simbot.sensor import SensorModel
-    from soccer.tools.experiment import Scenario, experiment_params
 
-    sc = Scenario(controllers=("pfc-delay",), delays_s=(delay_s,), seeds=1)
-    lp = experiment_params(sc, None, delay_s)
-    loop = ControlLoop([0], lp)
-    loop.set_goals(np.array([[2.0, 2.0, math.pi / 2]]), ["pfc-delay"])
-    rng = np.random.default_rng(seed)
-    sensor = SensorModel(60.0, np.array([delay_s]), 0.002, 0.01, rng,
-                         capacity=int((delay_s + 0.5) * 500) + 16)
-    plant = initial_state(np.zeros((1, 3)))
+    sc, lp, loop, rng, sensor, plant = _paper_run(delay_s, seed)
     T, sub = lp.period_s, 8
     rows, starts, last = [], [], None
     for k in range(int(round(14.0 / T))):
@@ -312,19 +321,7 @@ def _stall_run(delay_s: float, t_stall: float, stall_s: float, hold_s: float, se
     the firmware's ramp). The camera goes on. Returns per tick after the stall (state,
     tracking error), the first such tick's |Y_c(k+1) - true pose at t + T| and the final
     true pose."""
-    from dataclasses import replace
-
-    from soccer.simbot.sensor import SensorModel
-    from soccer.tools.experiment import Scenario, experiment_params
-
-    sc = Scenario(controllers=("pfc-delay",), delays_s=(delay_s,), seeds=1)
-    lp = replace(experiment_params(sc, None, delay_s), cmd_hold_s=hold_s)
-    loop = ControlLoop([0], lp)
-    loop.set_goals(np.array([[2.0, 2.0, math.pi / 2]]), ["pfc-delay"])
-    rng = np.random.default_rng(seed)
-    sensor = SensorModel(60.0, np.array([delay_s]), 0.002, 0.01, rng,
-                         capacity=int((delay_s + 0.5) * 500) + 16)
-    plant = initial_state(np.zeros((1, 3)))
+    sc, lp, loop, rng, sensor, plant = _paper_run(delay_s, seed, cmd_hold_s=hold_s)
     T, sub = lp.period_s, 8
     rows, first_err, cmd, t_cmd = [], None, np.zeros((1, 2)), 0.0
     for k in range(int(round(14.0 / T))):
@@ -341,9 +338,8 @@ def _stall_run(delay_s: float, t_stall: float, stall_s: float, hold_s: float, se
             tj = t + j * T / sub
             if stalled and j == 0:
                 sensor.record(tj, plant.pose)
-            wheels = cmd if tj < t_cmd + lp.cmd_hold_s + 1e-9 or hold_s == 0 else 0 * cmd
-            if hold_s == 0 and stalled and tj >= t_cmd + 0.2:
-                wheels = 0 * cmd  # the robot end stops all the same; the model does not know
+            # the robot end holds 0.2 s whatever the loop's cmd_hold_s (0: it does not know)
+            wheels = cmd if tj < t_cmd + 0.2 + 1e-9 else 0 * cmd
             plant = plant_step(plant, wheels, T / sub, sc.robot, rng)
             if j < sub - 1 and not stalled:
                 sensor.record(t + (j + 1) * T / sub, plant.pose)
