@@ -15,6 +15,8 @@ from numpy.typing import NDArray
 from soccer.control.loop import ControlLoop, TickResult
 
 FloatArray = NDArray[np.float64]
+AvoidView = tuple[list[str], list[float | None], list[list[list[float]] | None]]
+"""Per robot: avoidance state, closest gap (m), path ahead (`avoid_telemetry`)."""
 
 
 def path_ahead(
@@ -35,9 +37,7 @@ def path_ahead(
         cols.append(loop.refs.sample(t + k * step_s)[0][:, :2])
     return np.stack(cols, axis=1)
 
-def avoid_telemetry(
-    loop: ControlLoop, res: TickResult
-) -> tuple[list[str], list[float | None], list[list[list[float]] | None]]:
+def avoid_telemetry(loop: ControlLoop, res: TickResult) -> AvoidView:
     """Per robot: avoidance state, closest gap (m), the path ahead (telemetry fields)."""
     n = loop.n
     av = res.avoid

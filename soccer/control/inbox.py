@@ -14,13 +14,15 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
+from soccer.control.board_kernel import store_frame
 from soccer.control.others import OtherRobots, UnidentifiedTracks
 from soccer.control.peers import IntentRobotLike, PeerIntents, PeerView
-from soccer.kernel.messages import Goal
+from soccer.kernel.messages import MAX_ROBOTS, Goal
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +54,15 @@ class FrameLike(Protocol):
     def robots(self) -> list[RobotLike]: ...
 
 
+@dataclass
+class _EmptyFrame:
+    """A frame with no robots: what `PoseBoard.warm_up` stores."""
+
+    camera: int = 0
+    t_capture: float = 0.0
+    robots: list[RobotLike] = field(default_factory=list)
+
+
 class EstopLike(Protocol):
     active: bool
     reason: str
@@ -73,7 +84,11 @@ class PoseBoard:
         self.rejected = 0
         self.out_of_order = 0
         self.frames = 0
-        self._frame_tc = -np.inf
+        self._frame_tc = np.array([-np.inf])  # the last complete frame's t_capture
+        self._slot_of = np.full(MAX_ROBOTS, -1, dtype=np.int64)  # robot id -> slot
+        for rid, i in self.slot.items():
+            if 0 <= rid < MAX_ROBOTS:
+                self._slot_of[rid] = i
         self._lock = threading.Lock()
 
     def reject(self, reason: str) -> None:
@@ -96,7 +111,7 @@ class PoseBoard:
     def _complete(self, tc: float, camera: int | None) -> bool:
         """Every robot in view has this frame's pose (same t_capture); with `camera`, a
         robot last seen by that camera and missing from its frame does not hold it up."""
-        if tc <= self._frame_tc:
+        if tc <= self._frame_tc[0]:
             return False
         exp = self.expected
         ok = self.t_capture[exp] == tc
@@ -104,7 +119,7 @@ class PoseBoard:
             ok |= self.camera[exp] == camera
         done = bool(exp.any() and ok.all())
         if done:
-            self._frame_tc = tc
+            self._frame_tc[0] = tc
         return done
 
     def on_pose(self, robot_id: int, msg: PoseLike, now: float) -> bool:
@@ -125,43 +140,26 @@ class PoseBoard:
         robots in it (others are another instance's). Returns True when the frame is
         complete for this instance: every robot in view is in it or was last seen by this
         camera (a missed detection does not hold the tick up; another camera's robots do)."""
-        slot, tc, cam = self.slot, frame.t_capture, frame.camera
-        rows: list[int] = []
-        xyt: list[float] = []  # x, y, theta of each row, flat
-        for r in frame.robots:
-            i = slot.get(r.robot_id)
-            if i is not None:
-                rows.append(i)
-                xyt += (r.x, r.y, r.theta)
-        with self._lock:
-            self.frames += 1
-            self.received += len(rows)
-            if len(set(rows)) < len(rows):  # a robot twice in one frame: one at a time
-                stored = False
-                for k, i in enumerate(rows):
-                    x, y, th = xyt[3 * k:3 * k + 3]
-                    stored |= self._store(i, x, y, th, tc, cam, now)
-                return stored and self._complete(tc, cam)
-            return self._store_rows(rows, xyt, tc, cam, now) and self._complete(tc, cam)
+        return self.store_frame(frame, now)[0]
 
-    def _store_rows(self, rows: list[int], xyt: list[float], tc: float, cam: int,
-                    now: float) -> bool:
-        """`_store` of distinct rows of one frame (one t_capture) at once; xyt flat."""
-        if not rows:
-            return False
-        idx = np.array(rows)
-        vals = np.fromiter(xyt, float, len(xyt)).reshape(-1, 3)
-        keep = ~(tc < self.t_capture[idx])  # (as `_store`: older than what is held)
-        if not keep.all():
-            self.out_of_order += int((~keep).sum())
-            if not keep.any():
-                return False
-            idx, vals = idx[keep], vals[keep]
-        self.pose[idx] = vals
-        self.t_capture[idx] = tc
-        self.arrival[idx] = now
-        self.camera[idx] = cam
-        return True
+    def store_frame(self, frame: FrameLike, now: float) -> tuple[bool, int]:
+        """`on_frame`, and how many of the frame's robots are not this board's. One
+        compiled call (soccer/control/board_kernel.py)."""
+        rows = np.array([(r.robot_id, r.x, r.y, r.theta) for r in frame.robots],
+                        dtype=float).reshape(-1, 4)
+        with self._lock:
+            ours, late, done = store_frame(
+                rows, float(frame.t_capture), int(frame.camera), now, self._slot_of,
+                self.pose, self.t_capture, self.arrival, self.camera, self.expected,
+                self._frame_tc)
+            self.frames += 1
+            self.received += ours
+            self.out_of_order += late
+        return bool(done), rows.shape[0] - ours
+
+    def warm_up(self) -> None:
+        """Compile (or load) `store_frame` on a scratch board: the first frame is on time."""
+        PoseBoard(self.robot_ids[:1] or [0]).on_frame(_EmptyFrame(), 0.0)
 
     def snapshot(self, now: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(pose, t_capture, arrival) copies; the robots that arrived within IN_VIEW_S
@@ -201,9 +199,23 @@ class GoalInbox:
                 if rid not in self._live_seen:
                     self._pending[rid] = g
 
-    def drain(self) -> dict[int, Goal | None]:
+    def drain(self, limit: int | None = None) -> dict[int, Goal | None]:
+        """The changes since the last drain, in order of arrival; with `limit`, every
+        clear but at most `limit` new goals (the rest stay for the next drain)."""
         with self._lock:
-            out, self._pending = self._pending, {}
+            out: dict[int, Goal | None] = self._pending
+            if limit is None or sum(g is not None for g in out.values()) <= limit:
+                self._pending = {}
+                return out
+            out = {}
+            rest: dict[int, Goal | None] = {}
+            for rid, g in self._pending.items():
+                if g is None or limit > 0:
+                    out[rid] = g
+                    limit -= g is not None
+                else:
+                    rest[rid] = g
+            self._pending = rest
             return out
 
 

@@ -70,11 +70,12 @@ class Intake:
 
     def _on_frame(self, frame: Any, now: float) -> bool:
         """A detection frame: ours to the board, every other robot to avoidance."""
-        if self.avoid:
+        complete, foreign = self.board.store_frame(frame, now)
+        if self.avoid and foreign:
             for r in frame.robots:
                 if r.robot_id not in self.board.slot:
                     self.others.add(r.robot_id, r.x, r.y, frame.t_capture)
-        return bool(self.board.on_frame(frame, now))
+        return complete
 
     def on_any_pose(self, sample: Sample) -> None:
         """A per-robot pose (one subscription for all, not vision's derived copies): ours

@@ -344,3 +344,18 @@ def zero_nonfinite(v, w, wl, wr):  # type: ignore[no-untyped-def]
         for i in range(a.shape[0]):
             if not math.isfinite(a[i]):
                 a[i] = 0.0
+
+
+@njit(cache=True)
+def speed_passes(v, ds, accel):  # type: ignore[no-untyped-def]
+    """The forward and backward passes of `soccer.control.reference._profile` (in place):
+    each node's speed (m/s) no more than what `accel` (m/s^2) reaches from the node before,
+    then from the node after, over ds (m); the same arithmetic and order as its loops."""
+    for k in range(1, v.shape[0]):
+        reach = math.sqrt(v[k - 1] ** 2 + 2 * accel * ds[k - 1])
+        if reach < v[k]:
+            v[k] = reach
+    for k in range(v.shape[0] - 2, -1, -1):
+        reach = math.sqrt(v[k + 1] ** 2 + 2 * accel * ds[k])
+        if reach < v[k]:
+            v[k] = reach

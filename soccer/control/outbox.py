@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from soccer.control.avoid_view import AvoidView
 from soccer.control.loop import TickResult
 from soccer.control.supervisor import STATE_NAMES
 from soccer.fabric.worker import BoundedWorker
@@ -56,8 +57,7 @@ def _f(x: float) -> float | None:
 
 
 def telemetry(res: TickResult, robot_ids: list[int], instance: str,
-              avoid: tuple[list[str], list[float | None], list[Any]] | None = None
-              ) -> list[Any]:
+              avoid: AvoidView | None = None) -> list[Any]:
     """Each robot's `Telemetry` struct for this tick (NaN parts become null); `avoid`:
     the avoidance fields (`soccer.control.avoid_view.avoid_telemetry`), None: absent."""
     states = res.decision.state.tolist()
@@ -89,8 +89,11 @@ class Sent:
 
     batch: Any
     res: TickResult | None
-    avoid: tuple[list[str], list[float | None], list[Any]] | None = None
-    """The avoidance telemetry fields of the tick (computed on the service's thread)."""
+    avoid: AvoidView | None = None
+    """The avoidance telemetry fields of the tick."""
+    derive: Callable[[], AvoidView | None] | None = None
+    """Called on the worker's thread before the tick's messages, instead of `avoid`: the
+    service's work that can wait for the batch (soccer/control/service.py `_after_batch`)."""
 
 
 class Outbox:
@@ -119,11 +122,11 @@ class Outbox:
         self._worker.submit(item)
 
     def send(self, item: Sent) -> None:
+        avoid = item.avoid if item.derive is None else item.derive()
         for i, c in enumerate(item.batch.cmds):
             self._publish(i, "cmd", CMD.encode(c))
         if item.res is not None:
-            for i, tel in enumerate(telemetry(item.res, self.robot_ids, self.instance,
-                                              item.avoid)):
+            for i, tel in enumerate(telemetry(item.res, self.robot_ids, self.instance, avoid)):
                 self._publish(i, "telemetry", TEL.encode(tel))
 
     def flush(self, timeout_s: float = 2.0) -> bool:

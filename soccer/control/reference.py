@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from soccer.control.kernels import speed_passes
 from soccer.kernel.kinematics import WHEEL_BASE_M, wrap_angle
 
 FloatArray = NDArray[np.float64]
@@ -168,10 +169,7 @@ def _profile(
     v[0] = min(max(v_start, 0.0), v[0])
     v[-1] = 0.0
     ds = np.diff(s)
-    for k in range(1, len(v)):
-        v[k] = min(v[k], np.sqrt(v[k - 1] ** 2 + 2 * accel * ds[k - 1]))
-    for k in range(len(v) - 2, -1, -1):
-        v[k] = min(v[k], np.sqrt(v[k + 1] ** 2 + 2 * accel * ds[k]))
+    speed_passes(v, ds, float(accel))  # (compiled: soccer/control/kernels.py)
     vs = v[:-1] + v[1:]
     dt = np.where(vs > 0, 2.0 * ds / np.where(vs > 0, vs, 1.0), 0.0)
     return v, np.concatenate([[0.0], np.cumsum(dt)])

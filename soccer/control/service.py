@@ -9,8 +9,9 @@ path: one message per frame) and, for users' own vision, to `soccer/robot/{id}/p
 for the current goals and the e-stop state. The callbacks that decode and store what
 arrives are `soccer.control.intake.Intake`'s. It claims each robot with a liveliness token
 (`keys.claim(id)`) and refuses to start when a live instance already holds one.
-Each tick publishes the `CmdBatch` first; the per-robot `cmd` and `telemetry` follow from
-a worker thread (`soccer.control.outbox`). Ticks follow a drift-free grid
+Each tick publishes the `CmdBatch` first; the per-robot `cmd` and `telemetry`, and the
+intent for other instances, follow from a worker thread (`soccer.control.outbox`). A tick
+takes at most `goals_per_tick` new goals (each is a replan). Ticks follow a drift-free grid
 (`soccer.control.schedule`), phase-aligned to the pose arrivals by default; with the frame
 trigger a complete frame is ticked at once in the thread that received it. An e-stop
 wakes the loop at once and zeroes every robot.
@@ -30,7 +31,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from soccer.control.avoid_view import avoid_telemetry
+from soccer.control.avoid_view import AvoidView, avoid_telemetry
 from soccer.control.claims import ClaimError, check_claims, rival_claims
 from soccer.control.inbox import EstopFlag, GoalInbox, OthersInbox, PeersInbox, PoseBoard
 from soccer.control.intake import Intake
@@ -178,7 +179,7 @@ class ControlService:
 
     # -- one tick -------------------------------------------------------------------------
     def apply_goals(self) -> None:
-        for rid, goal in self.goals.drain().items():
+        for rid, goal in self.goals.drain(self.settings.goals_per_tick).items():
             if goal is None:
                 self.loop.clear_goal(rid)
                 log.info("robot %d: goal cleared", rid)
@@ -204,13 +205,11 @@ class ControlService:
         batch = cmd_batch(self.instance, t, self.robot_ids, self.seq.tolist(), res, t_capture)
         self.batch_pub.put(BATCH.encode(batch))
         self.cmd_done_s.append(time.time() - t)
-        if self.intent_pub is not None:  # after the commands: for the other instances
-            self.intent_pub.put(INTENT.encode(intent_of(self.loop, self.instance, t)))
         self.seq += 1
-        if self.outbox is not None:
-            view = (avoid_telemetry(self.loop, res)
-                    if self.settings.telemetry and self.loop.avoider is not None else None)
-            self.outbox.submit(Sent(batch, res if self.settings.telemetry else None, view))
+        if self.outbox is not None:  # the rest on the outbox's thread, after the batch
+            self.outbox.submit(Sent(batch, res if self.settings.telemetry else None,
+                                    derive=functools.partial(self._after_batch, self.ticks + 1,
+                                                             t, res)))
         if self.aligner is not None:
             # wait measured against the slot's grid time: a frame-triggered tick comes
             # before it, and the grid (the deadline) must still follow the camera
@@ -223,6 +222,20 @@ class ControlService:
         self._last_arrival = arrival
         self.ticks += 1
         return res
+
+    def _after_batch(self, tick_no: int, t: float, res: TickResult) -> AvoidView | None:
+        """On the outbox's thread, `derived_delay_ms` after the batch of tick `tick_no`:
+        the intent for the other instances (put here) and the avoidance telemetry view,
+        from the loop as that tick left it; nothing when a newer tick has run since (it
+        sends its own). About 1 ms of Python for 22 robots, kept off the hot path."""
+        with self._lock:
+            if self.ticks != tick_no:
+                return None
+            if self.intent_pub is not None:
+                self.intent_pub.put(INTENT.encode(intent_of(self.loop, self.instance, t)))
+            if self.settings.telemetry and self.loop.avoider is not None:
+                return avoid_telemetry(self.loop, res)
+        return None
 
     def _frame_complete(self) -> None:
         if self.frame_trigger:
@@ -241,7 +254,8 @@ class ControlService:
                 self._timed_tick(now, self.schedule.next_time)
             except Exception:  # the bus's thread would swallow it: say it, the grid goes on
                 log.exception("control: frame-triggered tick failed")
-        self.wake.set()  # the main loop moves the grid on to the next slot
+        # (no wake-up: the main loop wakes at the slot's deadline anyway, sees it ticked and
+        # moves the grid on; waking it now would take the CPU from the batch's send)
 
     def _timed_tick(self, now: float, due: float) -> None:
         self._handled_estop = self.estop.active
@@ -307,6 +321,7 @@ def main(
 def _run(settings: ControlSettings, run: Run) -> None:
     svc = ControlService(run.session, settings)
     svc.loop.warm_up(time.time())
+    svc.board.warm_up()
     svc.declare()
     run.keep(svc)
     gc.freeze()  # start-up objects out of the collector's way: shorter GC pauses in ticks

@@ -71,6 +71,11 @@ class ControlSettings(ServiceSettings):
     """The per-robot `cmd` and `telemetry` of a tick go out this long after its `CmdBatch`
     (a worker thread; docs/topics.md, "The hot path"): their encoding and 2 x N puts then
     do not compete for the CPUs with the batch's way to the radio, ms (0 - 50)."""
+    goals_per_tick: int = 8
+    """At most this many new goals are taken per tick, the rest (in order of arrival) on
+    the next ticks: each is a replan (about 1 ms, up to 5 ms for a slow 50 s path), and a
+    tick longer than `cmd_hold_ms` reads as a stalled host, which replans everyone again
+    (docs/control.md, "A stalled host"). Cleared goals are not counted."""
     cmd_express: bool = False
     """Send each cmd at once instead of letting zenoh batch them (see docs/topics.md)."""
     instance: str = ""
@@ -88,6 +93,8 @@ class ControlSettings(ServiceSettings):
     def loop_params(self) -> LoopParams:
         """The loop's parameters from these settings and the robot model, through the one
         function the experiment and the benches use too (soccer/control/params.py)."""
+        if self.goals_per_tick < 1:
+            raise ValueError(f"goals_per_tick must be at least 1, got {self.goals_per_tick}")
         if not 0.0 <= self.derived_delay_ms <= 50.0:
             raise ValueError(f"derived_delay_ms must be in [0, 50], got {self.derived_delay_ms}")
         if not 0.0 <= self.actuation_delay_ms < self.period_ms:

@@ -17,6 +17,7 @@ import numpy as np
 
 from soccer.control.controllers import CONTROLLER_NAMES
 from soccer.control.fuzzy import METHODS, paper_fuzzy
+from soccer.control.inbox import PoseBoard
 from soccer.control.orca import orca_lines, solve_lines
 
 
@@ -51,6 +52,7 @@ def warm_kernels(params: object | None = None, t0: float = 0.0) -> int:
                             np.full((1, 1), 0.2), np.full((1, 1), 0.5), 1.0, T)
     solve_lines(np.zeros((1, 2)), point, nrm, np.ones((1, 1), dtype=bool), 1.0)
     loop._sent.odometry_at(np.array([t0]))
+    PoseBoard([0]).warm_up()
     return ticks
 
 

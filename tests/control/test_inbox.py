@@ -84,6 +84,18 @@ def test_old_and_foreign_poses_are_dropped_and_counted() -> None:
     assert b.out_of_order == 2 and b.rejected == 3
 
 
+def test_a_robot_twice_in_a_frame_keeps_the_later_row_and_others_are_counted() -> None:
+    b = PoseBoard([0, 1])
+    f = codec(DetectionFrame).struct(
+        camera=2, frame=1, t_capture=3.0, t_sent=3.01, robots=[
+            codec(DetectedRobot).struct(robot_id=r, x=x, y=0.0, theta=0.0, confidence=1.0)
+            for r, x in ((1, 5.0), (7, 0.0), (1, 6.0), (31, 0.0))])
+    assert b.store_frame(f, now=1.0) == (False, 2)  # robots 7 and 31 are another's
+    pose, tc, _ = b.snapshot(1.01)
+    assert pose[1, 0] == 6.0 and tc.tolist()[1] == 3.0 and np.isnan(tc[0])
+    assert b.received == 2 and b.camera.tolist() == [-1, 2]
+
+
 def test_the_board_takes_the_generated_structs_too() -> None:
     b = PoseBoard([0])
     f = codec(DetectionFrame).decode(codec(DetectionFrame).encode(_frame([0], 4.0)))
@@ -127,6 +139,19 @@ def test_goals_live_wins_over_fetched_and_delete_clears() -> None:
     assert g.drain() == {}
     g.on_goal(3, _goal(4))  # robot 4's goal on robot 3's key
     assert g.drain() == {} and g.rejected == 1
+
+
+def test_goals_drain_at_most_limit_new_goals_in_order_and_every_clear() -> None:
+    g = GoalInbox()
+    for rid in (5, 1, 7, 3):
+        g.on_goal(rid, _goal(rid))
+    g.on_goal(9, None)
+    g.on_goal(1, _goal(1, x=2.0))  # a newer goal for 1 keeps 1's place
+    first = g.drain(limit=2)
+    assert list(first) == [5, 1, 9] and first[1] is not None and first[1].x == 2.0
+    g.on_goal(3, None)  # cleared while waiting: the clear is what is left of it
+    assert g.drain(limit=2) == {7: _goal(7), 3: None}
+    assert g.drain(limit=2) == {}
 
 
 def test_estop_fail_safe_merge_and_wake() -> None:

@@ -359,3 +359,25 @@ def test_orca_choice_kernel_is_the_numpy_one(seed: int, n: int, k: int, overlap:
     got = choose_kernel(v_pref, vel_i, rel, vj, radius, share, valid, tau, dt, vmax,
                         math.cos(-bias), math.sin(-bias))
     np.testing.assert_allclose(got, want, **TOL)
+
+
+def _speed_passes_python(v: np.ndarray, ds: np.ndarray, accel: float) -> None:
+    """The reference planner's speed passes as they were written in Python."""
+    for k in range(1, len(v)):
+        v[k] = min(v[k], np.sqrt(v[k - 1] ** 2 + 2 * accel * ds[k - 1]))
+    for k in range(len(v) - 2, -1, -1):
+        v[k] = min(v[k], np.sqrt(v[k + 1] ** 2 + 2 * accel * ds[k]))
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.floats(0.0, 3.0), min_size=2, max_size=60),
+       st.lists(st.floats(0.0, 0.2), min_size=59, max_size=59), st.floats(0.01, 5.0))
+def test_speed_passes_are_the_python_loops_bit_for_bit(
+    vmax: list[float], ds: list[float], accel: float
+) -> None:
+    v = np.array(vmax)
+    d = np.array(ds[: len(vmax) - 1])
+    want = v.copy()
+    _speed_passes_python(want, d, accel)
+    kernels.speed_passes(v, d, accel)
+    assert v.tobytes() == want.tobytes()

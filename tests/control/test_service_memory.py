@@ -234,3 +234,24 @@ def test_unidentified_robots_reach_avoidance(running) -> None:
     ids, xy, _, _ = svc.others.now(t + 0.1)
     assert ids.tolist() == [-1] and np.allclose(xy, [[1.5, 0.5]])
     assert svc.others.unidentified_frames == 1
+
+
+def test_a_burst_of_goals_is_taken_a_few_per_tick() -> None:
+    """22 goals at once are 22 replans: the service takes `goals_per_tick` of them a tick
+    (in order of arrival), so no tick grows past the radio's hold and reads as a stall."""
+
+    class _Pub:
+        def put(self, _b: bytes, attachment: bytes | None = None) -> None:
+            pass
+
+    svc = ControlService(None, _settings(robots="0-21", goals_per_tick=8))
+    svc.batch_pub = _Pub()
+    svc.board.pose[:] = np.c_[np.zeros(22), 0.1 * np.arange(22), np.zeros(22)]
+    svc.board.t_capture[:] = time.time()
+    for r in range(22):
+        svc.goals.on_goal(r, Goal(robot_id=r, x=1.0, y=0.1 * r, theta=0.0))
+    held = []
+    for _ in range(4):
+        svc.tick()
+        held.append(np.flatnonzero(svc.loop.has_goal).tolist())
+    assert held == [list(range(8)), list(range(16)), list(range(22)), list(range(22))]
