@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from soccer.control.loop import ControlLoop, TickResult
+from soccer.kernel.convert import finite_paths
 
 FloatArray = NDArray[np.float64]
 AvoidView = tuple[list[str], list[float | None], list[list[list[float]] | None]]
@@ -45,9 +46,4 @@ def avoid_telemetry(loop: ControlLoop, res: TickResult) -> AvoidView:
         return ["off"] * n, [None] * n, [None] * n
     state = np.where(av.blocked, "blocked", np.where(av.active, "avoiding", "free")).tolist()
     gaps = [(g if math.isfinite(g) else None) for g in np.round(av.min_gap_m, 4).tolist()]
-    pts = np.round(path_ahead(loop, res), 4)
-    paths: list[list[list[float]] | None] = []
-    for i in range(n):
-        ok = np.isfinite(pts[i]).all(axis=1)
-        paths.append(pts[i][ok].tolist() if ok.any() else None)
-    return state, gaps, paths
+    return state, gaps, finite_paths(np.round(path_ahead(loop, res), 4))

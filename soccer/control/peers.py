@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from soccer.kernel.convert import finite_paths
 from soccer.kernel.fastcodec import codec
 from soccer.kernel.messages import MAX_ROBOTS, Intent, IntentRobot
 
@@ -164,11 +165,10 @@ def intent_of(loop: ControlLoop, instance: str, t: float, path_points: int = 4,
     pts = np.round(np.stack(ahead, axis=1), 4) if ahead else np.zeros((loop.n, 0, 2))
     xy, v = np.round(av.xy, 5).tolist(), np.clip(np.round(vel, 5), -10, 10).tolist()
     ex = np.clip(np.round(av.excess, 4), 0.0, 10.0).tolist()
-    robots = []
-    for i in np.flatnonzero(ok).tolist():
-        good = np.isfinite(pts[i]).all(axis=1)
-        robots.append(_IntentRobot(
-            robot_id=loop.robot_ids[i], x=xy[i][0], y=xy[i][1], vx=v[i][0], vy=v[i][1],
-            active=bool(active[i]), excess_m=ex[i],
-            path=pts[i][good].tolist() if good.any() else None))
+    paths, act = finite_paths(pts), active.tolist()
+    robots = [
+        _IntentRobot(robot_id=loop.robot_ids[i], x=xy[i][0], y=xy[i][1], vx=v[i][0],
+                     vy=v[i][1], active=bool(act[i]), excess_m=ex[i], path=paths[i])
+        for i in np.flatnonzero(ok).tolist()
+    ]
     return _Intent(instance=instance, t=t_for, path_dt_s=path_dt_s, robots=robots)

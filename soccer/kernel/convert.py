@@ -49,6 +49,20 @@ def pose2d(row: Sequence[float] | FloatArray) -> Pose2D | None:
     return Pose2D(x=x, y=y, theta=th)
 
 
+def finite_paths(pts: ArrayLike) -> list[list[list[float]] | None]:
+    """(N, P, 2) points, m -> per row its finite points as [x, y] lists, in order (None:
+    not one finite point): a path on the wire (`Telemetry.path`, `IntentRobot.path`)."""
+    pts = np.asarray(pts, dtype=float)
+    good: NDArray[np.bool_] = np.isfinite(pts).all(axis=2)
+    every: list[bool] = np.all(good, axis=1).tolist()
+    some: list[bool] = np.any(good, axis=1).tolist()
+    out: list[list[list[float]] | None] = []
+    for row, g, all_ok, any_ok in zip(pts.tolist(), good.tolist(), every, some, strict=True):
+        out.append(None if not any_ok else row if all_ok
+                   else [p for p, k in zip(row, g, strict=True) if k])
+    return out
+
+
 def finite_or_none(x: float) -> float | None:
     """A number for an optional message field: NaN/inf (no value) become None."""
     return x if math.isfinite(x) else None

@@ -107,3 +107,13 @@ def test_wrap_angle_is_exact_inside_its_range_and_lands_in_it(a: float) -> None:
     if -math.pi < a <= math.pi:
         assert w == a  # a goal's 0.3 rad stays 0.3 (tests/web/test_service.py)
     assert float(wrap_angle(-math.pi)) == math.pi
+
+
+@given(arrays(np.float64, st.tuples(st.integers(0, 4), st.integers(0, 5), st.just(2)),
+              elements=st.sampled_from([0.5, -1.25, 3.0, math.nan, math.inf])))
+def test_finite_paths_keep_each_rows_finite_points_in_order(pts: np.ndarray) -> None:
+    want = []
+    for row in pts:
+        ok = np.isfinite(row).all(axis=1)
+        want.append(row[ok].tolist() if ok.any() else None)
+    assert convert.finite_paths(pts) == want
