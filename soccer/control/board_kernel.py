@@ -1,6 +1,6 @@
 """A detection frame stored into the `PoseBoard`'s arrays in one compiled call (numba; pure).
 
-`store_frame` is what `soccer.control.inbox.PoseBoard.on_frame` did with numpy: the rows
+`store_frame` is what `soccer.control.inbox.PoseBoard` does with a frame or one pose: the rows
 of this instance's robots stored in frame order (a robot twice in one frame: the later row
 wins, as one pose after the other would), a row older than what is held dropped and
 counted, then the completeness check (`PoseBoard._complete`). One call instead of a dozen
@@ -16,12 +16,12 @@ from numba import njit
 
 @njit(cache=True)
 def store_frame(rows, tc, cam, now, slot_of, pose, t_capture, arrival, camera, expected,  # type: ignore[no-untyped-def]
-                frame_tc):
+                frame_tc, by_camera):
     """rows (K, 4): robot id, x, y, theta of one frame taken at `tc` by camera `cam`;
     slot_of[id]: the board's slot (-1: not ours); frame_tc[0]: the last complete frame's
     t_capture (updated). Returns (ours, out_of_order, complete): rows of our robots,
     those dropped as older than held, and whether every expected robot has this frame
-    (or was last seen by `cam`)."""
+    (or, `by_camera`, was last seen by `cam`: a whole camera frame, not one pose)."""
     ours = 0
     late = 0
     stored = False
@@ -47,7 +47,7 @@ def store_frame(rows, tc, cam, now, slot_of, pose, t_capture, arrival, camera, e
     for i in range(expected.shape[0]):
         if expected[i]:
             seen = True
-            if not (t_capture[i] == tc or camera[i] == cam):
+            if not (t_capture[i] == tc or (by_camera and camera[i] == cam)):
                 return ours, late, False
     if seen:
         frame_tc[0] = tc

@@ -97,43 +97,14 @@ class PoseBoard:
             self.rejected += 1
         log.warning("dropped pose: %s", reason)
 
-    def _store(self, i: int, x: float, y: float, th: float, tc: float, cam: int,
-               now: float) -> bool:
-        if tc < self.t_capture[i]:
-            self.out_of_order += 1
-            return False
-        self.pose[i] = (x, y, th)
-        self.t_capture[i] = tc
-        self.arrival[i] = now
-        self.camera[i] = cam
-        return True
-
-    def _complete(self, tc: float, camera: int | None) -> bool:
-        """Every robot in view has this frame's pose (same t_capture); with `camera`, a
-        robot last seen by that camera and missing from its frame does not hold it up."""
-        if tc <= self._frame_tc[0]:
-            return False
-        exp = self.expected
-        ok = self.t_capture[exp] == tc
-        if camera is not None:
-            ok |= self.camera[exp] == camera
-        done = bool(exp.any() and ok.all())
-        if done:
-            self._frame_tc[0] = tc
-        return done
-
     def on_pose(self, robot_id: int, msg: PoseLike, now: float) -> bool:
         """A per-robot pose arrived on `robot_id`'s key at monotonic `now`. Returns True
         when it completes a frame (every robot in view has this frame's pose)."""
-        i = self.slot.get(robot_id)
-        if i is None or msg.robot_id != robot_id:
+        if robot_id not in self.slot or msg.robot_id != robot_id:
             self.reject(f"pose for robot {msg.robot_id} on the key of robot {robot_id}")
             return False
-        with self._lock:
-            self.received += 1
-            if not self._store(i, msg.x, msg.y, msg.theta, msg.t_capture, msg.camera, now):
-                return False
-            return self._complete(msg.t_capture, None)
+        row = np.array([[robot_id, msg.x, msg.y, msg.theta]], dtype=float)
+        return self._store(row, float(msg.t_capture), int(msg.camera), now, False)[0]
 
     def on_frame(self, frame: FrameLike, now: float) -> bool:
         """A camera's detection frame arrived at monotonic `now`: store the poses of our
@@ -147,12 +118,18 @@ class PoseBoard:
         compiled call (soccer/control/board_kernel.py)."""
         rows = np.array([(r.robot_id, r.x, r.y, r.theta) for r in frame.robots],
                         dtype=float).reshape(-1, 4)
+        return self._store(rows, float(frame.t_capture), int(frame.camera), now, True)
+
+    def _store(self, rows: np.ndarray, tc: float, cam: int, now: float,
+               by_camera: bool) -> tuple[bool, int]:
+        """rows (K, 4) of robot id, x, y, theta taken at tc by camera cam into the board
+        (soccer/control/board_kernel.py); (complete, rows not ours). by_camera: a whole
+        frame of that camera (counted), else one robot's pose."""
         with self._lock:
+            self.frames += by_camera
             ours, late, done = store_frame(
-                rows, float(frame.t_capture), int(frame.camera), now, self._slot_of,
-                self.pose, self.t_capture, self.arrival, self.camera, self.expected,
-                self._frame_tc)
-            self.frames += 1
+                rows, tc, cam, now, self._slot_of, self.pose, self.t_capture, self.arrival,
+                self.camera, self.expected, self._frame_tc, by_camera)
             self.received += ours
             self.out_of_order += late
         return bool(done), rows.shape[0] - ours

@@ -65,6 +65,7 @@ class LoopParams:
     control: ControlParams | None = None
     """Controller parameters; None -> ControlParams(period_s=period_s)."""
     planner: PlannerLimits = field(default_factory=PlannerLimits)
+    """Limits of the reference trajectories (soccer.control.params takes the robot's)."""
     avoid: AvoidParams | None = None
     """Avoidance (soccer/control/avoid.py) shaping the references; None: off."""
     cmd_hold_s: float = 0.2

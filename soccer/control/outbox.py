@@ -89,11 +89,10 @@ class Sent:
 
     batch: Any
     res: TickResult | None
-    avoid: AvoidView | None = None
-    """The avoidance telemetry fields of the tick."""
     derive: Callable[[], AvoidView | None] | None = None
-    """Called on the worker's thread before the tick's messages, instead of `avoid`: the
-    service's work that can wait for the batch (soccer/control/service.py `_after_batch`)."""
+    """Called on the worker's thread before the tick's messages: the service's work that
+    can wait for the batch (soccer/control/service.py `_after_batch`); it returns the
+    avoidance telemetry fields of the tick (None: absent)."""
 
 
 class Outbox:
@@ -122,7 +121,7 @@ class Outbox:
         self._worker.submit(item)
 
     def send(self, item: Sent) -> None:
-        avoid = item.avoid if item.derive is None else item.derive()
+        avoid = None if item.derive is None else item.derive()
         for i, c in enumerate(item.batch.cmds):
             self._publish(i, "cmd", CMD.encode(c))
         if item.res is not None:

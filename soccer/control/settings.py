@@ -83,6 +83,10 @@ class ControlSettings(ServiceSettings):
 
     @model_validator(mode="after")
     def _check(self) -> ControlSettings:
+        if self.goals_per_tick < 1:
+            raise ValueError(f"goals_per_tick must be at least 1, got {self.goals_per_tick}")
+        if not 0.0 <= self.derived_delay_ms <= 50.0:
+            raise ValueError(f"derived_delay_ms must be in [0, 50], got {self.derived_delay_ms}")
         self.robot_ids()
         self.loop_params()
         return self
@@ -93,10 +97,6 @@ class ControlSettings(ServiceSettings):
     def loop_params(self) -> LoopParams:
         """The loop's parameters from these settings and the robot model, through the one
         function the experiment and the benches use too (soccer/control/params.py)."""
-        if self.goals_per_tick < 1:
-            raise ValueError(f"goals_per_tick must be at least 1, got {self.goals_per_tick}")
-        if not 0.0 <= self.derived_delay_ms <= 50.0:
-            raise ValueError(f"derived_delay_ms must be in [0, 50], got {self.derived_delay_ms}")
         if not 0.0 <= self.actuation_delay_ms < self.period_ms:
             raise ValueError(
                 f"actuation_delay_ms must be in [0, period_ms), got {self.actuation_delay_ms}"

@@ -182,12 +182,36 @@ def test_others_inbox_before_anything_is_seen_is_what_an_aged_out_one_gives() ->
     assert aged.now(10.1)[0].tolist() == [5, -1]  # (and seen, they are there)
 
 
+def _store_one(b: PoseBoard, i: int, x: float, y: float, th: float, tc: float, cam: int,
+               now: float) -> bool:
+    """The statement of storing one robot's pose (what the compiled store does per row)."""
+    if tc < b.t_capture[i]:
+        b.out_of_order += 1
+        return False
+    b.pose[i] = (x, y, th)
+    b.t_capture[i], b.arrival[i], b.camera[i] = tc, now, cam
+    return True
+
+
+def _complete(b: PoseBoard, tc: float, camera: int) -> bool:
+    """The statement of a complete frame: every robot in view has it or was last seen by
+    its camera."""
+    if tc <= b._frame_tc[0]:
+        return False
+    exp = b.expected
+    ok = (b.t_capture[exp] == tc) | (b.camera[exp] == camera)
+    done = bool(exp.any() and ok.all())
+    if done:
+        b._frame_tc[0] = tc
+    return done
+
+
 @settings(max_examples=80, deadline=None)
 @given(seed=st.integers(0, 2**31))
 def test_a_frame_is_stored_as_pose_by_pose(seed: int) -> None:
     """`PoseBoard.on_frame` stores a frame's robots at once; the same board state, counts
-    and completions as storing them one by one (`_store`), through out-of-order frames,
-    NaN stamps, repeated stamps, foreign robots and a robot twice in one frame."""
+    and completions as storing them one by one (`_store_one`), through out-of-order
+    frames, NaN stamps, repeated stamps, foreign robots and a robot twice in one frame."""
     from types import SimpleNamespace
 
     rng = np.random.default_rng(seed)
@@ -212,8 +236,8 @@ def test_a_frame_is_stored_as_pose_by_pose(seed: int) -> None:
                 i = b.slot.get(r.robot_id)
                 if i is not None:
                     b.received += 1
-                    stored |= b._store(i, r.x, r.y, r.theta, tc, frame.camera, float(k))
-            want = stored and b._complete(tc, frame.camera)
+                    stored |= _store_one(b, i, r.x, r.y, r.theta, tc, frame.camera, float(k))
+            want = stored and _complete(b, tc, frame.camera)
         assert got == want
         for f in ("pose", "t_capture", "arrival", "camera"):
             np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
