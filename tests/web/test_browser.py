@@ -145,8 +145,7 @@ def test_dashboard_end_to_end(system: System) -> None:
     a, b, c = system.robots[:3]
     api = httpx.Client(base_url=system.url, headers=system.headers, timeout=10)
     api.delete("/api/estop")
-    # get two robots moving before the page opens, so there are paths to draw
-    assert api.put(f"/api/robots/{b}/goal", json={"x": 2.4, "y": 2.0, "theta": 1.0}).is_success
+    # get a robot moving before the page opens, so there is a path to draw
     assert api.put(f"/api/robots/{c}/goal", json={"x": -0.5, "y": 1.8, "theta": 3.0}).is_success
 
     with sync_playwright() as pw:
@@ -162,8 +161,13 @@ def test_dashboard_end_to_end(system: System) -> None:
         # the page loads and draws the robots
         wait_js(page, f"() => window.dash && window.dash.drawnRobots >= {len(system.robots)}",
                 timeout=30_000)
-        # ... and they move (robot b drives towards its goal)
+        # ... and they move: robot b is sent to whichever of two far points is farther from it,
+        # only now, so that it cannot have arrived before the page drew it (a slow CI host
+        # once took that long to open the page)
         start = page.evaluate(f"window.dash.robots.get({b}).measured")
+        far = max([(2.4, 2.0), (0.0, -0.2)], key=lambda q: math.dist(q, start[:2]))
+        assert api.put(f"/api/robots/{b}/goal",
+                       json={"x": far[0], "y": far[1], "theta": 1.0}).is_success
         wait_js(
             page, f"(s) => {{ const m = window.dash.robots.get({b}).measured;"
             " return Math.hypot(m[0] - s[0], m[1] - s[1]) > 0.05; }", arg=start, timeout=30_000)
