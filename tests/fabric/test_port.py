@@ -58,7 +58,8 @@ def test_query_a_queryable_and_liveliness(port: Bus) -> None:
         assert wait_until(lambda: bool(port.query("soccer/robot/*/goal", 1.0)), 10)
         assert port.query("soccer/robot/*/goal", 1.0) == [("soccer/robot/1/goal", b"{}")]
         assert port.query("soccer/nothing", 0.2) == []
-        assert "soccer/alive/test/a" in port.alive("soccer/alive/**", 0.3)
+        # a token reaches the router asynchronously too: wait until it is listed
+        assert wait_until(lambda: "soccer/alive/test/a" in port.alive("soccer/alive/**", 0.3), 10)
     finally:
         tok.undeclare()
         q.undeclare()
