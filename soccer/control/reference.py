@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from soccer.control.kernels import speed_passes
+from soccer.control.path_kernel import sample_path
 from soccer.kernel.kinematics import WHEEL_BASE_M, wrap_angle
 
 FloatArray = NDArray[np.float64]
@@ -102,15 +103,31 @@ class Trajectory:
         return ReferencePoint(pose=pose[0], v=float(vel[0, 0]), omega=float(vel[0, 1]))
 
     def sample_array(self, ts: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """Poses (K, 3) and (v, omega) (K, 2) at the times ts (K,) (absolute seconds)."""
+        """Poses (K, 3) and (v, omega) (K, 2) at the times ts (K,) (absolute seconds); the
+        driving segments compiled (`path_kernel.sample_path`, the same as `sample_numpy`)."""
+        return self._sample(ts, compiled=True)
+
+    def sample_numpy(self, ts: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """`sample_array` in numpy (its statement)."""
+        return self._sample(ts, compiled=False)
+
+    def _sample(self, ts: ArrayLike, compiled: bool) -> tuple[FloatArray, FloatArray]:
+        ts = np.atleast_1d(np.asarray(ts, dtype=float))
         if self.then is not None:
-            ts = np.atleast_1d(np.asarray(ts, dtype=float))
+            late = ts >= self.then.t0
             first = replace(self, then=None)
-            p1, v1 = first.sample_array(ts)
-            p2, v2 = self.then.sample_array(ts)
-            late = (ts >= self.then.t0)[:, None]
-            return np.where(late, p2, p1), np.where(late, v2, v1)
-        ts = np.atleast_1d(np.asarray(ts, dtype=float)) - self.t0
+            if not compiled:  # every segment at every time, then the one that applies
+                p1, v1 = first._sample(ts, False)
+                p2, v2 = self.then._sample(ts, False)
+                return np.where(late[:, None], p2, p1), np.where(late[:, None], v2, v1)
+            pose, vel = np.empty((ts.size, 3)), np.empty((ts.size, 2))  # each on its own
+            pose[~late], vel[~late] = first._sample(ts[~late], True)
+            pose[late], vel[late] = self.then._sample(ts[late], True)
+            return pose, vel
+        if compiled and not self.spin:
+            return sample_path(np.ascontiguousarray(ts - self.t0), self.node_t, self.node_s,
+                               self.node_v, self.node_u, self.ctrl, self.goal)
+        ts = ts - self.t0
         tau = np.clip(ts, 0.0, self.node_t[-1])
         i = np.clip(np.searchsorted(self.node_t, tau, side="right") - 1, 0, len(self.node_t) - 2)
         h = tau - self.node_t[i]

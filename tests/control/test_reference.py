@@ -106,3 +106,25 @@ def test_a_reference_from_a_moving_robot_keeps_its_speed_when_it_can():
     assert tr.sample(0.0).v <= np.sqrt(2 * 1.0 * 0.1) + 1e-6
     with pytest.raises(ValueError):
         plan_reference(np.zeros(3), np.zeros(3), 0.0, 1.0, 1.0, v_start=float("nan"))
+
+
+@settings(max_examples=80, deadline=None)
+@given(x0=coord, y0=coord, th0=ang, x1=coord, y1=coord, th1=ang, near=st.booleans(),
+       vmax=st.floats(0.02, 1.5), v_start=st.floats(0.0, 1.0), turn_first=st.booleans(),
+       t0=st.floats(-100, 100), seed=st.integers(0, 2**32 - 1))
+def test_the_compiled_sampling_is_numpy_bit_for_bit(x0, y0, th0, x1, y1, th1, near, vmax,
+                                                    v_start, turn_first, t0, seed):
+    """`sample_array` (compiled driving segments, each time on its own segment) gives the
+    bytes `sample_numpy` does: sorted and shuffled times, node times, NaN and infinities."""
+    start = np.array([x0, y0, th0])
+    goal = start + [1e-4, 0.0, th1] if near else np.array([x1, y1, th1])  # near: a spin
+    tr = plan_reference(start, goal, t0, vmax, v_start=v_start, turn_first=turn_first)
+    rng = np.random.default_rng(seed)
+    ts = np.concatenate([
+        np.linspace(t0 - 0.5, tr.t_end + 0.5, 501), t0 + tr.node_t,
+        rng.uniform(t0 - 1.0, tr.t_end + 1.0, 50), [np.nan, np.inf, -np.inf, t0, tr.t_end]])
+    rng.shuffle(ts)
+    for got, want in zip(tr.sample_array(ts), tr.sample_numpy(ts), strict=True):
+        nan = np.isnan(want)
+        assert np.array_equal(np.isnan(got), nan)
+        assert got[~nan].tobytes() == want[~nan].tobytes()

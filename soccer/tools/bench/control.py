@@ -91,6 +91,44 @@ def _time_loop(n: int, repeat: int, delay_s: float, avoid: bool = False
     return best * 1e6, best_cpu * 1e6
 
 
+def _time_replan(n: int, repeat: int = 5) -> dict[str, float]:
+    """A replan's cost, ms: the reference of one slow path (0.05 m/s, 2.5 m, 50 s)
+    tabulated on the loop's grid, compiled (`Trajectory.sample_array`) and in numpy
+    (`sample_numpy`, the baseline in the same run), and the first `ControlLoop.tick` (with
+    avoidance) after n such goals at once (what a stalled host replans), best and median."""
+    from soccer.control.reference import plan_reference
+
+    lp = replace(loop_params(expected_delay_s=0.15), avoid=AvoidParams())
+    tr = plan_reference([0.0, 0.0, 0.0], [2.5, 0.0, 0.0], 0.0, 0.05)
+    grid = tr.t0 + lp.period_s / 4 * np.arange(int(tr.t_end / (lp.period_s / 4)) + 2)
+
+    def best_of(f: Any) -> float:
+        f()
+        out = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            f()
+            out.append(time.perf_counter() - t0)
+        return min(out) * 1e3
+
+    res = {"tabulate_ms": best_of(lambda: tr.sample_array(grid)),
+           "tabulate_numpy_ms": best_of(lambda: tr.sample_numpy(grid))}
+    loop = ControlLoop(range(n), lp)
+    y = np.linspace(-0.5, 2.5, n)
+    pose, T = np.column_stack([np.zeros(n), y, np.zeros(n)]), lp.period_s
+    loop.tick(0.0, pose, np.full(n, -0.15), False)
+    ticks = []
+    for k in range(1, repeat + 2):
+        for i in range(n):
+            loop.set_goal(i, (2.5 - 0.5 * (k % 2), y[i], 0.0), 0.05)
+        t0 = time.perf_counter()
+        loop.tick(k * T, pose, np.full(n, k * T - 0.15), False)
+        ticks.append(time.perf_counter() - t0)
+    ms = np.asarray(ticks[1:]) * 1e3  # the first also compiles or loads what it needs
+    res["replan_tick_ms"], res["replan_tick_p50_ms"] = float(ms.min()), float(np.median(ms))
+    return res
+
+
 def _time_skfuzzy() -> float | None:
     try:
         import warnings
@@ -155,6 +193,7 @@ def bench_controllers(counts: list[int], repeat: int = 200, delay_s: float = 0.8
         w, c = _time_loop(n, repeat, delay_s, avoid=True)
         out["loop_step_avoid_us"][str(n)], out["loop_step_avoid_cpu_us"][str(n)] = w, c
     out["skfuzzy_one_eval_us"] = _time_skfuzzy()
+    out["replan"] = {str(n): _time_replan(n) for n in counts}
     return out
 
 
@@ -175,6 +214,14 @@ def format_bench(res: dict[str, Any]) -> str:
     lines.append("loop step with avoidance (orca), us wall (process CPU): " + ", ".join(
         f"{n} robots {w:.0f} ({res['loop_step_avoid_cpu_us'][n]:.0f})"
         for n, w in res["loop_step_avoid_us"].items()))
+    rp = res["replan"]
+    if rp:
+        one = next(iter(rp.values()))
+        lines.append(f"replan: a 50 s reference tabulated in {one['tabulate_ms']:.2f} ms "
+                     f"(numpy {one['tabulate_numpy_ms']:.2f} ms); first tick after n goals at "
+                     "once, ms best / p50: " + ", ".join(
+                         f"{n} robots {r['replan_tick_ms']:.0f} / {r['replan_tick_p50_ms']:.0f}"
+                         for n, r in rp.items()))
     sk = res["skfuzzy_one_eval_us"]
     lines.append("scikit-fuzzy, one evaluation (1 robot): "
                  + ("not installed" if sk is None else f"{sk:.0f} us"))
