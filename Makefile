@@ -29,7 +29,7 @@ test: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/mypy soccer/control soccer/kernel soccer/vision soccer/radio/codec.py
+	$(BIN)/mypy soccer
 
 # the exact versions of the dependencies, from this venv; the image installs with them
 # (Dockerfile), so every build resolves the same set. Regenerate after changing pyproject.

@@ -43,7 +43,8 @@ def frame_router(
     """`GET /api/vision/{camera}/frame`: `snapshot(camera)` gives the frame or the reason
     there is none (a 404 naming it). `auth`: the API's token dependency."""
     r = APIRouter()
-    ok = {200: {"content": {"image/png": {}}, "description": "the latest frame, PNG"}}
+    ok: dict[int | str, dict[str, Any]] = {
+        200: {"content": {"image/png": {}}, "description": "the latest frame, PNG"}}
 
     @r.get("/api/vision/{camera}/frame", dependencies=list(auth), tags=["vision"],
            response_class=Response, responses={**ok, **responses})

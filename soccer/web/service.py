@@ -206,7 +206,8 @@ class ZenohBackend:
                                        timeout=self.settings.frame_timeout_s)
             for reply in replies:
                 if reply.ok is None:
-                    why = reply.err.payload.to_bytes().decode("utf-8", "replace")[:200]
+                    if reply.err is not None:
+                        why = reply.err.payload.to_bytes().decode("utf-8", "replace")[:200]
                     continue
                 att = reply.ok.attachment
                 try:

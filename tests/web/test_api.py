@@ -310,6 +310,18 @@ def test_docs_openapi_and_dashboard_are_served(web):
     assert f["x_max"] == FIELD.x_max and "pfc-delay" in f["controllers"]
 
 
+def test_a_wrong_method_is_405_with_every_allowed_method(web):
+    """Allow lists the methods of every route of the path, in whichever router it is."""
+    for method, path, allow in [("PATCH", "/api/robots/1/goal", "DELETE, GET, PUT"),
+                                ("POST", "/api/robots", "GET"),
+                                ("PUT", "/api/estop", "DELETE, GET, POST"),
+                                ("POST", "/api/vision/0/frame", "GET"),
+                                ("POST", "/", "GET")]:
+        r = web.client.request(method, path, json={})
+        assert r.status_code == 405, (method, path, r.text)
+        assert r.headers["allow"] == allow, (method, path)
+
+
 # ---------- auth ----------
 MUTATIONS = [("PUT", "/api/robots/1/goal", GOAL), ("DELETE", "/api/robots/1/goal", None),
              ("POST", "/api/estop", {}), ("DELETE", "/api/estop", None)]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, replace
+from typing import Any
 
 import cv2
 import numpy as np
@@ -213,7 +214,7 @@ def timing(
     return out
 
 
-SCENARIOS: dict[str, dict[str, object]] = {
+SCENARIOS: dict[str, dict[str, Any]] = {
     "tilted": {"model": CameraModel.mounted(1280, 1024)},
     "dim": {"params": RenderParams(light_gain=0.45)},
     "blur": {"params": RenderParams(blur_sigma_px=1.5)},
@@ -225,7 +226,7 @@ SCENARIOS: dict[str, dict[str, object]] = {
 hall (gain 0.45); a soft focus (blur sigma 1.5 px)."""
 
 
-EXTRA_SCENARIOS: dict[str, dict[str, object]] = {
+EXTRA_SCENARIOS: dict[str, dict[str, Any]] = {
     "ideal": {},
     "pose_noise": {"params": RenderParams(pose_noise_m=0.002, pose_noise_rad=0.01)},
 }

@@ -100,6 +100,7 @@ def settings_parameters(
             decls = [f"{flag}/--no-{flag[2:]}"]
         else:
             decls = [flag]
+        default: list[Any] | None
         if typing.get_origin(t) is list:
             default, annotation = [], t
         else:

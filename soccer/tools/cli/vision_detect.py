@@ -47,6 +47,7 @@ def register(vision: typer.Typer) -> None:
         img = cv2.imdecode(raw, cv2.IMREAD_COLOR) if raw.size else None
         if img is None:
             _fail(f"cannot read image {image}: not an image OpenCV can decode")
+        img = np.asarray(img, dtype=np.uint8)  # (IMREAD_COLOR decodes to 8 bits: no copy)
         h, w = img.shape[:2]
         try:
             spec = load_pattern(pattern)
