@@ -20,6 +20,7 @@ def test_bench_loop_reports_floor_and_pipeline(tmp_path: Path) -> None:
     out = tmp_path / "bench.json"
     res = run_bench(
         robots=2, rate_hz=60.0, seconds=0.5, sweep=[], align=True, json_path=out, pin=True,
+        cost_ticks=40,  # (the sweep drops its first 20 hot and 5 cold ticks)
     )
     assert json.loads(out.read_text())["runs"][0]["robots"] == 2
     floor = res["floor"]

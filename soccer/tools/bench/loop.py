@@ -237,13 +237,14 @@ def tick_cost(n: int, ticks: int = 200, idle_s: float = 1.0 / 60.0) -> dict[str,
 def run_bench(
     robots: int, rate_hz: float, seconds: float, sweep: list[int], align: bool,
     json_path: Path | None, cmd_express: bool = False, nice: int = 0, rt: int = 0,
-    trigger: str = "frame", pin: bool = False, floor: bool = True,
+    trigger: str = "frame", pin: bool = False, floor: bool = True, cost_ticks: int = 200,
 ) -> dict[str, Any]:
     """Run the latency runs and the tick-cost sweep; print and (optionally) write JSON.
 
     nice < 0 raises the priority of the router, control and this process (needs the
     privilege); rt > 0 runs them SCHED_FIFO at that priority (e.g. `chrt -f 10` in a
-    deployment) — what one does for a control loop on a busy host.
+    deployment) — what one does for a control loop on a busy host. cost_ticks: ticks per
+    robot count in the in-process tick-cost sweep (`tick_cost`).
     """
 
     global NICE, RT, PIN
@@ -267,7 +268,8 @@ def run_bench(
             NICE = 0
     try:
         return _run_bench(
-            robots, rate_hz, seconds, sweep, align, json_path, cmd_express, trigger, floor
+            robots, rate_hz, seconds, sweep, align, json_path, cmd_express, trigger, floor,
+            cost_ticks,
         )
     finally:
         if PIN:
@@ -283,6 +285,7 @@ def run_bench(
 def _run_bench(
     robots: int, rate_hz: float, seconds: float, sweep: list[int], align: bool,
     json_path: Path | None, cmd_express: bool, trigger: str = "frame", floor: bool = True,
+    cost_ticks: int = 200,
 ) -> dict[str, Any]:
     import tempfile
 
@@ -342,7 +345,7 @@ def _run_bench(
     finally:
         _stop(router)
     for n in (8, 16, 22, 32):
-        c = tick_cost(n, idle_s=period_ms / 1e3)
+        c = tick_cost(n, ticks=cost_ticks, idle_s=period_ms / 1e3)
         results["tick_cost"].append(c)
         print(
             f"in-process tick cost {n:3d} robots (loop + batch encoded): wall p50 "
