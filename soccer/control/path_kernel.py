@@ -92,3 +92,22 @@ def _interp(x, guess, xp, fp):  # type: ignore[no-untyped-def]
         if r != r and fp[j] == fp[j + 1]:
             r = fp[j]
     return r
+
+
+@njit(cache=True)
+def unwrap(p):  # type: ignore[no-untyped-def]
+    """numpy's `unwrap(p)` of a 1-D array of angles (rad), period 2 pi: each step of more
+    than pi in size corrected by whole turns; the same arithmetic (numpy's float mod is
+    Python's %, its cumsum a running sum), for `RefBank.set`'s headings."""
+    n = p.shape[0]
+    up = p.copy()
+    acc = 0.0
+    for i in range(1, n):
+        dd = p[i] - p[i - 1]
+        ddmod = (dd - (-math.pi)) % (2.0 * math.pi) + (-math.pi)
+        if ddmod == -math.pi and dd > 0:
+            ddmod = math.pi
+        ph = 0.0 if abs(dd) < math.pi else ddmod - dd
+        acc = ph if i == 1 else acc + ph
+        up[i] = p[i] + acc
+    return up

@@ -10,7 +10,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from soccer.control import kernels
+from soccer.control import kernels, path_kernel
 from soccer.control.reference import Trajectory
 from soccer.kernel.kinematics import wrap_angle
 
@@ -50,7 +50,7 @@ class RefBank:
         t_end = traj.t_end
         k = int(math.ceil(max(t_end - traj.t0, 0.0) / self.dt)) + 2
         p, v = traj.sample_array(traj.t0 + self.dt * np.arange(k))
-        p[:, 2] = np.unwrap(p[:, 2])
+        p[:, 2] = path_kernel.unwrap(np.ascontiguousarray(p[:, 2]))  # numpy's unwrap
         # the slot's old table is dead before the append: a compaction inside it must not
         # copy that table with the new length (it read past it or broke the copy)
         self._valid[i] = False

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from soccer.control import path_kernel
 from soccer.control.reference import plan_reference, sample_many
 from soccer.kernel.kinematics import wrap_angle
 
@@ -128,3 +129,19 @@ def test_the_compiled_sampling_is_numpy_bit_for_bit(x0, y0, th0, x1, y1, th1, ne
         nan = np.isnan(want)
         assert np.array_equal(np.isnan(got), nan)
         assert got[~nan].tobytes() == want[~nan].tobytes()
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.one_of(st.floats(-20.0, 20.0), st.sampled_from(
+    [np.pi, -np.pi, 2 * np.pi, -2 * np.pi, 3 * np.pi, 0.0, -0.0, np.nan, np.inf])),
+    min_size=0, max_size=60))
+def test_the_compiled_unwrap_is_numpys(angles):
+    """`path_kernel.unwrap` (RefBank's headings) gives numpy's `unwrap` bytes: steps of
+    exactly pi either way, whole turns, signed zeros, NaN and infinities."""
+    p = np.array(angles, dtype=float)
+    with np.errstate(invalid="ignore"):  # numpy on inf - inf
+        want = np.unwrap(p)
+    got = path_kernel.unwrap(p)
+    nan = np.isnan(want)
+    assert np.array_equal(np.isnan(got), nan)
+    assert got[~nan].tobytes() == want[~nan].tobytes()
